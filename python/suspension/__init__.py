@@ -1,0 +1,17 @@
+"""suspension: design, verify and stress-test master-slave controllers of
+hydraulic active suspensions (a Rust core with a Python API).
+
+Equations and the seed paper's errata: docs/model.md.
+"""
+from . import roads
+from .controllers import SEED_K, MasterSlave, Passive, ValveCommand
+from .params import HydraulicActuator, QuarterCar, Uncertainty
+from .simulate import Metrics, SimResult, simulate
+
+__all__ = [
+    "QuarterCar", "HydraulicActuator", "Uncertainty",
+    "Passive", "ValveCommand", "MasterSlave", "SEED_K",
+    "simulate", "SimResult", "Metrics", "roads",
+]
+
+__version__ = "0.1.0"

@@ -1,0 +1,30 @@
+"""Type stub of the compiled core (rust/python.rs)."""
+from typing import Any, Optional, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+def simulate(
+    car: Sequence[float],
+    actuator: Sequence[float],
+    controller: str,
+    *,
+    road_kind: str,
+    road_params: Sequence[float],
+    profile: Optional[npt.NDArray[np.float64]] = None,
+    valve: Optional[npt.NDArray[np.float64]] = None,
+    gain: Optional[npt.NDArray[np.float64]] = None,
+    slave: Optional[Sequence[float]] = None,
+    dt: float,
+    n_steps: int,
+    delay: float,
+    decimate: int = 1,
+    zmax: float = 0.08,
+    force_limit: float = 1500.0,
+    x0: Optional[Sequence[float]] = None,
+    record: bool = True,
+) -> dict[str, Any]: ...
+
+def _panic_probe() -> None: ...

@@ -1,0 +1,1 @@
+//! Many runs in parallel (issue 5): work in progress.

@@ -1,0 +1,104 @@
+//! Car and actuator parameters: plain validated structs in SI units.
+//! Defaults are the seed's (section IV) and, for the actuator constants the
+//! seed does not print, those of its actuator data source (docs/model.md, Table 1).
+
+use crate::error::{nonnegative, positive, CoreError, CoreResult};
+
+/// Quarter-car mechanics (seed eq. 1, section IV).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Car {
+    pub ms: f64,
+    pub mu: f64,
+    pub ks: f64,
+    pub kt: f64,
+    pub cs: f64,
+    pub ct: f64,
+    pub g: f64,
+}
+
+impl Default for Car {
+    fn default() -> Self {
+        Car { ms: 973.0, mu: 114.0, ks: 42720.0, kt: 101115.0, cs: 1095.0, ct: 14.6, g: 9.81 }
+    }
+}
+
+impl Car {
+    pub fn validated(self) -> CoreResult<Self> {
+        positive("ms", self.ms)?;
+        positive("mu", self.mu)?;
+        positive("ks", self.ks)?;
+        positive("kt", self.kt)?;
+        nonnegative("cs", self.cs)?;
+        nonnegative("ct", self.ct)?;
+        positive("g", self.g)?;
+        Ok(self)
+    }
+
+    /// (ms + mu) g, the static tire load of the tire-load ratio (seed eq. 8).
+    #[inline]
+    pub fn static_tire_load(&self) -> f64 {
+        (self.ms + self.mu) * self.g
+    }
+}
+
+/// Electro-hydraulic actuator (seed eqs. 2-4, docs/model.md eqs. M5-M7).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Actuator {
+    /// Supply pressure Ps [Pa].
+    pub ps: f64,
+    /// Piston area S [m^2].
+    pub area: f64,
+    /// Pressure scaling eta, x5 = eta * P_L (seed, after eq. 6).
+    pub eta: f64,
+    /// alpha = 4 beta_e / V_t [N/m^5].
+    pub alpha: f64,
+    /// beta = alpha * C_tp [1/s].
+    pub beta: f64,
+    /// Valve gain varsigma = alpha Cd w sqrt(1/rho).
+    pub sigma: f64,
+    /// True valve time constant tau-bar [s] (seed eq. 4).
+    pub tau: f64,
+    /// Valve travel limit [m]; `f64::INFINITY` means off.
+    pub xv_max: f64,
+    /// Floor of w0 [sqrt(Pa)] where Ps - sgn(x6) P_L <= floor^2 (docs/model.md sec. 3).
+    pub w0_floor: f64,
+}
+
+impl Default for Actuator {
+    fn default() -> Self {
+        Actuator {
+            ps: 10_342_500.0,
+            area: 3.35e-4,
+            eta: 1e-7,
+            alpha: 4.515e13,
+            beta: 1.0,
+            sigma: 1.545e9,
+            tau: 1.0 / 30.0,
+            xv_max: f64::INFINITY,
+            w0_floor: 1.0,
+        }
+    }
+}
+
+impl Actuator {
+    pub fn validated(self) -> CoreResult<Self> {
+        positive("ps", self.ps)?;
+        positive("area", self.area)?;
+        positive("eta", self.eta)?;
+        positive("alpha", self.alpha)?;
+        nonnegative("beta", self.beta)?;
+        positive("sigma", self.sigma)?;
+        positive("tau", self.tau)?;
+        positive("w0_floor", self.w0_floor)?;
+        if self.xv_max.is_nan() || self.xv_max <= 0.0 {
+            return Err(CoreError::invalid("xv_max", self.xv_max, "must be > 0 (or infinite for no limit)"));
+        }
+        Ok(self)
+    }
+
+    /// Actuator force S * P_L = S * x5 / eta [N] (seed eq. 2).
+    #[inline]
+    pub fn force(&self, x5: f64) -> f64 {
+        self.area * x5 / self.eta
+    }
+}

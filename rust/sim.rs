@@ -1,0 +1,269 @@
+//! One closed-loop run (docs/model.md sec. 7): at the start of each step the
+//! controller is evaluated and held, the delay line advances, metrics and the
+//! (optional, decimated) trajectory are sampled, then RK4 advances the plant.
+
+use crate::delay::DelayLine;
+use crate::error::{positive, CoreError, CoreResult};
+use crate::metrics::{Metrics, MetricsAcc};
+use crate::params::{Actuator, Car};
+use crate::plant::{Plant, State};
+use crate::rk4::rk4_finish;
+use crate::road::Road;
+use crate::slave::{adapt, slave_law, SlaveParams};
+
+/// What drives the valve.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Controller {
+    /// A conventional suspension: no actuator force at all (x5 = x6 = 0).
+    Passive,
+    /// A prescribed valve input u_k, one sample per step (u = 0: closed valve,
+    /// the seed's "open-loop" case).
+    Valve(Vec<f64>),
+    /// The master-slave law (docs/model.md sec. 6).
+    MasterSlave(SlaveParams),
+}
+
+/// Run settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimConfig {
+    pub dt: f64,
+    pub n_steps: usize,
+    /// Input delay in steps (see `delay::delay_steps`).
+    pub delay_steps: usize,
+    /// Keep every `decimate`-th sample of the trajectory.
+    pub decimate: usize,
+    /// Whether to store the trajectory (single runs) or only metrics (batches).
+    pub record: bool,
+    /// zmax [m] of the deflection ratio (seed eq. 8).
+    pub zmax: f64,
+    /// Force scale [N] of the force ratio.
+    pub force_limit: f64,
+    pub x0: State,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            dt: 1e-4,
+            n_steps: 30_000,
+            delay_steps: 0,
+            decimate: 1,
+            record: true,
+            zmax: 0.08,
+            force_limit: 1500.0,
+            x0: State::zeros(),
+        }
+    }
+}
+
+/// Recorded samples, at t_k = k dt for k = 0, d, 2d, ... (d = decimate).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trajectory {
+    pub t: Vec<f64>,
+    /// Row-major, 6 per sample.
+    pub states: Vec<f64>,
+    /// Valve input held over the step that starts at t.
+    pub u: Vec<f64>,
+    /// Delayed master output u_hat_d = K x(t - tau) [m sqrt(Pa)].
+    pub u_desired: Vec<f64>,
+    /// Actuator force S x5 / eta [N].
+    pub force: Vec<f64>,
+    pub tau_hat: Vec<f64>,
+    pub body_acc: Vec<f64>,
+    /// Tracking error e = x6 w0 - u_hat_d.
+    pub error: Vec<f64>,
+    /// Road height xr [m].
+    pub road: Vec<f64>,
+}
+
+impl Trajectory {
+    fn with_capacity(n: usize) -> Self {
+        Trajectory {
+            t: Vec::with_capacity(n),
+            states: Vec::with_capacity(6 * n),
+            u: Vec::with_capacity(n),
+            u_desired: Vec::with_capacity(n),
+            force: Vec::with_capacity(n),
+            tau_hat: Vec::with_capacity(n),
+            body_acc: Vec::with_capacity(n),
+            error: Vec::with_capacity(n),
+            road: Vec::with_capacity(n),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimOutput {
+    pub trajectory: Option<Trajectory>,
+    pub metrics: Metrics,
+}
+
+/// A state is out of bounds once it is non-finite or absurd (|x_i| > 1e6 in
+/// SI units, e.g. a 1 km deflection): the run is recorded as diverged.
+const DIVERGENCE_BOUND: f64 = 1e6;
+
+pub fn validate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> CoreResult<()> {
+    car.validated()?;
+    act.validated()?;
+    positive("dt", cfg.dt)?;
+    if cfg.n_steps == 0 {
+        return Err(CoreError::invalid("n_steps", cfg.n_steps, "must be >= 1"));
+    }
+    if cfg.decimate == 0 {
+        return Err(CoreError::invalid("decimate", cfg.decimate, "must be >= 1"));
+    }
+    positive("zmax", cfg.zmax)?;
+    positive("force_limit", cfg.force_limit)?;
+    for i in 0..6 {
+        crate::error::finite(&format!("x0[{i}]"), cfg.x0[i])?;
+    }
+    road.check_covers(cfg.n_steps)?;
+    match ctrl {
+        Controller::Passive => {}
+        Controller::Valve(u) => {
+            if u.len() < cfg.n_steps {
+                return Err(CoreError::invalid(
+                    "valve command length",
+                    u.len(),
+                    format!("is shorter than the run's n_steps = {}", cfg.n_steps),
+                ));
+            }
+            if let Some(i) = u.iter().position(|v| !v.is_finite()) {
+                return Err(CoreError::invalid(format!("valve command[{i}]"), u[i], "must be finite"));
+            }
+        }
+        Controller::MasterSlave(p) => {
+            p.validated()?;
+        }
+    }
+    Ok(())
+}
+
+/// One run. Inputs are validated first; the loop itself cannot fail, and a
+/// run whose state blows up ends early with `metrics.diverged_at` set.
+pub fn simulate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> CoreResult<SimOutput> {
+    validate(car, act, ctrl, road, cfg)?;
+    Ok(run(car, act, ctrl, road, cfg))
+}
+
+pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> SimOutput {
+    let passive = matches!(ctrl, Controller::Passive);
+    let plant = Plant::new(*car, *act, passive);
+    let dt = cfg.dt;
+    let n = cfg.n_steps;
+    let mut x = cfg.x0;
+    if passive {
+        x[4] = 0.0;
+        x[5] = 0.0;
+    }
+    let slave = match ctrl {
+        Controller::MasterSlave(p) => Some(*p),
+        _ => None,
+    };
+    let mut tau_hat = slave.map_or(f64::NAN, |p| p.tau_hat0);
+    let mut delay = DelayLine::new(if slave.is_some() { cfg.delay_steps } else { 0 });
+    let beta_over_eta = act.beta / act.eta;
+    let alpha_s = act.alpha * act.area;
+    let inv_tau = 1.0 / act.tau;
+
+    let mut acc = MetricsAcc::new(dt, cfg.zmax, car.static_tire_load(), cfg.force_limit);
+    let mut traj = if cfg.record { Some(Trajectory::with_capacity(n / cfg.decimate + 1)) } else { None };
+    let mut diverged_at = f64::NAN;
+
+    for k in 0..=n {
+        // Road at the three stage times of step k; the last sample (k = n) is the
+        // end of step n - 1 (a profile has no segment n).
+        let (ks, frac0) = if k < n { (k, 0.0) } else { (n - 1, 1.0) };
+        let (xr, xrd0) = road.at(ks, frac0, dt);
+        let mut k1 = plant.derivative(&x, 0.0, xrd0);
+
+        let (u, ud, e, tau_hat_dot) = match ctrl {
+            Controller::Passive => (0.0, 0.0, f64::NAN, 0.0),
+            Controller::Valve(cmd) => (cmd[k.min(cmd.len() - 1)], 0.0, f64::NAN, 0.0),
+            Controller::MasterSlave(p) => {
+                // Master on x1..x5 and its exact derivative (x1'..x5' do not depend on u).
+                let uh = p.k.dot(&x.fixed_rows::<5>(0));
+                let uh_dot = p.k.dot(&k1.fixed_rows::<5>(0));
+                let (ud, ud_dot) = delay.push((uh, uh_dot));
+                let (w0, floored) = plant.w0(&x);
+                if floored {
+                    acc.floor_step();
+                }
+                let o = slave_law(p, &x, w0, beta_over_eta, alpha_s, act.sigma, ud, ud_dot, tau_hat);
+                (o.u, ud, o.e, o.tau_hat_dot)
+            }
+        };
+        if slave.is_none() && !passive && plant.w0(&x).1 {
+            acc.floor_step();
+        }
+
+        let force = act.force(x[4]);
+        acc.sample(k1[2], x[0], car.kt * x[1], force, x[5], e);
+        if let Some(tr) = traj.as_mut() {
+            if k % cfg.decimate == 0 {
+                tr.t.push(k as f64 * dt);
+                tr.states.extend_from_slice(x.as_slice());
+                tr.u.push(u);
+                tr.u_desired.push(ud);
+                tr.force.push(force);
+                tr.tau_hat.push(tau_hat);
+                tr.body_acc.push(k1[2]);
+                tr.error.push(e);
+                tr.road.push(xr);
+            }
+        }
+        if k == n {
+            break;
+        }
+
+        if !passive {
+            k1[5] = (u - x[5]) * inv_tau;
+        }
+        let rd_mid = road.at(k, 0.5, dt).1;
+        let rd_end = road.at(k, 1.0, dt).1;
+        let xrd = [xrd0, rd_mid, rd_end];
+        x = rk4_finish(|s, y: &State| plant.derivative(y, u, xrd[s]), &x, k1, dt);
+        if act.xv_max.is_finite() {
+            x[5] = x[5].clamp(-act.xv_max, act.xv_max);
+        }
+        if let Some(p) = slave.as_ref() {
+            tau_hat = adapt(p, tau_hat, tau_hat_dot, dt);
+        }
+        if !x.iter().all(|v| v.is_finite() && v.abs() < DIVERGENCE_BOUND) {
+            diverged_at = (k + 1) as f64 * dt;
+            break;
+        }
+    }
+    SimOutput { trajectory: traj, metrics: acc.finish(tau_hat, diverged_at) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::Gain;
+
+    #[test]
+    fn rest_stays_at_rest() {
+        let p = SlaveParams {
+            k: Gain::new(19.2347, 66.7809, 2.2915, -4.8484, -2.3538),
+            h1: 200.0,
+            gamma_tau: 1e-3,
+            tau_hat0: 1.0 / 30.0,
+            tau_min: 0.01,
+            tau_max: 0.1,
+        };
+        let cfg = SimConfig { n_steps: 1000, delay_steps: 50, ..Default::default() };
+        let out = simulate(&Car::default(), &Actuator::default(), &Controller::MasterSlave(p), &Road::Flat, &cfg).unwrap();
+        let tr = out.trajectory.unwrap();
+        assert!(tr.states.iter().all(|v| *v == 0.0));
+        assert_eq!(out.metrics.samples, 1001);
+    }
+
+    #[test]
+    fn short_profile_is_an_error() {
+        let cfg = SimConfig { n_steps: 10, ..Default::default() };
+        let road = Road::profile(vec![0.0; 5]).unwrap();
+        let err = simulate(&Car::default(), &Actuator::default(), &Controller::Passive, &road, &cfg).unwrap_err();
+        assert!(err.to_string().contains("profile length"));
+    }
+}
