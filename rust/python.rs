@@ -11,6 +11,8 @@ use pyo3::types::PyDict;
 
 use crate::delay::delay_steps;
 use crate::error::CoreError;
+use crate::iso2631::WkFilter;
+use crate::iso8608::{Iso8608, RoadClass};
 use crate::metrics::Metrics;
 use crate::params::{Actuator, Car};
 use crate::plant::{Gain, State};
@@ -193,6 +195,38 @@ fn simulate<'py>(
     Ok(res)
 }
 
+/// ISO 8608 profile heights [m] at t_k = k dt (rust/iso8608.rs).
+#[pyfunction]
+#[pyo3(signature = (road_class, speed, dt, n, seed, run_index=0, cutoff=0.01))]
+fn iso8608_profile<'py>(
+    py: Python<'py>,
+    road_class: &str,
+    speed: f64,
+    dt: f64,
+    n: usize,
+    seed: u64,
+    run_index: u64,
+    cutoff: f64,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let class = road_class.to_owned();
+    let v = detached(py, move || {
+        let road = Iso8608::new(RoadClass::from_letter(&class)?, speed, cutoff)?;
+        road.generate_run(dt, n, seed, run_index)
+    })?;
+    Ok(PyArray1::from_vec(py, v))
+}
+
+/// ISO 2631-1 Wk-weighted acceleration, sample by sample (rust/iso2631.rs).
+#[pyfunction]
+fn wk_filter<'py>(py: Python<'py>, acc: PyReadonlyArray1<'py, f64>, dt: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let a = to_vec("acc", &acc)?;
+    let v = detached(py, move || {
+        let mut f = WkFilter::new(dt)?;
+        Ok(a.iter().map(|x| f.push(*x)).collect::<Vec<f64>>())
+    })?;
+    Ok(PyArray1::from_vec(py, v))
+}
+
 /// Test hook: provoke a panic inside the core to prove it never crosses as a PanicException.
 #[pyfunction]
 fn _panic_probe(py: Python<'_>) -> PyResult<()> {
@@ -203,6 +237,8 @@ fn _panic_probe(py: Python<'_>) -> PyResult<()> {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_probe, m)?)?;
+    m.add_function(wrap_pyfunction!(iso8608_profile, m)?)?;
+    m.add_function(wrap_pyfunction!(wk_filter, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

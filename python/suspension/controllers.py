@@ -25,7 +25,7 @@ SEED_K = np.array([19.2347, 66.7809, 2.2915, -4.8484, -2.3538])
 #: Slave error decay rate [1/s]; chosen in docs/model.md sec. 6.3.
 DEFAULT_H1 = 200.0
 #: Adaptation gain [s / (m^2 Pa s^-1)]; chosen in docs/model.md sec. 6.3.
-DEFAULT_GAMMA_TAU = 2e-4
+DEFAULT_GAMMA_TAU = 0.05
 #: Projection bounds of tau_hat [s]: a factor of ~3 around the nominal 1/30 s.
 DEFAULT_TAU_BOUNDS = (0.01, 0.1)
 
