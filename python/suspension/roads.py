@@ -12,7 +12,11 @@ import numpy as np
 
 from .params import check_finite, check_nonnegative, check_positive
 
-__all__ = ["Road", "Flat", "Bump", "Sine", "Profile", "flat", "bump", "sine", "profile"]
+__all__ = ["Road", "Flat", "Bump", "Sine", "Profile", "Iso8608", "flat", "bump", "sine", "profile", "iso8608",
+           "ISO8608_CLASSES"]
+
+#: ISO 8608 road classes; Gd(n0) = 16e-6 * 4**k m^3 for k = 0 (A) ... 7 (H).
+ISO8608_CLASSES = "ABCDEFGH"
 
 KMH = 1.0 / 3.6
 
@@ -127,3 +131,50 @@ def sine(amplitude: float = 0.01, frequency: float = 1.0, phase: float = 0.0) ->
 def profile(heights, dt: float = 1e-4) -> Profile:
     """A sampled height profile at the simulation step dt."""
     return Profile(heights, dt)
+
+
+@dataclass(frozen=True)
+class Iso8608(Road):
+    """ISO 8608 random road of class A-H at ``speed`` [m/s], generated in the core
+    from ``seed`` (and ``run_index``) at the run's dt (docs/roads_and_comfort.md):
+    one-sided spatial PSD Gd(n0) (n0/n)^2, n0 = 0.1 cycles/m, with a low cut-off
+    ``cutoff`` [cycles/m] that keeps the profile stationary.
+    """
+
+    road_class: str = "C"
+    speed: float = 20.0
+    seed: int = 0
+    run_index: int = 0
+    cutoff: float = 0.01
+
+    def __post_init__(self):
+        c = str(self.road_class).strip().upper()
+        if len(c) != 1 or c not in ISO8608_CLASSES:
+            raise ValueError(f"road class must be one of A-H, got {self.road_class!r}")
+        object.__setattr__(self, "road_class", c)
+        object.__setattr__(self, "speed", check_positive("road speed", self.speed))
+        object.__setattr__(self, "cutoff", check_positive("road cutoff", self.cutoff))
+        for name in ("seed", "run_index"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < 0 or v >= 2**64:
+                raise ValueError(f"road {name} must be an integer in [0, 2**64), got {v!r}")
+
+    @property
+    def gd_n0(self) -> float:
+        """Gd(n0) [m^3] of the class."""
+        return 16e-6 * 4.0 ** ISO8608_CLASSES.index(self.road_class)
+
+    def heights(self, n_samples: int, dt: float) -> np.ndarray:
+        from . import _core
+
+        return _core.iso8608_profile(self.road_class, self.speed, dt, int(n_samples), int(self.seed),
+                                     int(self.run_index), self.cutoff)
+
+    def core_args(self, n_steps, dt):
+        return "profile", [], self.heights(n_steps + 1, dt)
+
+
+def iso8608(road_class: str = "C", speed: float = 20.0, seed: int = 0, run_index: int = 0,
+            cutoff: float = 0.01) -> Iso8608:
+    """An ISO 8608 random road (class A-H) at ``speed`` [m/s]."""
+    return Iso8608(road_class, speed, seed, run_index, cutoff)
