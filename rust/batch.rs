@@ -1,1 +1,419 @@
-//! Many runs in parallel (issue 5): work in progress.
+//! Many runs in parallel (issue 5): N parameter rows, one closed-loop run
+//! each, per-run [`Metrics`] only (no trajectories, memory O(N)).
+//!
+//! * Every row is validated before any run starts; an error names the row
+//!   and the parameter (`row 17: ms must be > 0, got -3`).
+//! * Runs are independent: each one builds its own car, actuator, controller
+//!   and road from its row, and an ISO 8608 road is generated from
+//!   `run_seed(row.seed, row.run_index)` — the *global* run index carried by
+//!   the row, never a position inside a chunk. The result of a row therefore
+//!   does not depend on the thread count, on the chunking, or on which other
+//!   rows share the batch: bit-identical, and identical to [`crate::sim::simulate`]
+//!   with the same inputs (the batch calls the same inner loop).
+//! * A run that diverges (non-finite or absurd state) ends early with
+//!   `diverged_at` set; the other runs are unaffected.
+//! * Parallelism: rayon, one task per row (work stealing balances runs that
+//!   end early). `threads = Some(n)` runs in a local pool of n threads (the
+//!   benches compare 1 and 2), `None` in rayon's global pool.
+
+use rayon::prelude::*;
+
+use crate::delay::delay_steps;
+use crate::error::{CoreError, CoreResult};
+use crate::iso8608::{Iso8608, RoadClass};
+use crate::metrics::Metrics;
+use crate::params::{Actuator, Car};
+use crate::plant::State;
+use crate::road::Road;
+use crate::sim::{run, validate, Controller, SimConfig};
+use crate::slave::SlaveParams;
+
+/// The road of one row.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RoadSpec {
+    Flat,
+    Bump { height: f64, freq: f64, t0: f64 },
+    Sine { amplitude: f64, freq: f64, phase: f64 },
+    /// Index into the batch's shared list of sampled profiles.
+    Profile(usize),
+    /// ISO 8608 random road of `class` at `speed` [m/s], low cut-off `cutoff`
+    /// [cycles/m], generated from `run_seed(seed, run_index)` of the row.
+    Iso8608 { class: RoadClass, speed: f64, cutoff: f64, seed: u64 },
+}
+
+/// What drives the valve in one row.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CtrlKind {
+    Passive,
+    /// u = 0 throughout (the seed's "open-loop" case).
+    ClosedValve,
+    MasterSlave,
+}
+
+/// One run's parameters. Everything not here comes from the batch's base
+/// car and actuator.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BatchRow {
+    pub ms: f64,
+    pub mu: f64,
+    /// True valve time constant tau-bar [s].
+    pub tau: f64,
+    /// Input delay [s], a whole multiple of dt.
+    pub delay: f64,
+    pub road: RoadSpec,
+    pub ctrl: CtrlKind,
+    /// Used when `ctrl` is `MasterSlave`.
+    pub slave: SlaveParams,
+    /// Global index of the run (seeds its random road).
+    pub run_index: u64,
+}
+
+/// Settings shared by every run of a batch.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BatchConfig {
+    pub car: Car,
+    pub actuator: Actuator,
+    pub dt: f64,
+    pub n_steps: usize,
+    pub zmax: f64,
+    pub force_limit: f64,
+    pub x0: State,
+}
+
+impl Default for BatchConfig {
+    fn default() -> Self {
+        let s = SimConfig::default();
+        BatchConfig {
+            car: Car::default(),
+            actuator: Actuator::default(),
+            dt: s.dt,
+            n_steps: s.n_steps,
+            zmax: s.zmax,
+            force_limit: s.force_limit,
+            x0: s.x0,
+        }
+    }
+}
+
+/// Prefix an error with the row it came from.
+fn in_row(i: usize, e: CoreError) -> CoreError {
+    match e {
+        CoreError::InvalidParameter { name, value, reason } => {
+            CoreError::InvalidParameter { name: format!("row {i}: {name}"), value, reason }
+        }
+    }
+}
+
+/// What a row becomes once checked: everything the inner loop needs except
+/// the per-run road samples.
+struct Prepared {
+    car: Car,
+    act: Actuator,
+    delay_steps: usize,
+}
+
+fn prepare(row: &BatchRow, cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<Prepared> {
+    let car = Car { ms: row.ms, mu: row.mu, ..cfg.car };
+    let act = Actuator { tau: row.tau, ..cfg.actuator };
+    let steps = delay_steps(row.delay, cfg.dt)?;
+    let sim = sim_config(cfg, steps);
+    let ctrl = match row.ctrl {
+        CtrlKind::Passive => Controller::Passive,
+        // Validation only looks at the command's length and values.
+        CtrlKind::ClosedValve => Controller::Valve(Vec::new()),
+        CtrlKind::MasterSlave => Controller::MasterSlave(row.slave),
+    };
+    let road = match &row.road {
+        RoadSpec::Flat => Road::Flat,
+        RoadSpec::Bump { height, freq, t0 } => Road::bump(*height, *freq, *t0)?,
+        RoadSpec::Sine { amplitude, freq, phase } => Road::sine(*amplitude, *freq, *phase)?,
+        RoadSpec::Profile(p) => {
+            let r = profiles.get(*p).ok_or_else(|| {
+                CoreError::invalid("profile index", p, format!("must be < the number of profiles ({})", profiles.len()))
+            })?;
+            r.check_covers(cfg.n_steps)?;
+            Road::Flat
+        }
+        RoadSpec::Iso8608 { class, speed, cutoff, .. } => {
+            let r = Iso8608::new(*class, *speed, *cutoff)?;
+            r.ar_coefficients(cfg.dt)?;
+            Road::Flat
+        }
+    };
+    match ctrl {
+        Controller::Valve(_) => validate(&car, &act, &Controller::Passive, &road, &sim)?,
+        _ => validate(&car, &act, &ctrl, &road, &sim)?,
+    }
+    Ok(Prepared { car, act, delay_steps: steps })
+}
+
+fn sim_config(cfg: &BatchConfig, delay_steps: usize) -> SimConfig {
+    SimConfig {
+        dt: cfg.dt,
+        n_steps: cfg.n_steps,
+        delay_steps,
+        decimate: 1,
+        record: false,
+        zmax: cfg.zmax,
+        force_limit: cfg.force_limit,
+        x0: cfg.x0,
+    }
+}
+
+/// Validate the whole batch (shared settings, profiles, then every row).
+pub fn validate_batch(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<()> {
+    prepare_all(rows, cfg, profiles).map(|_| ())
+}
+
+fn prepare_all(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<Vec<Prepared>> {
+    crate::error::positive("dt", cfg.dt)?;
+    if cfg.n_steps == 0 {
+        return Err(CoreError::invalid("n_steps", cfg.n_steps, "must be >= 1"));
+    }
+    for (j, p) in profiles.iter().enumerate() {
+        if !matches!(p, Road::Profile { .. }) {
+            return Err(CoreError::invalid(format!("profiles[{j}]"), "not a profile", "must be a sampled profile"));
+        }
+    }
+    rows.iter().enumerate().map(|(i, r)| prepare(r, cfg, profiles).map_err(|e| in_row(i, e))).collect()
+}
+
+/// One row, already validated.
+fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road], closed: &Controller) -> Metrics {
+    let sim = sim_config(cfg, p.delay_steps);
+    let slave;
+    let ctrl = match row.ctrl {
+        CtrlKind::Passive => &Controller::Passive,
+        CtrlKind::ClosedValve => closed,
+        CtrlKind::MasterSlave => {
+            slave = Controller::MasterSlave(row.slave);
+            &slave
+        }
+    };
+    let owned;
+    let road = match &row.road {
+        RoadSpec::Flat => &Road::Flat,
+        RoadSpec::Bump { height, freq, t0 } => {
+            owned = Road::Bump { height: *height, freq: *freq, t0: *t0 };
+            &owned
+        }
+        RoadSpec::Sine { amplitude, freq, phase } => {
+            owned = Road::Sine { amplitude: *amplitude, freq: *freq, phase: *phase };
+            &owned
+        }
+        RoadSpec::Profile(j) => &profiles[*j],
+        RoadSpec::Iso8608 { class, speed, cutoff, seed } => {
+            // Validated in `prepare`, so neither call can fail.
+            let gen = Iso8608::new(*class, *speed, *cutoff).expect("validated ISO 8608 road");
+            let heights = gen.generate_run(cfg.dt, cfg.n_steps + 1, *seed, row.run_index).expect("validated ISO 8608 road");
+            owned = Road::Profile { heights };
+            &owned
+        }
+    };
+    run(&p.car, &p.act, ctrl, road, &sim).metrics
+}
+
+/// Run every row; `out[i]` is the metrics of `rows[i]`. Nothing runs unless
+/// every row is valid. `threads`: `Some(n)` uses a local pool of n threads,
+/// `None` rayon's global pool.
+pub fn simulate_batch(
+    rows: &[BatchRow],
+    cfg: &BatchConfig,
+    profiles: &[Road],
+    threads: Option<usize>,
+) -> CoreResult<Vec<Metrics>> {
+    let prepared = prepare_all(rows, cfg, profiles)?;
+    if threads == Some(0) {
+        return Err(CoreError::invalid("threads", 0, "must be >= 1 (or None for all cores)"));
+    }
+    let closed = Controller::Valve(vec![0.0; cfg.n_steps + 1]);
+    let work = || -> Vec<Metrics> {
+        rows.par_iter()
+            .zip(prepared.par_iter())
+            .with_max_len(1)
+            .map(|(r, p)| run_row(r, p, cfg, profiles, &closed))
+            .collect()
+    };
+    match threads {
+        None => Ok(work()),
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| CoreError::invalid("threads", n, format!("could not start a thread pool: {e}")))?;
+            Ok(pool.install(work))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::Gain;
+    use crate::sim::simulate;
+
+    fn slave() -> SlaveParams {
+        SlaveParams {
+            k: Gain::new(19.2347, 66.7809, 2.2915, -4.8484, -2.3538),
+            h1: 200.0,
+            gamma_tau: 0.05,
+            tau_hat0: 1.0 / 30.0,
+            tau_min: 0.01,
+            tau_max: 0.1,
+        }
+    }
+
+    fn rows(n: usize) -> Vec<BatchRow> {
+        (0..n)
+            .map(|i| {
+                let f = i as f64 / n as f64;
+                BatchRow {
+                    ms: 800.0 + 300.0 * f,
+                    mu: 100.0 + 20.0 * f,
+                    tau: 0.02 + 0.03 * f,
+                    delay: (i % 3) as f64 * 1e-3,
+                    road: match i % 4 {
+                        0 => RoadSpec::Bump { height: 0.06, freq: 8.0, t0: 0.0 },
+                        1 => RoadSpec::Iso8608 { class: RoadClass::C, speed: 20.0, cutoff: 0.01, seed: 7 },
+                        2 => RoadSpec::Sine { amplitude: 0.01, freq: 1.5, phase: 0.0 },
+                        _ => RoadSpec::Profile(0),
+                    },
+                    ctrl: match i % 3 {
+                        0 => CtrlKind::MasterSlave,
+                        1 => CtrlKind::ClosedValve,
+                        _ => CtrlKind::Passive,
+                    },
+                    slave: slave(),
+                    run_index: 100 + i as u64,
+                }
+            })
+            .collect()
+    }
+
+    fn cfg() -> BatchConfig {
+        BatchConfig { n_steps: 3000, ..Default::default() }
+    }
+
+    fn profiles(n_steps: usize) -> Vec<Road> {
+        let h = (0..=n_steps).map(|k| 0.01 * ((k as f64) * 1e-3).sin()).collect();
+        vec![Road::profile(h).unwrap()]
+    }
+
+    fn bits(m: &[Metrics]) -> Vec<[u64; 14]> {
+        m.iter()
+            .map(|m| {
+                [
+                    m.peak_acc.to_bits(),
+                    m.rms_acc.to_bits(),
+                    m.wk_rms.to_bits(),
+                    m.max_deflection.to_bits(),
+                    m.max_deflection_ratio.to_bits(),
+                    m.max_tire_ratio.to_bits(),
+                    m.max_force.to_bits(),
+                    m.max_force_ratio.to_bits(),
+                    m.max_valve.to_bits(),
+                    m.rms_tracking.to_bits(),
+                    m.final_tau_hat.to_bits(),
+                    m.w0_floor_steps,
+                    m.diverged_at.to_bits(),
+                    m.samples,
+                ]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn identical_across_threads_and_chunks() {
+        let c = cfg();
+        let p = profiles(c.n_steps);
+        let r = rows(12);
+        let one = simulate_batch(&r, &c, &p, Some(1)).unwrap();
+        let two = simulate_batch(&r, &c, &p, Some(2)).unwrap();
+        let glob = simulate_batch(&r, &c, &p, None).unwrap();
+        assert_eq!(bits(&one), bits(&two));
+        assert_eq!(bits(&one), bits(&glob));
+        let mut chunked = Vec::new();
+        for ch in r.chunks(5) {
+            chunked.extend(simulate_batch(ch, &c, &p, Some(2)).unwrap());
+        }
+        assert_eq!(bits(&one), bits(&chunked));
+    }
+
+    #[test]
+    fn row_equals_single_run() {
+        let c = cfg();
+        let p = profiles(c.n_steps);
+        let r = rows(8);
+        let out = simulate_batch(&r, &c, &p, Some(2)).unwrap();
+        for (row, m) in r.iter().zip(&out) {
+            let car = Car { ms: row.ms, mu: row.mu, ..c.car };
+            let act = Actuator { tau: row.tau, ..c.actuator };
+            let ctrl = match row.ctrl {
+                CtrlKind::Passive => Controller::Passive,
+                CtrlKind::ClosedValve => Controller::Valve(vec![0.0; c.n_steps]),
+                CtrlKind::MasterSlave => Controller::MasterSlave(row.slave),
+            };
+            let road = match &row.road {
+                RoadSpec::Bump { height, freq, t0 } => Road::bump(*height, *freq, *t0).unwrap(),
+                RoadSpec::Sine { amplitude, freq, phase } => Road::sine(*amplitude, *freq, *phase).unwrap(),
+                RoadSpec::Profile(j) => p[*j].clone(),
+                RoadSpec::Iso8608 { class, speed, cutoff, seed } => Road::profile(
+                    Iso8608::new(*class, *speed, *cutoff).unwrap().generate_run(c.dt, c.n_steps + 1, *seed, row.run_index).unwrap(),
+                )
+                .unwrap(),
+                RoadSpec::Flat => Road::Flat,
+            };
+            let s = SimConfig {
+                dt: c.dt,
+                n_steps: c.n_steps,
+                delay_steps: delay_steps(row.delay, c.dt).unwrap(),
+                record: false,
+                ..Default::default()
+            };
+            let single = simulate(&car, &act, &ctrl, &road, &s).unwrap().metrics;
+            assert_eq!(bits(&[single]), bits(&[*m]));
+        }
+    }
+
+    #[test]
+    fn errors_name_row_and_parameter() {
+        let c = cfg();
+        let p = profiles(c.n_steps);
+        let mut r = rows(6);
+        r[4].ms = -1.0;
+        let e = simulate_batch(&r, &c, &p, Some(1)).unwrap_err().to_string();
+        assert!(e.contains("row 4") && e.contains("ms"), "{e}");
+        let mut r = rows(6);
+        r[2].delay = 1.5e-4;
+        let e = simulate_batch(&r, &c, &p, Some(1)).unwrap_err().to_string();
+        assert!(e.contains("row 2") && e.contains("delay"), "{e}");
+        let mut r = rows(6);
+        r[3].road = RoadSpec::Profile(5);
+        let e = simulate_batch(&r, &c, &p, Some(1)).unwrap_err().to_string();
+        assert!(e.contains("row 3") && e.contains("profile"), "{e}");
+        let short = vec![Road::profile(vec![0.0; 10]).unwrap()];
+        let e = simulate_batch(&rows(4), &c, &short, Some(1)).unwrap_err().to_string();
+        assert!(e.contains("row 3") && e.contains("profile length"), "{e}");
+        let mut r = rows(6);
+        r[0].slave.tau_hat0 = 1.0;
+        let e = simulate_batch(&r, &c, &p, Some(1)).unwrap_err().to_string();
+        assert!(e.contains("row 0") && e.contains("tau_hat0"), "{e}");
+    }
+
+    #[test]
+    fn a_diverging_run_does_not_affect_the_others() {
+        let c = cfg();
+        let p = profiles(c.n_steps);
+        let mut r = rows(6);
+        let base = simulate_batch(&r, &c, &p, Some(2)).unwrap();
+        // An absurd gain makes the master-slave loop blow up.
+        r[3].ctrl = CtrlKind::MasterSlave;
+        r[3].slave.k = Gain::new(1e9, 1e9, 1e9, 1e9, 1e9);
+        let out = simulate_batch(&r, &c, &p, Some(2)).unwrap();
+        assert!(out[3].diverged(), "{:?}", out[3]);
+        assert!(out[3].diverged_at > 0.0 && out[3].diverged_at <= c.dt * c.n_steps as f64);
+        for i in [0, 1, 2, 4, 5] {
+            assert_eq!(bits(&[base[i]]), bits(&[out[i]]));
+        }
+    }
+}
