@@ -357,9 +357,14 @@ def lmi_margin(method: str, V: dict, plants: Sequence[Plant], tau: float, delta:
 
 
 class _LMIProblem:
-    """Feasibility problem with delta = gamma^2 and the delay scalars as cvxpy Parameters.
+    """min delta s.t. the LMIs(delta), delta >= delta_lb: compiled once (cvxpy Parameters for
+    delta_lb and the delay scalars), re-solved by the gamma bisection and the delay search.
 
-    Compiled once; re-solved by the gamma bisection and the delay search.
+    With delta_lb = 0 it is the direct min of delta = gamma^2 (its status is often
+    optimal_inaccurate: the LMIs are tight there), used only as a starting guess.
+    With delta_lb = delta_c above the optimum the solver stops at delta = delta_c with
+    strictly feasible LMIs: a feasibility test at gamma^2 = delta_c that Clarabel
+    solves to status optimal (docs/synthesis.md, sec. 6).
     """
 
     def __init__(self, method: str, plants: Sequence[Plant], umax, eps: float, solver: str, margin: float, **opts):
@@ -369,13 +374,14 @@ class _LMIProblem:
         p0 = plants[0]
         n, m, nw = p0.A.shape[0], p0.B.shape[1], p0.B1.shape[1]
         self.V = _make_vars(cp, method, n, m, nw, len(plants))
-        self.delta = cp.Parameter(nonneg=True, name="delta")
+        self.delta = cp.Variable(nonneg=True, name="delta")
+        self.delta_lb = cp.Parameter(nonneg=True, name="delta_lb")
         keys = ("h", "h2", "eps_d") if method == "wirtinger" else ("st",)
         self.par = {k: cp.Parameter(nonneg=True, name=k) for k in keys}
-        cons = []
+        cons = [self.delta >= self.delta_lb]
         for name, M in _BUILDERS[method](self.V, plants, self.par, self.delta, umax, eps, _CP(cp), **opts):
             cons.append(0.5 * (M + M.T) << -margin * np.eye(M.shape[0]))
-        self.problem = cp.Problem(cp.Minimize(0), cons)
+        self.problem = cp.Problem(cp.Minimize(self.delta), cons)
         self.solves = 0
         self.solve_time = 0.0
         self.statuses: list = []
@@ -383,49 +389,45 @@ class _LMIProblem:
     def values(self) -> dict:
         return {k: np.array(v.value, float) for k, v in self.V.items()}
 
-    def check(self, delta: float, tau: float, eps_d: Optional[float] = None) -> tuple[bool, str, Optional[dict], float]:
-        """Solve at (delta, tau); feasible only if the rebuilt blocks are negative definite.
-
-        A solver status is never trusted alone: 'optimal' points are checked in
-        numpy, 'optimal_inaccurate' ones count only if that check passes, and a
-        solver failure counts as infeasible (conservative).
-        """
-        self.delta.value = float(delta)
+    def _solve(self, delta_lb: float, tau: float, eps_d: Optional[float]) -> str:
+        self.delta_lb.value = float(delta_lb)
         for k, v in _scalars(self.method, tau, eps_d).items():
             self.par[k].value = v
         t0 = time.perf_counter()
         try:
             self.problem.solve(solver=self.solver)
             status = self.problem.status
-        except self.cp.error.SolverError as exc:
+        except self.cp.error.SolverError:
             status = "solver_error"
         self.solve_time += time.perf_counter() - t0
         self.solves += 1
         self.statuses.append(status)
+        return status
+
+    def guess(self, tau: float, eps_d: Optional[float] = None) -> Optional[float]:
+        """Direct min of delta (delta_lb = 0): a starting guess only."""
+        status = self._solve(0.0, tau, eps_d)
+        d = self.delta.value
+        if status in ("optimal", "optimal_inaccurate") and d is not None and np.isfinite(d) and d > 0:
+            return float(d)
+        return None
+
+    def check(self, delta: float, tau: float, eps_d: Optional[float] = None) -> tuple[bool, str, Optional[dict], float]:
+        """Is gamma^2 = delta certified at delay tau?  Feasible only if the rebuilt blocks are negative definite.
+
+        A solver status is never trusted alone: 'optimal' points are checked in
+        numpy, 'optimal_inaccurate' ones count only if that check passes, and a
+        solver failure counts as infeasible (conservative).
+        """
+        status = self._solve(delta, tau, eps_d)
         if status not in ("optimal", "optimal_inaccurate"):
             return False, status, None, math.nan
+        d = self.delta.value
         V = self.values()
-        if any(not np.all(np.isfinite(v)) for v in V.values()):
+        if d is None or not np.isfinite(d) or d > delta * (1 + 1e-7) or any(not np.all(np.isfinite(v)) for v in V.values()):
             return False, status, None, math.nan
         marg, _ = lmi_margin(self.method, V, self.plants, tau, float(delta), self.umax, self.eps, eps_d=eps_d, **self.opts)
         return marg < 0, status, V, marg
-
-
-def _min_delta_guess(method, plants, tau, umax, eps, solver, eps_d=None, **opts) -> Optional[float]:
-    """One direct min-delta solve; only a starting guess for the bisection (its status is often optimal_inaccurate)."""
-    cp = _lazy_cvxpy()
-    p0 = plants[0]
-    V = _make_vars(cp, method, p0.A.shape[0], p0.B.shape[1], p0.B1.shape[1], len(plants))
-    d = cp.Variable(nonneg=True)
-    cons = [0.5 * (M + M.T) << -1e-8 * np.eye(M.shape[0]) for _, M in _BUILDERS[method](V, plants, _scalars(method, tau, eps_d), d, umax, eps, _CP(cp), **opts)]
-    pr = cp.Problem(cp.Minimize(d), cons)
-    try:
-        pr.solve(solver=solver)
-    except cp.error.SolverError:
-        return None
-    if pr.status in ("optimal", "optimal_inaccurate") and d.value is not None and np.isfinite(d.value):
-        return float(d.value)
-    return None
 
 
 def _bisect_gamma(prob: _LMIProblem, tau: float, gamma_hi: float = 1e3, rtol: float = 1e-3, guess: Optional[float] = None, eps_d=None, max_iter: int = 40):
@@ -497,7 +499,7 @@ def lmi_design(
     prob = problem or _LMIProblem(method, plants, umax, eps, solver, margin, **opts)
     g0 = None
     if guess:
-        d0 = _min_delta_guess(method, plants, tau, umax, eps, solver, eps_d=eps_d, **opts)
+        d0 = prob.guess(tau, eps_d)
         g0 = None if d0 is None else math.sqrt(d0)
     gamma, status, V, marg = _bisect_gamma(prob, tau, gamma_hi, rtol, g0, eps_d)
     if gamma is None:
@@ -521,14 +523,14 @@ def lmi_design(
 # -------------------------------------------------------------------- scaling
 @dataclass(frozen=True, eq=False)
 class _Scaling:
-    """x = T x_s, v = su v_s.  Then A_s = T^-1 A T, B_s = T^-1 B su, B1_s = T^-1 B1,
-    C_s = C T, and K = su K_s T^-1.  w and z1 are not scaled, so gamma is unchanged."""
+    """x = T x_s, v = su v_s, t = t0 t_s; K = su K_s T^-1 and gamma is unchanged (see ``plant``)."""
 
     T: np.ndarray  # diagonal entries
     su: float
+    t0: float = 1.0  # time unit [s]: t = t0 t_s (delay_s = delay / t0)
 
     @staticmethod
-    def for_plants(models, umax: Optional[float] = None) -> "_Scaling":
+    def for_plants(models, umax: Optional[float] = None, t0: float = 1.0) -> "_Scaling":
         """T from scipy.linalg.matrix_balance of sum_k |A_k| (power-of-2 diagonal); su = umax.
 
         With su = umax the input bound (29) reads |v_s| <= 1; su = 1/|T^-1 B|
@@ -539,16 +541,19 @@ class _Scaling:
         _, (s, _p) = sla.matrix_balance(Aabs, permute=False, separate=True)
         T = s.astype(float)
         su = float(umax) if umax is not None else 100.0
-        return _Scaling(T, su)
+        return _Scaling(T, su, float(t0))
 
-    def plant(self, m, umax_scaled=True) -> Plant:
-        T = self.T
+    def plant(self, m) -> Plant:
+        """Scaled vertex.  Time t = t0 t_s with w_s = sqrt(t0) w and z1_s = sqrt(t0) z1 keeps
+        ||z1||/||w|| (so gamma), the energy bound of (28)-(29) and K unchanged:
+        A_s = t0 T^-1 A T, B_s = t0 T^-1 B su, B1_s = sqrt(t0) T^-1 B1, C1_s = sqrt(t0) C1 T."""
+        T, t0, r = self.T, self.t0, math.sqrt(self.t0)
         return Plant.make(
-            m.A * T[None, :] / T[:, None],
-            m.B / T[:, None] * self.su,
-            m.B1 / T[:, None],
-            m.C1 * T[None, :],
-            m.D1 * self.su,
+            t0 * m.A * T[None, :] / T[:, None],
+            t0 * m.B / T[:, None] * self.su,
+            r * m.B1 / T[:, None],
+            r * m.C1 * T[None, :],
+            r * m.D1 * self.su,
             m.C2 * T[None, :],
         )
 
@@ -721,7 +726,8 @@ def design_master(
     delay = float(delay)
     verts = tuple(uncertainty.vertices(car))
     models = [_an.linear_model(car, actuator, ms, mu, zmax=zmax, fmax=fmax) for ms, mu in verts]
-    sc = _Scaling.for_plants(models, umax)
+    # time unit = the delay (delay_s = 1): the seed's A has entries up to ~1.5e3 1/s, tau A ~ 1 is well scaled
+    sc = _Scaling.for_plants(models, umax, t0=delay if delay > 0 else 0.005)
     plants = [sc.plant(m) for m in models]
     umax_s = None if umax is None else float(umax) / sc.su  # |v| <= umax <=> |v_s| <= umax / su
     spec = dict(car=car, actuator=actuator, uncertainty=uncertainty, delay=delay, zmax=zmax, umax=umax, eps=eps, fmax=fmax)
@@ -732,17 +738,19 @@ def design_master(
         if method != "brl" and delay == 0:
             raise ValueError(f"method {method!r} needs delay > 0; use method='brl' for delay 0")
         eps_d = opts.pop("eps_d", None) if method == "wirtinger" else None
+        eps_d = None if eps_d is None else float(eps_d) / sc.t0  # seconds -> scaled time
+        delay_s = delay / sc.t0
         prob = _LMIProblem(method, plants, umax_s, eps, solver, 1e-8, **opts)
         try:
-            res = lmi_design(plants, delay, method=method, umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi, rtol=rtol, eps_d=eps_d, problem=prob, **opts)
+            res = lmi_design(plants, delay_s, method=method, umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi, rtol=rtol, eps_d=eps_d, problem=prob, **opts)
         except InfeasibleDesignError:
-            largest = _largest_certified_delay(prob, delay, gamma_hi) if (search_delay and method != "brl") else None
+            largest = _largest_certified_delay(prob, delay_s, gamma_hi) * sc.t0 if (search_delay and method != "brl") else None
             msg = f"method {method!r}: no certificate at delay {delay * 1e3:.4g} ms (gamma <= {gamma_hi:g})"
             if largest is not None:
                 msg += f"; largest certified delay {largest * 1e3:.3g} ms"
             raise InfeasibleDesignError(msg, largest_delay=largest, method=method) from None
         # check 1 of the verification: rebuild every LMI block in numpy from the returned variables
-        lmi_m, lmi_where = lmi_margin(method, res["variables"], plants, 0.0 if method == "brl" else delay, res["gamma"] ** 2, umax_s, eps, eps_d=eps_d, **opts)
+        lmi_m, lmi_where = lmi_margin(method, res["variables"], plants, 0.0 if method == "brl" else delay_s, res["gamma"] ** 2, umax_s, eps, eps_d=eps_d, **opts)
         K = sc.unscale_gain(res["K"])
         gamma, V, status = res["gamma"], res["variables"], res["status"]
         certificate = True
@@ -753,7 +761,7 @@ def design_master(
             K0 = None
             for mth in ("wirtinger", "seed"):
                 try:
-                    r0 = lmi_design(plants, max(delay, 1e-4), method=mth, umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi, rtol=1e-2)
+                    r0 = lmi_design(plants, max(delay, 1e-4) / sc.t0, method=mth, umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi, rtol=1e-2)
                     K0 = sc.unscale_gain(r0["K"])
                     break
                 except (InfeasibleDesignError, SolverError):
@@ -793,5 +801,5 @@ def design_master(
 
 
 def _default_eps_d(delay: float) -> float:
-    """Descriptor slack scale for "wirtinger" (a time; tuned in docs/synthesis.md)."""
-    return max(0.3 * delay, 1e-4)
+    """Descriptor slack of "wirtinger": 3 tau (a scan at the seed's spec, docs/synthesis.md: gamma is flat for 2..4 tau)."""
+    return 3.0 * delay if delay > 0 else 1e-3
