@@ -249,7 +249,7 @@ def rightmost_root_dde(
     A1: np.ndarray,
     tau: float,
     *,
-    n_nodes: int = 16,
+    n_nodes: int = 10,
     max_nodes: int = 256,
     tol: float = 1e-7,
     candidates: int = 4,

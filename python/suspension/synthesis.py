@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+import warnings
+from dataclasses import dataclass, field, replace as _replace
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
@@ -38,6 +39,7 @@ from .params import HydraulicActuator, QuarterCar, Uncertainty
 
 __all__ = [
     "MasterDesign",
+    "verify_design",
     "Plant",
     "design_master",
     "lmi_design",
@@ -395,7 +397,10 @@ class _LMIProblem:
             self.par[k].value = v
         t0 = time.perf_counter()
         try:
-            self.problem.solve(solver=self.solver)
+            with warnings.catch_warnings():
+                # cvxpy warns on optimal_inaccurate; the status is recorded and the point checked in numpy
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=self.solver)
             status = self.problem.status
         except self.cp.error.SolverError:
             status = "solver_error"
@@ -666,25 +671,38 @@ def _largest_certified_delay(prob: _LMIProblem, delay: float, gamma_hi: float, e
     return lo
 
 
+def _fast_abscissa(A0: np.ndarray, A1: np.ndarray, tau: float, N: int = 12) -> float:
+    """Rightmost root for the search loop: one collocation (N nodes) + Newton on the 3 rightmost.
+
+    No convergence loop (speed); the final gain is checked by analysis.verify,
+    which has one.
+    """
+    if tau == 0:
+        return float(np.linalg.eigvals(A0 + A1).real.max())
+    ev = _an.characteristic_roots_dde(A0, A1, tau, N)
+    best = -math.inf
+    for lam in ev[:3]:
+        r, _ = _an._newton_root(A0, A1, tau, complex(lam))
+        best = max(best, r.real)
+    return best
+
+
 def _direct_search(models, K0: np.ndarray, delay: float, scaling: _Scaling, margin: float, maxiter: int, points: int):
-    """Nelder-Mead on the scaled gain: minimise max_k ||G_k||_inf + penalty(spectral abscissa + margin)."""
+    """Nelder-Mead on the scaled gain: minimise max over ``models`` of the swept norm, with a penalty
+    when the spectral abscissa exceeds -margin (a structured, hinfstruct-like search)."""
     from scipy.optimize import minimize
 
     pl = [(m.A, m.B, m.B1, m.C1) for m in models]
 
     def cost(ks: np.ndarray) -> float:
         K = scaling.unscale_gain(ks).reshape(1, -1)
-        worst = -math.inf
-        for A, B, B1, C1 in pl:
-            r = _an.rightmost_root_dde(A, B @ K, delay, n_nodes=12, tol=1e-5).real
-            worst = max(worst, r)
+        worst = max(_fast_abscissa(A, B @ K, delay) for A, B, B1, C1 in pl)
         if worst > -margin:
             return 1e3 + 10.0 * (worst + margin)
-        h = max(_an.hinf_norm_dde(A, B @ K, B1, C1, delay, points=points, check_stability=False)[0] for A, B, B1, C1 in pl)
-        return h
+        return max(_an.hinf_norm_dde(A, B @ K, B1, C1, delay, points=points, check_stability=False)[0] for A, B, B1, C1 in pl)
 
     x0 = scaling.scale_gain(K0)
-    res = minimize(cost, x0, method="Nelder-Mead", options={"maxiter": maxiter, "xatol": 1e-6, "fatol": 1e-6, "adaptive": True})
+    res = minimize(cost, x0, method="Nelder-Mead", options={"maxiter": maxiter, "xatol": 1e-5, "fatol": 1e-5, "adaptive": True})
     return scaling.unscale_gain(res.x), float(res.fun), res
 
 
@@ -745,12 +763,13 @@ def design_master(
             res = lmi_design(plants, delay_s, method=method, umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi, rtol=rtol, eps_d=eps_d, problem=prob, **opts)
         except InfeasibleDesignError:
             largest = _largest_certified_delay(prob, delay_s, gamma_hi) * sc.t0 if (search_delay and method != "brl") else None
-            msg = f"method {method!r}: no certificate at delay {delay * 1e3:.4g} ms (gamma <= {gamma_hi:g})"
+            msg = f"method {method!r}: no certificate at delay {delay * 1e3:.4g} ms"
             if largest is not None:
                 msg += f"; largest certified delay {largest * 1e3:.3g} ms"
+            msg += f" (searched gamma <= {gamma_hi:g}, solver {solver})"
             raise InfeasibleDesignError(msg, largest_delay=largest, method=method) from None
         # check 1 of the verification: rebuild every LMI block in numpy from the returned variables
-        lmi_m, lmi_where = lmi_margin(method, res["variables"], plants, 0.0 if method == "brl" else delay_s, res["gamma"] ** 2, umax_s, eps, eps_d=eps_d, **opts)
+        spec["eps_d"], spec["opts"] = eps_d, dict(opts)
         K = sc.unscale_gain(res["K"])
         gamma, V, status = res["gamma"], res["variables"], res["status"]
         certificate = True
@@ -770,18 +789,19 @@ def design_master(
                 K0 = _an.SEED_K.copy()
         else:
             K0 = np.asarray(direct_start, float).ravel()
-        K, hmax, r = _direct_search(models, K0, delay, sc, direct_margin, direct_maxiter, 600)
+        # search on the same mass grid as the verification (the swept norm is not convex in the
+        # masses, so the vertices alone are not enough: docs/synthesis.md, sec. 8)
+        grid_models = _an.vertex_models(car, actuator, uncertainty, grid=max(grid, 2), zmax=zmax, fmax=fmax)
+        K, hmax, r = _direct_search(grid_models, K0, delay, sc, direct_margin, direct_maxiter, 400)
         if not math.isfinite(hmax) or hmax >= 1e3:
             raise InfeasibleDesignError(f"direct search found no K with rightmost root <= -{direct_margin} at delay {delay * 1e3:.4g} ms", method=method)
-        gamma = hmax * (1 + 1e-3)  # the verified swept norm, with the verification's tolerance
+        # gamma := the dense swept norm (3000 points + refinement) over the grid, i.e. what verify measures
+        gamma = max(_an.hinf_norm_dde(m.A, m.B @ K.reshape(1, -1), m.B1, m.C1, delay)[0] for m in grid_models) * (1 + 1e-6)
         V, status, certificate = {}, ("converged" if r.success else f"stopped: {r.message}"), False
         notes = "direct search: not a Lyapunov certificate; peak bounds (z2, umax) are not enforced"
         solver = "scipy Nelder-Mead"
     elapsed = time.perf_counter() - t0
-    rep = None
-    if verify:
-        rep = _an.verify(K, car, actuator, uncertainty, delay, gamma, grid=grid, lmi_margin=lmi_m, raise_on_fail=True)
-    return MasterDesign(
+    design = MasterDesign(
         K=np.asarray(K, float).ravel(),
         gamma=float(gamma),
         variables=V,
@@ -790,14 +810,51 @@ def design_master(
         solver=solver,
         status=status,
         solve_time=elapsed,
-        verification=rep,
+        verification=None,
         certificate=certificate,
         delay=delay,
         spec=spec,
         scaling=sc,
-        lmi_margin=lmi_m,
+        lmi_margin=None,
         notes=notes,
     )
+    if verify:
+        # check 1 (LMI blocks rebuilt in numpy from the returned variables) + checks 2-4
+        rep = verify_design(design, grid=grid, raise_on_fail=True)
+        design = _replace(design, verification=rep, lmi_margin=rep.lmi_margin)
+    return design
+
+
+def verify_design(design: MasterDesign, *, grid: int = 3, raise_on_fail: bool = True) -> _an.VerificationReport:
+    """Re-run the four checks of a design from its returned matrices only.
+
+    1. LMI margins: every block rebuilt in numpy from ``design.variables``
+       (worst eigenvalue must be < 0), and K must equal the gain those variables
+       define (K_bar P_bar^-1 or K_bar X^-1, mapped back through the scaling);
+    2-4. stability on the vertices and a grid, swept H-infinity <= gamma, delay
+       margin >= delay (``suspension.analysis.verify``).
+    """
+    lmi_m = None
+    extra = []
+    if design.certificate and design.variables:
+        sc = design.scaling
+        spec = design.spec
+        models = [_an.linear_model(spec["car"], spec["actuator"], ms, mu, zmax=spec["zmax"], fmax=spec["fmax"]) for ms, mu in design.vertices]
+        plants = [sc.plant(m) for m in models]
+        umax_s = None if spec["umax"] is None else spec["umax"] / sc.su
+        tau_s = 0.0 if design.method == "brl" else design.delay / sc.t0
+        eps_d = spec.get("eps_d")
+        lmi_m, where = lmi_margin(design.method, design.variables, plants, tau_s, design.gamma**2, umax_s, spec["eps"], eps_d=eps_d, **spec.get("opts", {}))
+        K_impl = sc.unscale_gain(_gain_from_vars(design.method, design.variables))
+        if not np.allclose(K_impl, design.K, rtol=1e-6, atol=1e-9 * max(1.0, float(np.abs(K_impl).max()))):
+            extra.append(f"K {design.K} differs from the gain of the LMI variables {K_impl}")
+    spec = design.spec
+    rep = _an.verify(design.K, spec["car"], spec["actuator"], spec["uncertainty"], design.delay, design.gamma, grid=grid, lmi_margin=lmi_m, raise_on_fail=False)
+    if extra:
+        rep = _replace(rep, failures=rep.failures + tuple(extra), checks={**rep.checks, "gain": False})
+    if raise_on_fail and not rep.passed:
+        raise DesignVerificationError("design failed verification:\n" + rep.summary(), rep)
+    return rep
 
 
 def _default_eps_d(delay: float) -> float:

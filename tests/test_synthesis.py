@@ -1,0 +1,164 @@
+"""Tests of suspension.synthesis against independent references (Riccati bisection, analysis checks)."""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from suspension import analysis as an
+from suspension import synthesis as sy
+from suspension.errors import DesignVerificationError, InfeasibleDesignError
+from suspension.params import HydraulicActuator, QuarterCar, Uncertainty
+
+CAR, ACT, UNC = QuarterCar(), HydraulicActuator(), Uncertainty()
+
+# a small LTI plant with a regular state-feedback H-infinity problem:
+# z = [C1 x; D12 u], C1' D12 = 0, D12' D12 = 1
+A_T = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, -2.0, -0.5]])
+B2_T = np.array([[0.0], [0.0], [1.0]])
+B1_T = np.array([[0.0], [1.0], [0.3]])
+C1_T = np.array([[1.0, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 0.0]])
+D12_T = np.array([[0.0], [0.0], [1.0]])
+
+
+def riccati_ok(gamma: float) -> bool:
+    """gamma > gamma_opt iff the Hamiltonian of A'X + XA + X(B1B1'/g^2 - B2B2')X + C1'C1 = 0
+    has no imaginary-axis eigenvalue and its stable subspace gives X = X' >= 0 (Doyle-Glover-Khargonekar-Francis)."""
+    R = B1_T @ B1_T.T / gamma**2 - B2_T @ B2_T.T
+    H = np.block([[A_T, R], [-C1_T.T @ C1_T, -A_T.T]])
+    ev = np.linalg.eigvals(H)
+    if np.min(np.abs(ev.real)) < 1e-9:
+        return False
+    T, Z, sdim = sla.schur(H, sort="lhp")
+    n = A_T.shape[0]
+    X1, X2 = Z[:n, :n], Z[n:, :n]
+    if abs(np.linalg.det(X1)) < 1e-12:
+        return False
+    X = X2 @ np.linalg.inv(X1)
+    X = 0.5 * (X + X.T)
+    return bool(np.min(np.linalg.eigvalsh(X)) >= -1e-9)
+
+
+def riccati_gamma_opt() -> float:
+    lo, hi = 1e-3, 1e3
+    assert riccati_ok(hi) and not riccati_ok(lo)
+    for _ in range(80):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (lo, mid) if riccati_ok(mid) else (mid, hi)
+    return hi
+
+
+@pytest.fixture(scope="module")
+def gamma_opt() -> float:
+    return riccati_gamma_opt()
+
+
+@pytest.fixture(scope="module")
+def test_plant() -> sy.Plant:
+    return sy.Plant.make(A_T, B2_T, B1_T, C1_T, D12_T)
+
+
+def _check_generic(K, plant, tau, gamma):
+    """Independent check of a generic design: stable and swept norm <= gamma."""
+    A1 = plant.B @ K
+    assert an.rightmost_root_dde(plant.A, A1, tau).real < 0
+    h, _ = an.hinf_norm_dde(plant.A, A1, plant.B1, plant.C1, tau, plant.D1 @ K)
+    assert h <= gamma * (1 + 1e-6)
+    return h
+
+
+def test_brl_matches_riccati_optimum(gamma_opt, test_plant):
+    res = sy.lmi_design([test_plant], 0.0, method="brl", rtol=1e-4)
+    assert gamma_opt <= res["gamma"] <= gamma_opt * 1.01
+    h = _check_generic(res["K"], test_plant, 0.0, res["gamma"])
+    assert h >= gamma_opt * (1 - 1e-6)  # no state feedback beats the optimum
+
+
+def test_delay_methods_tend_to_brl_from_above(gamma_opt, test_plant):
+    brl = sy.lmi_design([test_plant], 0.0, method="brl", rtol=1e-4)["gamma"]
+    for method in ("seed", "wirtinger"):
+        gs = []
+        for tau in (0.1, 0.01, 0.001):
+            r = sy.lmi_design([test_plant], tau, method=method, rtol=1e-4)
+            _check_generic(r["K"], test_plant, tau, r["gamma"])
+            gs.append(r["gamma"])
+        assert all(g >= gamma_opt * (1 - 1e-4) for g in gs), (method, gs)
+        assert gs[0] >= gs[1] * (1 - 1e-3) >= gs[2] * (1 - 2e-3), (method, gs)
+        assert gs[-1] <= brl * 1.02, (method, gs, brl)
+
+
+def test_seed_method_2ms_reproduces_published_gain():
+    d = sy.design_master(delay=0.002, method="seed")
+    assert d.certificate and d.verification.passed and d.status == "optimal"
+    assert d.verification.lmi_margin < 0
+    # the published K (seed sec. IV) is what the corrected Theorem 2 gives near 2 ms, not at 5 ms
+    assert np.allclose(d.K[1:], an.SEED_K[1:], rtol=0.05)
+    assert 7.0 < d.gamma < 8.0
+
+
+def test_seed_method_infeasible_at_5ms_names_largest_delay():
+    with pytest.raises(InfeasibleDesignError, match=r"no certificate at delay 5 ms; largest certified delay") as ei:
+        sy.design_master(delay=0.005, method="seed")
+    assert 0.002 < ei.value.largest_delay < 0.005
+
+
+def test_wirtinger_certifies_5ms_below_seed_claim():
+    d = sy.design_master(delay=0.005, method="wirtinger")
+    rep = d.verification
+    assert d.certificate and rep.passed
+    assert rep.worst_root < 0 and rep.max_hinf <= d.gamma and rep.delay_margin >= 0.005 and rep.lmi_margin < 0
+    assert d.gamma < 7.6986
+    # K from the variables: the peak bound (29) on |v| holds via W_bar; checked again here independently
+    rep2 = sy.verify_design(d)
+    assert rep2.passed
+
+
+def test_direct_method_is_verified_but_not_a_certificate():
+    d = sy.design_master(delay=0.005, method="direct", direct_maxiter=60)
+    assert d.certificate is False and "not a Lyapunov certificate" in d.notes
+    assert d.verification.passed and d.verification.worst_root < 0
+    assert d.gamma < 7.6986
+
+
+def test_verification_rejects_unstable_gain():
+    d = sy.design_master(delay=0.002, method="seed", verify=False)
+    bad = replace(d, K=-d.K)
+    with pytest.raises(DesignVerificationError):
+        sy.verify_design(bad)
+    # the published K claimed at 5 ms: unstable there
+    with pytest.raises(DesignVerificationError, match="unstable"):
+        an.verify(an.SEED_K, CAR, ACT, UNC, delay=0.005, gamma=7.6986, grid=0)
+
+
+@pytest.mark.parametrize(
+    "kw,name",
+    [
+        (dict(zmax=0.0), "zmax"),
+        (dict(zmax=-1.0), "zmax"),
+        (dict(delay=-0.001), "delay"),
+        (dict(delay=float("nan")), "delay"),
+        (dict(umax=float("inf")), "umax"),
+        (dict(eps=0.0), "eps"),
+        (dict(uncertainty=Uncertainty(ms=2000.0)), "uncertainty.ms"),
+        (dict(uncertainty=Uncertainty(mu=114.0)), "uncertainty.mu"),
+        (dict(method="nope"), "method"),
+    ],
+)
+def test_bad_specs_raise_value_error(kw, name):
+    with pytest.raises(ValueError, match=name):
+        sy.design_master(**kw)
+
+
+def test_negative_deviation_rejected():
+    with pytest.raises(ValueError, match="ms"):
+        Uncertainty(ms=-1.0)
+
+
+def test_missing_solver_is_named():
+    from suspension.errors import SolverError
+
+    with pytest.raises(SolverError, match="NOSUCHSOLVER"):
+        sy.design_master(delay=0.002, solver="NOSUCHSOLVER")
