@@ -227,6 +227,146 @@ fn wk_filter<'py>(py: Python<'py>, acc: PyReadonlyArray1<'py, f64>, dt: f64) -> 
     Ok(PyArray1::from_vec(py, v))
 }
 
+fn column<T: numpy::Element + Copy>(name: &str, a: &PyReadonlyArray1<'_, T>, n: usize) -> PyResult<Vec<T>> {
+    let v = a.as_slice().map(|s| s.to_vec()).unwrap_or_else(|_| a.as_array().to_vec());
+    if v.len() != n {
+        return Err(PyValueError::new_err(format!("{name} has {} rows, expected {n} (the length of ms)", v.len())));
+    }
+    Ok(v)
+}
+
+fn table(name: &str, a: &numpy::PyReadonlyArray2<'_, f64>, n: usize, m: usize) -> PyResult<Vec<f64>> {
+    let arr = a.as_array();
+    let shape = arr.shape();
+    if shape != [n, m] {
+        return Err(PyValueError::new_err(format!("{name} must have shape ({n}, {m}), got {shape:?}")));
+    }
+    Ok(arr.iter().copied().collect())
+}
+
+/// Many runs in parallel (rust/batch.rs): one row per run, per-run metrics only.
+/// controller: 0 passive, 1 closed valve, 2 master-slave; road_kind: 0 flat,
+/// 1 bump (height, freq, t0), 2 sine (amplitude, freq, phase), 3 profile
+/// (index into `profiles`), 4 ISO 8608 (class 0..7 = A..H, speed, cutoff),
+/// parameters in the columns of road_params; slave columns are
+/// (h1, gamma_tau, tau_hat0, tau_min, tau_max).
+#[pyfunction]
+#[pyo3(signature = (car, actuator, *, ms, mu, tau, delay, controller, gain, slave, road_kind, road_params,
+                    road_seed, run_index, profiles=None, dt, n_steps, zmax=0.08, force_limit=1500.0, x0=None,
+                    threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn simulate_batch<'py>(
+    py: Python<'py>,
+    car: [f64; 7],
+    actuator: [f64; 9],
+    ms: PyReadonlyArray1<'py, f64>,
+    mu: PyReadonlyArray1<'py, f64>,
+    tau: PyReadonlyArray1<'py, f64>,
+    delay: PyReadonlyArray1<'py, f64>,
+    controller: PyReadonlyArray1<'py, i64>,
+    gain: numpy::PyReadonlyArray2<'py, f64>,
+    slave: numpy::PyReadonlyArray2<'py, f64>,
+    road_kind: PyReadonlyArray1<'py, i64>,
+    road_params: numpy::PyReadonlyArray2<'py, f64>,
+    road_seed: PyReadonlyArray1<'py, u64>,
+    run_index: PyReadonlyArray1<'py, u64>,
+    profiles: Option<Vec<PyReadonlyArray1<'py, f64>>>,
+    dt: f64,
+    n_steps: usize,
+    zmax: f64,
+    force_limit: f64,
+    x0: Option<[f64; 6]>,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use crate::batch::{simulate_batch as core_batch, BatchConfig, BatchRow, CtrlKind, RoadSpec};
+    let n = ms.len()?;
+    let ms = column("ms", &ms, n)?;
+    let mu = column("mu", &mu, n)?;
+    let tau = column("tau", &tau, n)?;
+    let delay = column("delay", &delay, n)?;
+    let controller = column("controller", &controller, n)?;
+    let road_kind = column("road_kind", &road_kind, n)?;
+    let road_seed = column("road_seed", &road_seed, n)?;
+    let run_index = column("run_index", &run_index, n)?;
+    let gain = table("gain", &gain, n, 5)?;
+    let slave = table("slave", &slave, n, 5)?;
+    let road_params = table("road_params", &road_params, n, 3)?;
+    let profiles = profiles
+        .unwrap_or_default()
+        .iter()
+        .enumerate()
+        .map(|(j, a)| to_vec(&format!("profiles[{j}]"), a))
+        .collect::<PyResult<Vec<_>>>()?;
+    let out = detached(py, move || {
+        let profiles = profiles.into_iter().map(Road::profile).collect::<Result<Vec<_>, _>>()?;
+        let mut rows = Vec::with_capacity(n);
+        for i in 0..n {
+            let rp = &road_params[3 * i..3 * i + 3];
+            let row_err = |e: CoreError| match e {
+                CoreError::InvalidParameter { name, value, reason } => {
+                    CoreError::InvalidParameter { name: format!("row {i}: {name}"), value, reason }
+                }
+            };
+            let road = match road_kind[i] {
+                0 => RoadSpec::Flat,
+                1 => RoadSpec::Bump { height: rp[0], freq: rp[1], t0: rp[2] },
+                2 => RoadSpec::Sine { amplitude: rp[0], freq: rp[1], phase: rp[2] },
+                3 => {
+                    if !(rp[0] >= 0.0 && rp[0].fract() == 0.0) {
+                        return Err(row_err(CoreError::invalid("profile index", rp[0], "must be a whole number >= 0")));
+                    }
+                    RoadSpec::Profile(rp[0] as usize)
+                }
+                4 => {
+                    let c = rp[0];
+                    if !(c >= 0.0 && c <= 7.0 && c.fract() == 0.0) {
+                        return Err(row_err(CoreError::invalid("road class", c, "must be 0..7 (ISO 8608 A..H)")));
+                    }
+                    RoadSpec::Iso8608 { class: RoadClass::ALL[c as usize], speed: rp[1], cutoff: rp[2], seed: road_seed[i] }
+                }
+                k => return Err(row_err(CoreError::invalid("road_kind", k, "must be 0 flat, 1 bump, 2 sine, 3 profile or 4 iso8608"))),
+            };
+            let ctrl = match controller[i] {
+                0 => CtrlKind::Passive,
+                1 => CtrlKind::ClosedValve,
+                2 => CtrlKind::MasterSlave,
+                k => return Err(row_err(CoreError::invalid("controller", k, "must be 0 passive, 1 closed valve or 2 master-slave"))),
+            };
+            let s = &slave[5 * i..5 * i + 5];
+            let k = gain_from(&gain[5 * i..5 * i + 5]).map_err(row_err)?;
+            rows.push(BatchRow {
+                ms: ms[i],
+                mu: mu[i],
+                tau: tau[i],
+                delay: delay[i],
+                road,
+                ctrl,
+                slave: SlaveParams { k, h1: s[0], gamma_tau: s[1], tau_hat0: s[2], tau_min: s[3], tau_max: s[4] },
+                run_index: run_index[i],
+            });
+        }
+        let cfg = BatchConfig {
+            car: car_from(car),
+            actuator: actuator_from(actuator),
+            dt,
+            n_steps,
+            zmax,
+            force_limit,
+            x0: State::from_column_slice(&x0.unwrap_or([0.0; 6])),
+        };
+        core_batch(&rows, &cfg, &profiles, threads)
+    })?;
+    let d = PyDict::new(py);
+    macro_rules! col {
+        ($($f:ident),*) => {$(
+            d.set_item(stringify!($f), PyArray1::from_vec(py, out.iter().map(|m| m.$f).collect::<Vec<_>>()))?;
+        )*};
+    }
+    col!(peak_acc, rms_acc, wk_rms, max_deflection, max_deflection_ratio, max_tire_ratio, max_force,
+         max_force_ratio, max_valve, rms_tracking, final_tau_hat, w0_floor_steps, diverged_at, samples);
+    Ok(d)
+}
+
 /// Test hook: provoke a panic inside the core to prove it never crosses as a PanicException.
 #[pyfunction]
 fn _panic_probe(py: Python<'_>) -> PyResult<()> {
@@ -239,6 +379,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_panic_probe, m)?)?;
     m.add_function(wrap_pyfunction!(iso8608_profile, m)?)?;
     m.add_function(wrap_pyfunction!(wk_filter, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_batch, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -7,11 +7,13 @@ from . import roads
 from .controllers import SEED_K, MasterSlave, Passive, ValveCommand
 from .params import HydraulicActuator, QuarterCar, Uncertainty
 from .simulate import Metrics, SimResult, simulate
+from .montecarlo import ISO8608, MonteCarloResult, monte_carlo
 
 __all__ = [
     "QuarterCar", "HydraulicActuator", "Uncertainty",
     "Passive", "ValveCommand", "MasterSlave", "SEED_K",
     "simulate", "SimResult", "Metrics", "roads",
+    "monte_carlo", "MonteCarloResult", "ISO8608",
 ]
 
 __version__ = "0.1.0"

@@ -34,3 +34,27 @@ def iso8608_profile(
 ) -> npt.NDArray[np.float64]: ...
 
 def wk_filter(acc: npt.NDArray[np.float64], dt: float) -> npt.NDArray[np.float64]: ...
+
+def simulate_batch(
+    car: Sequence[float],
+    actuator: Sequence[float],
+    *,
+    ms: npt.NDArray[np.float64],
+    mu: npt.NDArray[np.float64],
+    tau: npt.NDArray[np.float64],
+    delay: npt.NDArray[np.float64],
+    controller: npt.NDArray[np.int64],
+    gain: npt.NDArray[np.float64],
+    slave: npt.NDArray[np.float64],
+    road_kind: npt.NDArray[np.int64],
+    road_params: npt.NDArray[np.float64],
+    road_seed: npt.NDArray[np.uint64],
+    run_index: npt.NDArray[np.uint64],
+    profiles: Optional[Sequence[npt.NDArray[np.float64]]] = None,
+    dt: float,
+    n_steps: int,
+    zmax: float = 0.08,
+    force_limit: float = 1500.0,
+    x0: Optional[Sequence[float]] = None,
+    threads: Optional[int] = None,
+) -> dict[str, npt.NDArray[Any]]: ...
