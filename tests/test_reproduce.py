@@ -1,0 +1,131 @@
+"""reproduce() on a reduced configuration: figures, report rows, agreement with direct library calls."""
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cvxpy")
+PIL = pytest.importorskip("PIL.Image")
+
+from suspension import SEED_K, HydraulicActuator, MasterSlave, QuarterCar, Uncertainty, roads, simulate
+from suspension import analysis
+from suspension.figures import FIGURES
+from suspension.reproduce import DEFAULTS, SEED_CLAIMS, check_config, run_reproduction
+
+# spec delay 5 ms (so the seed method fails and the published K diverges), short runs, coarse grids
+SMALL = dict(t_end=0.3, delay_sweep_points=3, freq_points=30, verify_grid=0, seed_check_delay=0.0,
+             methods=["wirtinger"])
+CLAIM_IDS = ["gamma_min", "K", "max_deflection", "max_tire_ratio", "valve", "tau_hat", "published_K_stable",
+             "body_acc_vs_open_loop"]
+
+
+@pytest.fixture(scope="module")
+def repro(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro")
+    rep = run_reproduction(str(out), **SMALL)
+    return rep, str(out)
+
+
+def test_figures_exist_decode_and_are_not_blank(repro):
+    rep, out = repro
+    assert sorted(rep.report["figures"]) == sorted(f for f, _ in FIGURES.values())
+    for fname, _ in FIGURES.values():
+        path = os.path.join(out, fname)
+        assert os.path.getsize(path) > 0, fname
+        with PIL.open(path) as im:
+            im.load()
+            a = np.asarray(im.convert("L"), dtype=float)
+        assert a.shape[0] > 100 and a.shape[1] > 100, fname
+        assert a.var() > 0, f"{fname} is blank"
+
+
+def test_report_json_has_every_row_with_numbers_and_verdicts(repro):
+    _, out = repro
+    with open(os.path.join(out, "report.json"), encoding="utf-8") as f:
+        r = json.load(f)
+    rows = {c["id"]: c for c in r["claims"]}
+    assert list(rows) == CLAIM_IDS
+    for c in rows.values():
+        assert isinstance(c["agrees"], bool)
+        assert isinstance(c["why"], str)
+        assert c["seed"] is not None and c["ours"] is not None, c["id"]
+        if not c["agrees"]:
+            assert c["why"], f"row {c['id']} disagrees without a reason"
+    assert rows["gamma_min"]["seed"] == SEED_CLAIMS["gamma_min"]
+    assert rows["K"]["seed"] == pytest.approx(list(SEED_K))
+    for k in ("max_deflection", "max_tire_ratio", "valve", "tau_hat"):
+        assert isinstance(rows[k]["ours"], float) and math.isfinite(rows[k]["ours"])
+    # the seed's method cannot certify 5 ms: said so, with the largest certified delay
+    s = r["spec_synthesis"]
+    assert s["certified"] is False and s["largest_certified_delay"] > 0
+    assert rows["gamma_min"]["agrees"] is False
+    # the published K at 5 ms: unstable, and every vertex run diverged
+    p = r["published_k"]
+    assert p["verdict"] == "unstable" and all(p["runs_diverged"])
+    assert rows["published_K_stable"]["agrees"] is False
+    # every design carries its verification
+    assert r["designs"]
+    for d in r["designs"]:
+        assert d["verification"]["passed"] is True
+        assert d["verification"]["delay_margin"] >= d["run_delay"]
+    with open(os.path.join(out, "report.md"), encoding="utf-8") as f:
+        md = f.read()
+    assert "| claim | seed | ours | agrees |" in md
+    for c in rows.values():
+        assert c["claim"] in md
+
+
+def test_numbers_agree_with_direct_library_calls(repro):
+    rep, _ = repro
+    cfg = rep.config
+    car, act = QuarterCar(), HydraulicActuator()
+    verts = Uncertainty(cfg["ms_uncertainty"], cfg["mu_uncertainty"]).vertices(car)
+    road = roads.bump(cfg["bump_height"], cfg["bump_frequency"], cfg["speed_kmh"] / 3.6)
+    P = rep.primary
+    assert P is not None
+    defl, tire = [], []
+    for ms, mu in verts:
+        r = simulate(car.replace(ms=ms, mu=mu), act, MasterSlave(P.K, h1=cfg["h1"], gamma_tau=cfg["gamma_tau"]), road,
+                     t_end=cfg["t_end"], dt=cfg["dt"], delay=P.run_delay, decimate=cfg["decimate"])
+        defl.append(r.metrics.max_deflection)
+        tire.append(r.metrics.max_tire_ratio)
+    rows = {c["id"]: c for c in rep.report["claims"]}
+    assert rows["max_deflection"]["ours"] == pytest.approx(max(defl), rel=1e-12)
+    assert rows["max_tire_ratio"]["ours"] == pytest.approx(max(tire), rel=1e-12)
+    # the design itself, redone directly
+    from suspension.synthesis import design_master
+
+    d = design_master(car, act, Uncertainty(cfg["ms_uncertainty"], cfg["mu_uncertainty"]), delay=P.design.delay,
+                      zmax=cfg["zmax"], umax=cfg["umax"], eps=cfg["eps"], method=P.method, grid=0,
+                      search_delay=False)
+    assert np.allclose(d.K, rows["K"]["ours"], rtol=1e-4, atol=1e-6)
+    assert d.gamma == pytest.approx(rows["gamma_min"]["ours"], rel=1e-4)
+    # the published K's verdict, from analysis directly
+    root = analysis.rightmost_root(car, act, SEED_K, cfg["delay"], *verts[0])
+    assert (root.real > 0) == (rep.report["published_k"]["verdict"] == "unstable")
+
+
+def test_adaptation_and_plot_helper(repro):
+    rep, _ = repro
+    a = rep.report["adaptation"]
+    assert a["true_valve_tau"] == DEFAULTS["true_valve_tau"]
+    assert abs(a["final_tau_hat"] - a["true_valve_tau"]) < abs(a["final_tau_hat"] - 1 / 30)
+    fig = rep.plot("fig4")
+    assert len(fig.axes) == 4
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_bad_overrides():
+    with pytest.raises(ValueError, match="unknown option 'nope'"):
+        check_config({"nope": 1})
+    with pytest.raises(ValueError, match="delay must be >= 0"):
+        check_config({"delay": -0.001})
+    with pytest.raises(ValueError, match="unknown method"):
+        check_config({"methods": ["magic"]})
+    assert check_config({})["delay"] == 0.005
