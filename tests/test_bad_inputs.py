@@ -244,7 +244,7 @@ def test_huge_recorded_run_does_not_abort_the_interpreter():
         except (ValueError, MemoryError) as e:
             print("clean:", type(e).__name__, e)
     """)
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
     assert p.returncode == 0 and "clean:" in p.stdout, (p.returncode, p.stderr[-300:])
 
 

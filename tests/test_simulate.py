@@ -321,6 +321,19 @@ def test_slave_error_decays_at_rate_h1(h1, dt):
     assert np.all(r.tau_hat == ACT.tau)
 
 
+def test_slave_discrete_rate_at_default_step():
+    """At the defaults h1 = 200 /s, dt = 1e-4 the held law decays per step by (1 - h1 dt),
+    i.e. at the rate -log(1 - h1 dt)/dt = 202.03 /s (1% faster than h1): the slope matches
+    that discrete reference within 0.1% (measured -202.02)."""
+    h1, dt = 200.0, 1e-4
+    ctrl = s.MasterSlave(np.zeros(5), h1=h1, gamma_tau=0.0, tau_hat0=ACT.tau)
+    r = s.simulate(CAR, ACT, ctrl, roads.flat(), t_end=0.1, dt=dt, x0=[0, 0, 0, 0, 0.05, 1e-4])
+    e = np.abs(r.error)
+    win = (r.t >= 0.005) & (r.t <= 4.0 / h1) & (e > 1e-8 * e[0])
+    slope = np.polyfit(r.t[win], np.log(e[win]), 1)[0]
+    assert slope == pytest.approx(math.log(1.0 - h1 * dt) / dt, rel=1e-3)
+
+
 # ----------------------------------------------------------------------------
 # Projection of tau_hat
 # ----------------------------------------------------------------------------
