@@ -18,6 +18,7 @@ pub mod iso2631;
 pub mod metrics;
 pub mod sim;
 pub mod batch;
+pub mod lanes;
 
 #[cfg(feature = "python")]
 mod python;
