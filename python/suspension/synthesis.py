@@ -147,14 +147,18 @@ def _peak_blocks(P_like, K_bar, plants: Sequence[Plant], umax: Optional[float], 
     return out
 
 
-def _seed_blocks(V, plants, sc, delta, umax, eps, lib, rho=1.0):
+def _seed_blocks(V, plants, sc, delta, umax, eps, lib, rho=1.0, qbar="PQP"):
     """Corrected Theorem 2 (seed eq. 27-29), derived from Theorem 1 (eq. 13-15) in docs/synthesis.md.
 
     Congruence of (13) with diag(X, X, 1, I, X, I), X = P^-1 = P_bar, gives
     the Gamma column block -Q^-1 and the M column block -X Q X.  With
     Q_bar = X Q X (the seed's choice, its -Q_bar sits on the M block) the
     Gamma block -Q^-1 = -P_bar Q_bar^-1 P_bar <= rho^2 Q_bar - 2 rho P_bar.
+    ``qbar="Qinv"`` is the other consistent choice, Q_bar = Q^-1: then the Gamma
+    block is -Q_bar and the M block -P_bar Q_bar^-1 P_bar <= rho^2 Q_bar - 2 rho P_bar.
     """
+    if qbar not in ("PQP", "Qinv"):
+        raise ValueError(f"qbar must be 'PQP' or 'Qinv', got {qbar!r}")
     P, Q, Kb = V["P"], V["Q"], V["K"]
     n = P.shape[0]
     st = sc["st"]  # sqrt(tau) (a cvxpy Parameter when solving)
@@ -178,8 +182,8 @@ def _seed_blocks(V, plants, sc, delta, umax, eps, lib, rho=1.0):
                 [Pi11, Pi12, Pi13, G[0], Mc[0], Nc[0]],
                 [Pi12.T, Pi22, Pi23, G[1], Mc[1], Nc[1]],
                 [Pi13.T, Pi23.T, Pi33, G[2], Mc[2], Nc[2]],
-                [G[0].T, G[1].T, G[2].T, rho**2 * Q - 2 * rho * P, Z(n, n), Z(n, nz)],
-                [Mc[0].T, Mc[1].T, Mc[2].T, Z(n, n), -Q, Z(n, nz)],
+                [G[0].T, G[1].T, G[2].T, (rho**2 * Q - 2 * rho * P) if qbar == "PQP" else -Q, Z(n, n), Z(n, nz)],
+                [Mc[0].T, Mc[1].T, Mc[2].T, Z(n, n), -Q if qbar == "PQP" else (rho**2 * Q - 2 * rho * P), Z(n, nz)],
                 [Nc[0].T, Nc[1].T, Nc[2].T, Z(nz, n), Z(nz, n), -np.eye(nz)],
             ]
         )
