@@ -78,9 +78,16 @@ def fig2(rep, ax=None):
         axs[0].plot(t, r.u_desired[k], color=_VCOLS[i], lw=1, label=_vlabel(rep, i))
         axs[1].plot(t, r.force[k], color=_VCOLS[i], lw=1, label=_vlabel(rep, i))
     um = rep.config["umax"]
+    peak = max(float(np.nanmax(np.abs(rep.runs[(lab, i)].u_desired))) for i in range(len(rep.vertices)))
+    if peak > um / 5:
+        for s in (1, -1):
+            axs[0].axhline(s * um, color="k", ls="--", lw=0.8, label="±umax (seed eq. 10)" if s > 0 else None)
+    else:
+        axs[0].text(0.02, 0.05, f"max |û_d| = {peak:.3g} m·√Pa, far inside umax = {um:g} m·√Pa (line off scale)",
+                    transform=axs[0].transAxes, fontsize=8)
     for s in (1, -1):
-        axs[0].axhline(s * um, color="k", ls="--", lw=0.8, label="±umax (seed eq. 10)" if s > 0 else None)
-        axs[1].axhline(s * 1500.0, color="k", ls=":", lw=0.8, label="±1500 N (umax read as a force)" if s > 0 else None)
+        axs[1].axhline(s * 1500.0, color="k", ls=":", lw=0.8,
+                       label="±1500 N (umax read as a force, erratum 13)" if s > 0 else None)
     axs[0].set_ylabel("master output û_d = K·x(t−τ)\n[m·√Pa] (virtual flow, not a force)", fontsize=8)
     axs[1].set_ylabel("actuator force S·x5/η [N]", fontsize=8)
     axs[1].set_xlabel("time [s]")
@@ -253,7 +260,7 @@ def fig9(rep, ax=None):
             a.set_xlabel("frequency [Hz]")
     axs[0].legend(fontsize=7, loc="lower left")
     _title(fig, "Frequency response of body acceleration to road velocity (linear model, delayed loop "
-                "C1(jωI − A − BKe^{−jωτ})⁻¹B1)")
+                "C1(jωI − A − BK·exp(−jωτ))⁻¹B1)")
     return fig
 
 
