@@ -102,6 +102,10 @@ pub struct SimOutput {
 /// SI units, e.g. a 1 km deflection): the run is recorded as diverged.
 const DIVERGENCE_BOUND: f64 = 1e6;
 
+/// Most samples a recorded trajectory may keep (~5 GB); longer runs must decimate.
+/// Without it a huge request would abort the process in the allocator.
+pub const MAX_RECORDED: usize = 50_000_000;
+
 pub fn validate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> CoreResult<()> {
     car.validated()?;
     act.validated()?;
@@ -111,6 +115,13 @@ pub fn validate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: 
     }
     if cfg.decimate == 0 {
         return Err(CoreError::invalid("decimate", cfg.decimate, "must be >= 1"));
+    }
+    if cfg.record && cfg.n_steps / cfg.decimate + 1 > MAX_RECORDED {
+        return Err(CoreError::invalid(
+            "n_steps",
+            cfg.n_steps,
+            format!("with decimate = {} would record more than {MAX_RECORDED} samples; raise decimate", cfg.decimate),
+        ));
     }
     positive("zmax", cfg.zmax)?;
     positive("force_limit", cfg.force_limit)?;

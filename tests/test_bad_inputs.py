@@ -187,45 +187,32 @@ def test_wrong_object_types(kw):
 
 
 # ----------------------------------------------------------------------------
-# Found bugs (xfail strict: they flip to XPASS -> failure once fixed, so remove the mark then)
+# Bugs found by this suite and fixed (kept as regression tests)
 # ----------------------------------------------------------------------------
 
-@pytest.mark.xfail(strict=True, reason="BUG controllers.py ValveCommand.samples: a 2-D command is silently "
-                   "flattened (ravel) instead of rejected; a 2-D callable result reaches the binding as TypeError")
 @pytest.mark.parametrize("u", [np.zeros((101, 2)), lambda t: np.stack([t, t], 1)], ids=["array2d", "callable2d"])
 def test_valve_command_2d_is_rejected(u):
     raises_named(lambda: s.simulate(controller=s.ValveCommand(u), **SHORT), "ValveCommand.u")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG controllers.py ValveCommand.samples: None/complex raise TypeError, "
-                   "a string raises numpy's ValueError that does not name ValveCommand.u; complex arrays lose "
-                   "their imaginary part silently")
 @pytest.mark.parametrize("u", [None, 1j, "abc", np.zeros(101) + 1j], ids=["None", "complex", "str", "complex_array"])
 def test_valve_command_non_real(u):
     raises_named(lambda: s.simulate(controller=s.ValveCommand(u), **SHORT), "ValveCommand.u")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG simulate.py simulate(): np.asarray(x0, dtype=float) is not guarded: "
-                   "complex -> TypeError, str -> numpy ValueError that does not name x0")
 @pytest.mark.parametrize("x0", [[0, 0, 0, 0, 0, 1j], "abcdef"], ids=["complex", "str"])
 def test_x0_non_real(x0):
     raises_named(lambda: s.simulate(x0=x0, **SHORT), "x0")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG roads.py Profile.__post_init__: a 2-D height array is silently "
-                   "flattened (ravel) into a longer 1-D profile instead of rejected")
 def test_profile_2d_is_rejected():
     raises_named(lambda: roads.profile(np.zeros((101, 3))), "profile")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG roads.py Profile.__post_init__: string heights raise numpy's "
-                   "ValueError that does not name the profile")
 def test_profile_non_numeric():
     raises_named(lambda: roads.profile(["a", "b"]), "profile")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG simulate.py steps_of()/decimate: n_steps or decimate >= 2**64 reach "
-                   "the binding's usize and raise OverflowError, not ValueError")
 @pytest.mark.parametrize("kw", [dict(t_end=1e30), dict(t_end=1e-3, dt=1e-300), dict(t_end=0.01, decimate=2 ** 70)],
                          ids=["t_end_1e30", "dt_1e-300", "decimate_2^70"])
 def test_absurd_run_length_is_value_error(kw):
@@ -233,9 +220,6 @@ def test_absurd_run_length_is_value_error(kw):
         s.simulate(**kw)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG rust/sim.rs Trajectory::with_capacity (and python.rs): a long "
-                   "recorded run (t_end=1e6 s at dt=1e-4: 1e10 steps, 80 GB) aborts the Python process "
-                   "(memory allocation failed, SIGABRT) instead of raising ValueError/MemoryError")
 def test_huge_recorded_run_does_not_abort_the_interpreter():
     code = textwrap.dedent("""
         import suspension as s
@@ -362,7 +346,7 @@ def runs(draw):
 
 
 def _bounded(spec) -> bool:
-    """Keep the fuzzing away from the known huge-run bugs (tested above as xfail):
+    """Keep the fuzzing away from the known huge-run bugs (tested above):
     only runs of at most ~1e5 steps are attempted."""
     dt, t_end = spec["dt"], spec["t_end"]
     try:

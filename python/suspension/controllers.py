@@ -14,7 +14,7 @@ from typing import Any, Callable, Tuple, Union
 
 import numpy as np
 
-from .params import check_nonnegative, check_positive
+from .params import check_nonnegative, check_positive, real_array
 
 __all__ = ["Passive", "ValveCommand", "MasterSlave", "Controller", "SEED_K",
            "DEFAULT_H1", "DEFAULT_GAMMA_TAU", "DEFAULT_TAU_BOUNDS"]
@@ -52,18 +52,18 @@ class ValveCommand:
     def samples(self, n_steps: int, dt: float) -> np.ndarray:
         t = np.arange(n_steps + 1) * dt
         if callable(self.u):
-            v = np.asarray(self.u(t), dtype=float)
-            if v.shape == ():
+            v = real_array("ValveCommand.u(t)", self.u(t))
+            if v.ndim == 0:
                 v = np.full(t.shape, float(v))
-        elif np.ndim(self.u) == 0:
-            v = np.full(t.shape, float(self.u))
+            if v.shape[0] < n_steps:
+                raise ValueError(f"ValveCommand.u(t) returned shape {v.shape}, expected ({n_steps + 1},)")
         else:
-            v = np.asarray(self.u, dtype=float).ravel()
-            if v.size < n_steps:
+            v = real_array("ValveCommand.u", self.u)
+            if v.ndim == 0:
+                v = np.full(t.shape, float(v))
+            elif v.size < n_steps:
                 raise ValueError(
                     f"ValveCommand.u has {v.size} samples, shorter than the run's n_steps = {n_steps}")
-        if v.shape[0] < n_steps:
-            raise ValueError(f"ValveCommand.u(t) returned shape {v.shape}, expected ({n_steps + 1},)")
         bad = ~np.isfinite(v)
         if bad.any():
             i = int(np.argmax(bad))

@@ -10,7 +10,8 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Optional
 
-__all__ = ["QuarterCar", "HydraulicActuator", "Uncertainty", "GRAVITY", "check_positive", "check_finite"]
+__all__ = ["QuarterCar", "HydraulicActuator", "Uncertainty", "GRAVITY", "check_positive", "check_finite",
+           "check_nonnegative", "real_array"]
 
 #: Standard gravity [m/s^2]; used in the tire-load ratio kt*x2/((ms+mu) g) (seed eq. 8).
 GRAVITY = 9.81
@@ -38,6 +39,23 @@ def check_nonnegative(name: str, value: float) -> float:
     if v < 0.0:
         raise ValueError(f"{name} must be >= 0, got {value!r}")
     return v
+
+
+def real_array(name: str, value, ndim: int = 1):
+    """``value`` as a float array of at most ``ndim`` dimensions; a ValueError naming
+    ``name`` for anything that is not real numbers (strings, None, complex, ragged)."""
+    import numpy as np
+
+    try:
+        a = np.asarray(value)
+        if a.dtype.kind not in "biuf":
+            raise TypeError
+        a = a.astype(float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be real numbers, got {value!r:.80}") from None
+    if a.ndim > ndim:
+        raise ValueError(f"{name} must have at most {ndim} dimension(s), got shape {a.shape}")
+    return a
 
 
 class _Validated:

@@ -10,7 +10,7 @@ from typing import Optional
 
 import numpy as np
 
-from .params import check_finite, check_nonnegative, check_positive
+from .params import check_finite, check_nonnegative, check_positive, real_array
 
 __all__ = ["Road", "Flat", "Bump", "Sine", "Profile", "Iso8608", "flat", "bump", "sine", "profile", "iso8608",
            "ISO8608_CLASSES"]
@@ -95,7 +95,7 @@ class Profile(Road):
     dt: float = 1e-4
 
     def __post_init__(self):
-        h = np.ascontiguousarray(np.asarray(self.heights, dtype=float).ravel())
+        h = np.ascontiguousarray(real_array("profile heights", self.heights).ravel())
         if h.size < 2:
             raise ValueError(f"profile heights must have >= 2 samples, got {h.size}")
         bad = ~np.isfinite(h)

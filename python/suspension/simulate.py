@@ -14,7 +14,7 @@ import numpy as np
 
 from . import _core
 from .controllers import Controller, MasterSlave, Passive, ValveCommand
-from .params import HydraulicActuator, QuarterCar, check_nonnegative, check_positive
+from .params import HydraulicActuator, QuarterCar, check_nonnegative, check_positive, real_array
 from .roads import Bump, Road
 
 __all__ = ["simulate", "SimResult", "Metrics", "steps_of"]
@@ -113,11 +113,20 @@ class SimResult:
         return plot_result(self, ax=ax, quantities=quantities, label=label)
 
 
+#: Most steps one run may take (a guard against absurd t_end/dt, not a practical limit).
+MAX_STEPS = 10**10
+#: Most samples a recorded trajectory may keep (about 5 GB); use ``decimate`` for longer runs.
+MAX_RECORDED = 5 * 10**7
+
+
 def steps_of(t_end: float, dt: float) -> int:
     """Number of steps of a run of length t_end (t_end must be a whole number of dt)."""
     check_positive("t_end", t_end)
     check_positive("dt", dt)
-    n = round(t_end / dt)
+    ratio = t_end / dt
+    if not ratio < MAX_STEPS + 0.5:
+        raise ValueError(f"t_end={t_end!r} / dt={dt!r} is {ratio:.3g} steps, more than the limit {MAX_STEPS:.0e}")
+    n = round(ratio)
     if n < 1 or abs(t_end / dt - n) > 1e-9 * max(n, 1):
         raise ValueError(f"t_end={t_end!r} must be a whole (>= 1) multiple of dt={dt!r}")
     return int(n)
@@ -159,7 +168,8 @@ def simulate(
     RK4 at fixed step ``dt`` [s] over ``t_end`` [s]; the controller is evaluated at
     each step start and held. ``delay`` [s] is the master's input delay tau (a whole
     multiple of dt; used by :class:`MasterSlave`). ``zmax`` [m] and ``force_limit``
-    [N] only scale the reported ratios. ``x0`` is the initial state (default rest).
+    [N] only scale the reported ratios. ``x0`` is the initial state (default rest;
+    with :class:`Passive` there is no actuator, so x0's x5 and x6 are taken as 0).
     A run whose state blows up is returned with ``diverged`` set, not raised.
     """
     if not isinstance(car, QuarterCar):
@@ -170,12 +180,16 @@ def simulate(
         raise ValueError(f"road must be a suspension.roads road, got {type(road).__name__}")
     n = steps_of(t_end, dt)
     delay = _check_delay(delay, dt)
-    if not isinstance(decimate, (int, np.integer)) or decimate < 1:
-        raise ValueError(f"decimate must be an integer >= 1, got {decimate!r}")
+    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or not 1 <= decimate <= MAX_STEPS:
+        raise ValueError(f"decimate must be an integer in [1, {MAX_STEPS:.0e}], got {decimate!r}")
+    if n // int(decimate) + 1 > MAX_RECORDED:
+        raise ValueError(
+            f"t_end={t_end!r} at dt={dt!r} with decimate={decimate!r} would record {n // int(decimate) + 1:.3g} samples, "
+            f"more than {MAX_RECORDED:.0e}; raise decimate")
     check_positive("zmax", zmax)
     check_positive("force_limit", force_limit)
     if x0 is not None:
-        x0a = np.asarray(x0, dtype=float).ravel()
+        x0a = real_array("x0", x0).ravel()
         if x0a.shape != (6,) or not np.all(np.isfinite(x0a)):
             raise ValueError(f"x0 must be 6 finite numbers, got {x0!r}")
         x0 = [float(v) for v in x0a]
@@ -201,11 +215,13 @@ def simulate(
     states = raw["states"]
     for a in ("t", "states", "u", "u_desired", "force", "tau_hat", "body_acc", "error", "road"):
         raw[a].setflags(write=False)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run may hold huge values
+        defl = states[:, 0] / zmax
+        tire = car.kt * states[:, 1] / car.static_tire_load
     return SimResult(
         t=raw["t"], states=states, u=raw["u"], u_desired=raw["u_desired"], force=raw["force"],
         tau_hat=raw["tau_hat"], body_acc=raw["body_acc"], error=raw["error"], road_height=raw["road"],
-        deflection_ratio=states[:, 0] / zmax,
-        tire_load_ratio=car.kt * states[:, 1] / car.static_tire_load,
+        deflection_ratio=defl, tire_load_ratio=tire,
         metrics=m, car=car, actuator=actuator, controller=controller, road=road,
         dt=dt, delay=delay, zmax=zmax,
     )
