@@ -3,11 +3,12 @@
 //! a criterion sample short each iteration runs a documented sample of
 //! `RUNS` of them (rows 0..RUNS of the 10k sweep) and the README scales the
 //! per-run time up by 10,000 / RUNS. Run with
-//! `cargo bench --bench batch` (set `BATCH_RUNS` to change the sample).
+//! `cargo bench --bench batch` (set `BATCH_RUNS` to change the sample). Both the
+//! default lane kernel (`Lanes::Auto`) and the scalar path are measured.
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
 use std::time::Duration;
-use suspension::batch::{simulate_batch, BatchConfig, BatchRow, CtrlKind, RoadSpec};
+use suspension::batch::{simulate_batch_with, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};
 use suspension::plant::Gain;
 use suspension::slave::SlaveParams;
 
@@ -41,10 +42,12 @@ fn batch(c: &mut Criterion) {
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(20));
     g.throughput(Throughput::Elements(runs as u64));
-    for threads in [1usize, 2] {
-        g.bench_function(format!("bump_3s_dt1e-4_{runs}runs_threads{threads}"), |b| {
-            b.iter(|| simulate_batch(black_box(&rows), &cfg, &[], Some(threads)).unwrap())
-        });
+    for (name, lanes) in [("lanes", Lanes::Auto), ("scalar", Lanes::Scalar)] {
+        for threads in [1usize, 2] {
+            g.bench_function(format!("bump_3s_dt1e-4_{runs}runs_{name}_threads{threads}"), |b| {
+                b.iter(|| simulate_batch_with(black_box(&rows), &cfg, &[], Some(threads), lanes).unwrap())
+            });
+        }
     }
     g.finish();
 }

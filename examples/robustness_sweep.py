@@ -53,6 +53,8 @@ def main():
     print("\ndelay [ms]   runs   any violation   diverged")
     for d in delays:
         sel = r.inputs["delay"] == d
+        if not sel.any():
+            continue
         print(f"{d * 1e3:8.1f} {sel.sum():8d} {any_v[sel].mean():12.1%} {r.diverged[sel].mean():12.1%}")
     if a.plot:
         import matplotlib

@@ -12,8 +12,11 @@
 //!   with the same inputs (the batch calls the same inner loop).
 //! * A run that diverges (non-finite or absurd state) ends early with
 //!   `diverged_at` set; the other runs are unaffected.
-//! * Parallelism: rayon, one task per row (work stealing balances runs that
-//!   end early). `threads = Some(n)` runs in a local pool of n threads (the
+//! * Stepping: by default the lane kernel (rust/lanes.rs) steps groups of
+//!   runs together in SIMD registers, bit-identical per lane to the scalar
+//!   loop; `Lanes::Scalar` runs `sim::run` one row at a time.
+//! * Parallelism: rayon, one task per group of rows (work stealing balances
+//!   groups that end early). `threads = Some(n)` runs in a local pool of n threads (the
 //!   benches compare 1 and 2), `None` in rayon's global pool.
 
 use rayon::prelude::*;
@@ -21,6 +24,7 @@ use rayon::prelude::*;
 use crate::delay::delay_steps;
 use crate::error::{CoreError, CoreResult};
 use crate::iso8608::{Iso8608, RoadClass};
+use crate::lanes::{simulate_lanes_using, Kernel, LaneJob, SUPPORTED_LANES};
 use crate::metrics::Metrics;
 use crate::params::{Actuator, Car};
 use crate::plant::State;
@@ -213,26 +217,75 @@ fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road], c
     run(&p.car, &p.act, ctrl, road, &sim).metrics
 }
 
+/// How the runs of a batch are stepped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Lanes {
+    /// The lane kernel (rust/lanes.rs) with the widest instruction set of this
+    /// CPU and its default group width.
+    Auto,
+    /// One run at a time through `sim::run` (the scalar reference path).
+    Scalar,
+    /// The lane kernel with this group width (one of `lanes::SUPPORTED_LANES`).
+    Width(usize),
+}
+
+/// Groups of this many lane-widths go to one rayon task (amortises the road tables).
+const GROUPS_PER_TASK: usize = 2;
+
 /// Run every row; `out[i]` is the metrics of `rows[i]`. Nothing runs unless
 /// every row is valid. `threads`: `Some(n)` uses a local pool of n threads,
-/// `None` rayon's global pool.
+/// `None` rayon's global pool. Uses the lane kernel (`Lanes::Auto`).
 pub fn simulate_batch(
     rows: &[BatchRow],
     cfg: &BatchConfig,
     profiles: &[Road],
     threads: Option<usize>,
 ) -> CoreResult<Vec<Metrics>> {
+    simulate_batch_with(rows, cfg, profiles, threads, Lanes::Auto)
+}
+
+/// [`simulate_batch`] with an explicit stepping mode. Every mode gives
+/// bit-identical metrics (the lane kernel keeps the scalar loop's operation order).
+pub fn simulate_batch_with(
+    rows: &[BatchRow],
+    cfg: &BatchConfig,
+    profiles: &[Road],
+    threads: Option<usize>,
+    lanes: Lanes,
+) -> CoreResult<Vec<Metrics>> {
     let prepared = prepare_all(rows, cfg, profiles)?;
     if threads == Some(0) {
         return Err(CoreError::invalid("threads", 0, "must be >= 1 (or None for all cores)"));
     }
+    let kernel = Kernel::detect();
+    let width = match lanes {
+        Lanes::Auto => kernel.default_lanes(),
+        Lanes::Scalar => 1,
+        Lanes::Width(w) => {
+            if !SUPPORTED_LANES.contains(&w) {
+                return Err(CoreError::invalid("lanes", w, format!("must be one of {SUPPORTED_LANES:?}")));
+            }
+            w
+        }
+    };
     let closed = Controller::Valve(vec![0.0; cfg.n_steps + 1]);
     let work = || -> Vec<Metrics> {
-        rows.par_iter()
-            .zip(prepared.par_iter())
-            .with_max_len(1)
-            .map(|(r, p)| run_row(r, p, cfg, profiles, &closed))
-            .collect()
+        if width == 1 {
+            rows.par_iter()
+                .zip(prepared.par_iter())
+                .with_max_len(1)
+                .map(|(r, p)| run_row(r, p, cfg, profiles, &closed))
+                .collect()
+        } else {
+            let task = width * GROUPS_PER_TASK;
+            let parts: Vec<Vec<Metrics>> = rows
+                .par_chunks(task)
+                .zip(prepared.par_chunks(task))
+                .with_max_len(1)
+                .map(|(r, p)| run_lanes(r, p, cfg, profiles, &closed, kernel, width))
+                .collect();
+            parts.into_iter().flatten().collect()
+        }
     };
     match threads {
         None => Ok(work()),
@@ -244,6 +297,60 @@ pub fn simulate_batch(
             Ok(pool.install(work))
         }
     }
+}
+
+/// A few rows, already validated, through the lane kernel.
+fn run_lanes(
+    rows: &[BatchRow],
+    prep: &[Prepared],
+    cfg: &BatchConfig,
+    profiles: &[Road],
+    closed: &Controller,
+    kernel: Kernel,
+    width: usize,
+) -> Vec<Metrics> {
+    let sims: Vec<SimConfig> = prep.iter().map(|p| sim_config(cfg, p.delay_steps)).collect();
+    let ctrls: Vec<Controller> = rows
+        .iter()
+        .map(|r| match r.ctrl {
+            CtrlKind::MasterSlave => Controller::MasterSlave(r.slave),
+            _ => Controller::Passive,
+        })
+        .collect();
+    let roads: Vec<Option<Road>> = rows
+        .iter()
+        .map(|r| match &r.road {
+            RoadSpec::Flat => Some(Road::Flat),
+            RoadSpec::Bump { height, freq, t0 } => Some(Road::Bump { height: *height, freq: *freq, t0: *t0 }),
+            RoadSpec::Sine { amplitude, freq, phase } => {
+                Some(Road::Sine { amplitude: *amplitude, freq: *freq, phase: *phase })
+            }
+            RoadSpec::Profile(_) => None,
+            RoadSpec::Iso8608 { class, speed, cutoff, seed } => {
+                let gen = Iso8608::new(*class, *speed, *cutoff).expect("validated ISO 8608 road");
+                let heights =
+                    gen.generate_run(cfg.dt, cfg.n_steps + 1, *seed, r.run_index).expect("validated ISO 8608 road");
+                Some(Road::Profile { heights })
+            }
+        })
+        .collect();
+    let jobs: Vec<LaneJob<'_>> = (0..rows.len())
+        .map(|i| LaneJob {
+            car: &prep[i].car,
+            act: &prep[i].act,
+            ctrl: if rows[i].ctrl == CtrlKind::ClosedValve { closed } else { &ctrls[i] },
+            road: match &rows[i].road {
+                RoadSpec::Profile(j) => &profiles[*j],
+                _ => roads[i].as_ref().expect("built above"),
+            },
+            cfg: &sims[i],
+        })
+        .collect();
+    simulate_lanes_using(&jobs, kernel, width)
+        .expect("detected kernel and a supported width")
+        .into_iter()
+        .map(|m| m.expect("rows are validated before any run"))
+        .collect()
 }
 
 #[cfg(test)]
@@ -332,6 +439,10 @@ mod tests {
         let glob = simulate_batch(&r, &c, &p, None).unwrap();
         assert_eq!(bits(&one), bits(&two));
         assert_eq!(bits(&one), bits(&glob));
+        for lanes in [Lanes::Scalar, Lanes::Width(4), Lanes::Width(8), Lanes::Width(16), Lanes::Width(32)] {
+            let m = simulate_batch_with(&r, &c, &p, Some(2), lanes).unwrap();
+            assert_eq!(bits(&one), bits(&m), "{lanes:?}");
+        }
         let mut chunked = Vec::new();
         for ch in r.chunks(5) {
             chunked.extend(simulate_batch(ch, &c, &p, Some(2)).unwrap());
@@ -345,6 +456,8 @@ mod tests {
         let p = profiles(c.n_steps);
         let r = rows(8);
         let out = simulate_batch(&r, &c, &p, Some(2)).unwrap();
+        let scalar = simulate_batch_with(&r, &c, &p, Some(1), Lanes::Scalar).unwrap();
+        assert_eq!(bits(&out), bits(&scalar));
         for (row, m) in r.iter().zip(&out) {
             let car = Car { ms: row.ms, mu: row.mu, ..c.car };
             let act = Actuator { tau: row.tau, ..c.actuator };

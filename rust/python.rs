@@ -249,11 +249,12 @@ fn table(name: &str, a: &numpy::PyReadonlyArray2<'_, f64>, n: usize, m: usize) -
 /// 1 bump (height, freq, t0), 2 sine (amplitude, freq, phase), 3 profile
 /// (index into `profiles`), 4 ISO 8608 (class 0..7 = A..H, speed, cutoff),
 /// parameters in the columns of road_params; slave columns are
-/// (h1, gamma_tau, tau_hat0, tau_min, tau_max).
+/// (h1, gamma_tau, tau_hat0, tau_min, tau_max). lanes: None = the SIMD lane
+/// kernel at its default width, 1 = one run at a time, else the group width.
 #[pyfunction]
 #[pyo3(signature = (car, actuator, *, ms, mu, tau, delay, controller, gain, slave, road_kind, road_params,
                     road_seed, run_index, profiles=None, dt, n_steps, zmax=0.08, force_limit=1500.0, x0=None,
-                    threads=None))]
+                    threads=None, lanes=None))]
 #[allow(clippy::too_many_arguments)]
 fn simulate_batch<'py>(
     py: Python<'py>,
@@ -277,8 +278,9 @@ fn simulate_batch<'py>(
     force_limit: f64,
     x0: Option<[f64; 6]>,
     threads: Option<usize>,
+    lanes: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use crate::batch::{simulate_batch as core_batch, BatchConfig, BatchRow, CtrlKind, RoadSpec};
+    use crate::batch::{simulate_batch_with as core_batch, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};
     let n = ms.len()?;
     let ms = column("ms", &ms, n)?;
     let mu = column("mu", &mu, n)?;
@@ -354,7 +356,12 @@ fn simulate_batch<'py>(
             force_limit,
             x0: State::from_column_slice(&x0.unwrap_or([0.0; 6])),
         };
-        core_batch(&rows, &cfg, &profiles, threads)
+        let lanes = match lanes {
+            None => Lanes::Auto,
+            Some(1) => Lanes::Scalar,
+            Some(w) => Lanes::Width(w),
+        };
+        core_batch(&rows, &cfg, &profiles, threads, lanes)
     })?;
     let d = PyDict::new(py);
     macro_rules! col {

@@ -57,4 +57,5 @@ def simulate_batch(
     force_limit: float = 1500.0,
     x0: Optional[Sequence[float]] = None,
     threads: Optional[int] = None,
+    lanes: Optional[int] = None,
 ) -> dict[str, npt.NDArray[Any]]: ...

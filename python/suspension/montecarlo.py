@@ -413,7 +413,7 @@ def run_chunk(task: dict) -> dict[str, np.ndarray]:
         road_seed=np.full(n, task["seed"], dtype=np.uint64),
         run_index=np.arange(task["start"], task["start"] + n, dtype=np.uint64),
         profiles=profiles, dt=task["dt"], n_steps=task["n_steps"], zmax=task["zmax"],
-        force_limit=task["force_limit"], threads=task.get("threads"),
+        force_limit=task["force_limit"], threads=task.get("threads"), lanes=task.get("lanes"),
     )
     return {k: np.asarray(raw[k]) for k in METRICS}
 
@@ -516,6 +516,7 @@ def monte_carlo(
     resume: bool = False,
     executor: Any = None,
     threads: Optional[int] = None,
+    lanes: Optional[int] = None,
     progress: bool = True,
 ) -> "MonteCarloResult":
     """Run one closed-loop simulation per sample row; see the module docs.
@@ -532,6 +533,8 @@ def monte_carlo(
     zmax, force_limit, valve_limit: the constraint scales (valve_limit [m]
     only enters :meth:`MonteCarloResult.summary`).
     threads: rayon threads per chunk (None: all cores).
+    lanes: None steps runs in groups through the SIMD lane kernel (rust/lanes.rs),
+    1 one at a time, 4/8/16/32 a given group width; results are bit-identical.
     """
     car = car or QuarterCar()
     act = actuator or HydraulicActuator()
@@ -582,7 +585,7 @@ def monte_carlo(
         t.update(start=a, car=config["car"], actuator=config["actuator"], road=config["road"],
                  controller=None if ctrl is None else {"K": config["K"], "tau_bounds": config["tau_bounds"]},
                  kind=kind, seed=int(seed), dt=float(dt), n_steps=n_steps, zmax=float(zmax),
-                 force_limit=float(force_limit), threads=threads)
+                 force_limit=float(force_limit), threads=threads, lanes=lanes)
         if isinstance(road, Profile):
             t["profile"] = road.heights
         return t
