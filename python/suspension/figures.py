@@ -296,20 +296,24 @@ def fig10(rep, ax=None):
 
 
 def fig11(rep, ax=None):
-    """The published K under the spec delay: suspension deflection at the four vertices."""
-    fig, axs = _axes(ax, 1, 1, (8, 4))
-    a = axs[0]
+    """The published K under the spec delay: deflection and valve displacement until divergence."""
+    fig, axs = _axes(ax, 2, 1, (8, 6))
     for i in range(len(rep.vertices)):
         r = rep.runs[("published K", i)]
-        k = np.isfinite(r.deflection) & (r.t <= _T_MAX)
-        a.plot(r.t[k], r.deflection[k], color=_VCOLS[i], lw=1,
-               label=_vlabel(rep, i) + (f" — diverged at {r.diverged_at:.3g} s" if r.diverged else ""))
-    a.set_yscale("symlog", linthresh=0.01)
-    a.set_ylabel("suspension deflection x1 [m] (symlog)")
-    a.set_xlabel("time [s]")
-    a.grid(True, alpha=0.3)
-    a.legend(fontsize=7, loc="best")
-    _title(fig, f"Published K = [19.23 66.78 2.29 −4.85 −2.35] at τ = {rep.config['delay'] * 1e3:g} ms")
+        k = np.isfinite(r.valve) & (r.t <= _T_MAX)
+        lab = _vlabel(rep, i) + (f" — diverged at {r.diverged_at:.3g} s" if r.diverged else "")
+        axs[0].plot(r.t[k], r.deflection[k], color=_VCOLS[i], lw=1, label=lab)
+        axs[1].plot(r.t[k], r.valve[k], color=_VCOLS[i], lw=1, label=lab)
+    axs[0].set_ylabel("suspension deflection x1 [m]", fontsize=8)
+    axs[1].set_yscale("symlog", linthresh=0.01)
+    axs[1].axhline(0.01, color="k", ls=":", lw=0.9, label="±0.01 m")
+    axs[1].axhline(-0.01, color="k", ls=":", lw=0.9)
+    axs[1].set_ylabel("valve displacement x6 [m] (symlog)", fontsize=8)
+    axs[1].set_xlabel("time [s]")
+    for a in axs:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7, loc="best")
+    _title(fig, f"Published K = [19.23 66.78 2.29 −4.85 −2.35], master-slave at τ = {rep.config['delay'] * 1e3:g} ms")
     return fig
 
 
