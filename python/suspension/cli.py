@@ -10,9 +10,13 @@ cannot be written, ...) exit with status 2 and one line on stderr; a design
 that cannot be certified exits with status 1.
 
 Adding a subcommand: append a :class:`Command` to :data:`COMMANDS`, or name a
-module in :data:`PLUGIN_MODULES` that defines ``CLI_COMMAND`` (a Command) -
-for example ``suspension.montecarlo`` for the later ``montecarlo`` subcommand.
-A plug-in module that is not installed is skipped.
+module in :data:`PLUGIN_MODULES` that defines ``CLI_COMMAND`` - any object
+with ``name``, ``help``, ``add_arguments(parser)``, ``run(args) -> int`` and
+optionally ``description`` (so the module need not import this one) - for
+example ``suspension.montecarlo`` for the later ``montecarlo`` subcommand.
+A plug-in module that is absent is skipped; one that fails to import is
+skipped with a warning line.  ``--config`` works for plug-ins unchanged: the
+keys are the dests of their long options.
 """
 from __future__ import annotations
 
@@ -388,7 +392,7 @@ def build_parser(commands: Optional[list] = None) -> tuple[argparse.ArgumentPars
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     subs = {}
     for c in commands if commands is not None else _commands():
-        sp = sub.add_parser(c.name, help=c.help, description=c.description or c.help)
+        sp = sub.add_parser(c.name, help=c.help, description=getattr(c, "description", "") or c.help)
         c.add_arguments(sp)
         subs[c.name] = (c, sp)
     return parser, subs
