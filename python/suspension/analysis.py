@@ -320,6 +320,13 @@ def _freq_response(A0, A1, Bw, Cz, Dk, tau, w):
     return C @ X
 
 
+def _mode_freqs(A0: np.ndarray, A1: np.ndarray, tau: float, k: int = 12, N: int = 24) -> list:
+    """|Im| of the k rightmost characteristic roots: the frequencies of the lightly damped peaks,
+    added to every sweep so that a narrow resonance cannot fall between grid points."""
+    ev = characteristic_roots_dde(A0, A1, tau, N)[: 2 * k]
+    return sorted({round(abs(float(z.imag)), 9) for z in ev if abs(z.imag) > 0})
+
+
 def _sigma_max(G: np.ndarray) -> np.ndarray:
     if G.shape[1] == 1 or G.shape[2] == 1:
         return np.sqrt(np.sum(np.abs(G) ** 2, axis=(1, 2)))
@@ -338,20 +345,27 @@ def hinf_norm_dde(
     wmax: float = 1e5,
     points: int = 3000,
     check_stability: bool = True,
+    extra_freqs: Sequence[float] = (),
 ) -> tuple[float, float]:
     """Swept H-infinity norm of x' = A0 x + A1 x(t-tau) + Bw w, z = Cz x + Dk x(t-tau).
 
-    Dense log-spaced sweep, then bounded scalar refinement in log(w) around
-    the peak.  Returns (norm, peak frequency [rad/s]); (inf, nan) if unstable.
+    Dense log-spaced sweep (plus ``extra_freqs``, e.g. the imaginary parts of
+    the rightmost roots, where lightly damped peaks sit), then bounded scalar
+    refinement in log(w) around the peak.  Returns (norm, peak frequency
+    [rad/s]); (inf, nan) if unstable.
     """
     A0 = np.atleast_2d(np.asarray(A0, float))
     A1 = np.atleast_2d(np.asarray(A1, float))
     Bw = np.asarray(Bw, float).reshape(A0.shape[0], -1)
     Cz = np.atleast_2d(np.asarray(Cz, float))
     Dk = np.zeros_like(Cz) if Dk is None else np.atleast_2d(np.asarray(Dk, float))
-    if check_stability and rightmost_root_dde(A0, A1, tau).real >= 0:
-        return math.inf, math.nan
-    w = np.concatenate([[0.0], np.logspace(math.log10(wmin), math.log10(wmax), points)])
+    if check_stability:
+        r = rightmost_root_dde(A0, A1, tau)
+        if r.real >= 0:
+            return math.inf, math.nan
+        extra_freqs = tuple(extra_freqs) + (abs(r.imag),) + tuple(_mode_freqs(A0, A1, tau))
+    ex = [abs(float(f)) for f in extra_freqs if math.isfinite(f) and abs(f) > wmin]
+    w = np.unique(np.concatenate([[0.0], np.logspace(math.log10(wmin), math.log10(wmax), points), ex]))
     s = _sigma_max(_freq_response(A0, A1, Bw, Cz, Dk, tau, w))
     i = int(np.argmax(s))
     best, wbest = float(s[i]), float(w[i])
@@ -624,7 +638,7 @@ def verify(
         r = rightmost_root_dde(m.A, A1, delay)
         roots.append(r)
         if r.real < 0:
-            h, wpk = hinf_norm_dde(m.A, A1, m.B1, m.C1, delay, check_stability=False)
+            h, wpk = hinf_norm_dde(m.A, A1, m.B1, m.C1, delay, check_stability=False, extra_freqs=[r.imag] + _mode_freqs(m.A, A1, delay))
         else:
             h, wpk = math.inf, math.nan
         norms.append(h)

@@ -675,20 +675,23 @@ def _largest_certified_delay(prob: _LMIProblem, delay: float, gamma_hi: float, e
     return lo
 
 
-def _fast_abscissa(A0: np.ndarray, A1: np.ndarray, tau: float, N: int = 12) -> float:
+def _fast_abscissa(A0: np.ndarray, A1: np.ndarray, tau: float, N: int = 12) -> tuple[float, list]:
     """Rightmost root for the search loop: one collocation (N nodes) + Newton on the 3 rightmost.
 
     No convergence loop (speed); the final gain is checked by analysis.verify,
     which has one.
     """
     if tau == 0:
-        return float(np.linalg.eigvals(A0 + A1).real.max())
+        ev = np.linalg.eigvals(A0 + A1)
+        return float(ev.real.max()), list(np.abs(ev.imag))
     ev = _an.characteristic_roots_dde(A0, A1, tau, N)
     best = -math.inf
     for lam in ev[:3]:
         r, _ = _an._newton_root(A0, A1, tau, complex(lam))
         best = max(best, r.real)
-    return best
+    # frequencies of the 12 rightmost roots (the lightly damped peaks)
+    freqs = sorted({abs(float(z.imag)) for z in ev[:24] if abs(z.imag) > 0})
+    return best, freqs
 
 
 def _direct_search(models, K0: np.ndarray, delay: float, scaling: _Scaling, margin: float, maxiter: int, points: int):
@@ -700,10 +703,16 @@ def _direct_search(models, K0: np.ndarray, delay: float, scaling: _Scaling, marg
 
     def cost(ks: np.ndarray) -> float:
         K = scaling.unscale_gain(ks).reshape(1, -1)
-        worst = max(_fast_abscissa(A, B @ K, delay) for A, B, B1, C1 in pl)
+        roots = [_fast_abscissa(A, B @ K, delay) for A, B, B1, C1 in pl]
+        worst = max(r[0] for r in roots)
         if worst > -margin:
             return 1e3 + 10.0 * (worst + margin)
-        return max(_an.hinf_norm_dde(A, B @ K, B1, C1, delay, points=points, check_stability=False)[0] for A, B, B1, C1 in pl)
+        # the sweep includes the frequencies of the rightmost roots, so the search cannot hide a
+        # lightly damped peak between grid points
+        return max(
+            _an.hinf_norm_dde(A, B @ K, B1, C1, delay, points=points, check_stability=False, extra_freqs=r[1])[0]
+            for (A, B, B1, C1), r in zip(pl, roots)
+        )
 
     x0 = scaling.scale_gain(K0)
     res = minimize(cost, x0, method="Nelder-Mead", options={"maxiter": maxiter, "xatol": 1e-5, "fatol": 1e-5, "adaptive": True})
@@ -796,11 +805,13 @@ def design_master(
         # search on the same mass grid as the verification (the swept norm is not convex in the
         # masses, so the vertices alone are not enough: docs/synthesis.md, sec. 8)
         grid_models = _an.vertex_models(car, actuator, uncertainty, grid=max(grid, 2), zmax=zmax, fmax=fmax)
-        K, hmax, r = _direct_search(grid_models, K0, delay, sc, direct_margin, direct_maxiter, 400)
+        K, hmax, r = _direct_search(grid_models, K0, delay, sc, direct_margin, direct_maxiter, 600)
         if not math.isfinite(hmax) or hmax >= 1e3:
             raise InfeasibleDesignError(f"direct search found no K with rightmost root <= -{direct_margin} at delay {delay * 1e3:.4g} ms", method=method)
         # gamma := the dense swept norm (3000 points + refinement) over the grid, i.e. what verify measures
         gamma = max(_an.hinf_norm_dde(m.A, m.B @ K.reshape(1, -1), m.B1, m.C1, delay)[0] for m in grid_models) * (1 + 1e-6)
+        if not math.isfinite(gamma):
+            raise InfeasibleDesignError(f"direct search ended on a gain unstable at delay {delay * 1e3:.4g} ms", method=method)
         V, status, certificate = {}, ("converged" if r.success else f"stopped: {r.message}"), False
         notes = "direct search: not a Lyapunov certificate; peak bounds (z2, umax) are not enforced"
         solver = "scipy Nelder-Mead"
