@@ -162,3 +162,31 @@ def test_missing_solver_is_named():
 
     with pytest.raises(SolverError, match="NOSUCHSOLVER"):
         sy.design_master(delay=0.002, solver="NOSUCHSOLVER")
+
+
+def test_peak_bounds_hold_for_the_returned_variables():
+    d = sy.design_master(delay=0.002, method="seed", fmax=3000.0)
+    assert d.verification.passed
+    V, sc = d.variables, d.scaling
+    P, Kb = V["P"], V["K"]
+    # energy-to-peak: max |v_s| over {x_s' P_bar^-1 x_s <= eps} is sqrt(eps Kb P_bar^-1 Kb') <= umax / su
+    assert math.sqrt((Kb @ np.linalg.solve(P, Kb.T)).item()) <= 1500.0 / sc.su * (1 + 1e-6)
+    # the force row S x5 / (eta fmax) is the third z2 row and obeys the same bound at every vertex
+    for ms, mu in d.vertices:
+        m = an.linear_model(CAR, ACT, ms, mu, fmax=3000.0)
+        c = m.C2 * sc.T[None, :]
+        assert c.shape[0] == 3
+        for row in c:
+            assert float(row @ P @ row) <= 1.0 + 1e-6
+
+
+def test_to_control_names_package_or_works():
+    m = an.linear_model(CAR, ACT)
+    try:
+        import control  # noqa: F401
+    except ImportError:
+        with pytest.raises(ImportError, match="control"):
+            m.to_control()
+    else:
+        sys_ = m.to_control()
+        assert sys_.nstates == 5
