@@ -50,9 +50,10 @@ def reference(iso_samples):
 # ------------------------------------------------------------------ determinism
 
 def test_identical_across_threads_and_chunkings(iso_samples, reference):
-    for threads, chunk in [(2, 24), (2, 5), (None, 7), (1, 1)]:
+    for threads, chunk, lanes in [(2, 24, None), (2, 5, None), (None, 7, None), (1, 1, None), (2, 24, 1),
+                                  (1, 9, 4), (2, 24, 32)]:
         r = mc.monte_carlo(SEED_K, iso_samples, road=mc.ISO8608("C"), t_end=T_END, seed=11, chunk_size=chunk,
-                           threads=threads, progress=False)
+                           threads=threads, lanes=lanes, progress=False)
         _assert_same(reference, r)
     # a different batch seed gives different roads
     other = mc.monte_carlo(SEED_K, iso_samples, road=mc.ISO8608("C"), t_end=T_END, seed=12, chunk_size=24,
