@@ -61,6 +61,13 @@ def test_identical_across_threads_and_chunkings(iso_samples, reference):
     assert not np.array_equal(other.metrics["wk_rms"], reference.metrics["wk_rms"])
 
 
+def test_single_run_iso_road_is_accepted(iso_samples, reference):
+    """roads.Iso8608 (a single-run road) gives its class, speed, cut-off and seed to the batch."""
+    r = mc.monte_carlo(SEED_K, iso_samples, road=roads.iso8608("C", 20.0, seed=11, run_index=99), t_end=T_END,
+                       chunk_size=24, progress=False)
+    _assert_same(reference, r)
+
+
 def test_run_index_is_global_not_chunk_local(iso_samples, reference):
     """Rows 10.. alone (as their own table) would use run indices 0..; inside the
     full table they use 10..: the full-table result must match the per-row seeds."""
@@ -70,7 +77,7 @@ def test_run_index_is_global_not_chunk_local(iso_samples, reference):
     n = round(T_END / 1e-4)
     single = sp.simulate(sp.QuarterCar(ms=float(r.inputs["ms"][i]), mu=float(r.inputs["mu"][i])),
                          sp.HydraulicActuator(tau=float(r.inputs["tau"][i])), MasterSlave(SEED_K),
-                         road.profile(n, 1e-4, seed=11, run_index=i), t_end=T_END,
+                         roads.iso8608(road.road_class, road.speed, seed=11, run_index=i), t_end=T_END,
                          delay=float(r.inputs["delay"][i]))
     assert single.metrics.wk_rms == r.metrics["wk_rms"][i]
     shifted = single.metrics.wk_rms != sp.simulate(

@@ -100,6 +100,10 @@ def iso8608(road_class: str = "C", speed: float = 20.0, cutoff: float = 0.01) ->
 
 
 def _parse_road(road: Union[str, Road]) -> Road:
+    from .roads import Iso8608 as _SingleIso
+
+    if isinstance(road, _SingleIso):  # a single-run road: its class, speed and cut-off; every run its own seed
+        return ISO8608(road.road_class, road.speed, road.cutoff)
     if isinstance(road, Road):
         return road
     if isinstance(road, str):
@@ -503,7 +507,7 @@ def monte_carlo(
     t_end: float = 3.0,
     dt: float = 1e-4,
     delay: Optional[float] = None,
-    seed: int = 0,
+    seed: Optional[int] = None,
     h1: Optional[float] = None,
     gamma_tau: Optional[float] = None,
     tau_hat0: Optional[float] = None,
@@ -529,7 +533,9 @@ def monte_carlo(
     a dict, a DataFrame). Missing columns take the car, actuator, road and
     controller defaults; ``delay`` [s] (a multiple of dt) is the default delay.
     road: a roads object, :class:`ISO8608`, ``"bump"`` or ``"iso8608:C"``.
-    seed: the batch seed of the ISO 8608 roads (run i uses run_seed(seed, i)).
+    seed: the batch seed of the ISO 8608 roads (run i uses run_seed(seed, i)) and of
+    the default mass-box sampler; None: the seed of a ``roads.Iso8608`` road, else 0.
+    (A ``roads.Iso8608`` road's ``run_index`` is ignored: run i is always run i.)
     zmax, force_limit, valve_limit: the constraint scales (valve_limit [m]
     only enters :meth:`MonteCarloResult.summary`).
     threads: rayon threads per chunk (None: all cores).
@@ -540,6 +546,8 @@ def monte_carlo(
     act = actuator or HydraulicActuator()
     if not isinstance(car, QuarterCar) or not isinstance(act, HydraulicActuator):
         raise ValueError("car must be a QuarterCar and actuator a HydraulicActuator")
+    if seed is None:
+        seed = int(getattr(road, "seed", 0)) if type(road).__name__ == "Iso8608" else 0
     road = _parse_road(road)
     n_steps = steps_of(t_end, dt)
     check_positive("zmax", zmax)
