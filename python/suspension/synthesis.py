@@ -775,11 +775,19 @@ def design_master(
         try:
             res = lmi_design(plants, delay_s, method=method, umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi, rtol=rtol, eps_d=eps_d, problem=prob, **opts)
         except InfeasibleDesignError:
+            if prob.statuses and all(st == "solver_error" for st in prob.statuses):
+                raise SolverError(
+                    f"method {method!r}: solver {solver} failed on every solve (status solver_error) at delay {delay * 1e3:.4g} ms; "
+                    "hint: the problem may be badly scaled or at the edge of feasibility, try another delay or solver='CLARABEL'",
+                    status="solver_error",
+                    solver=solver,
+                ) from None
+            counts = {st: prob.statuses.count(st) for st in dict.fromkeys(prob.statuses)}
             largest = _largest_certified_delay(prob, delay_s, gamma_hi) * sc.t0 if (search_delay and method != "brl") else None
             msg = f"method {method!r}: no certificate at delay {delay * 1e3:.4g} ms"
             if largest is not None:
                 msg += f"; largest certified delay {largest * 1e3:.3g} ms"
-            msg += f" (searched gamma <= {gamma_hi:g}, solver {solver})"
+            msg += f" (searched gamma <= {gamma_hi:g}, solver {solver}, statuses {counts})"
             raise InfeasibleDesignError(msg, largest_delay=largest, method=method) from None
         # check 1 of the verification: rebuild every LMI block in numpy from the returned variables
         spec["eps_d"], spec["opts"] = eps_d, dict(opts)
