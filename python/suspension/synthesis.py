@@ -28,7 +28,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field, replace as _replace
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
 import scipy.linalg as sla
@@ -118,10 +118,6 @@ class _CP:
     @staticmethod
     def eye(r):
         return np.eye(r)
-
-
-def _sym(M):
-    return M + M.T
 
 
 def _peak_blocks(P_like, K_bar, plants: Sequence[Plant], umax: Optional[float], eps: float, lib, tag: str, X_like=None):
@@ -763,7 +759,6 @@ def design_master(
     umax_s = None if umax is None else float(umax) / sc.su  # |v| <= umax <=> |v_s| <= umax / su
     spec = dict(car=car, actuator=actuator, uncertainty=uncertainty, delay=delay, zmax=zmax, umax=umax, eps=eps, fmax=fmax)
     t0 = time.perf_counter()
-    lmi_m = None
     notes = ""
     if method in ("seed", "wirtinger", "brl"):
         if method != "brl" and delay == 0:
