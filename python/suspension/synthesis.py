@@ -743,7 +743,7 @@ def design_master(
     (the seed calls it a force in N, but v is the virtual flow x6*w0); the
     physical actuator force bound |S x5/eta| <= fmax [N] is the separate extra
     z2 row ``fmax`` (docs/synthesis.md, sec. 4).  ``opts`` go to the LMI
-    builder (``rho`` for "seed", ``eps_d`` for "wirtinger").
+    builder (``rho``, ``qbar`` for "seed"; ``eps_d`` [s] or "search" for "wirtinger").
 
     Raises ValueError (bad spec), InfeasibleDesignError (no certificate; the
     message gives the largest certified delay), SolverError (solver missing or
@@ -764,9 +764,14 @@ def design_master(
         if method != "brl" and delay == 0:
             raise ValueError(f"method {method!r} needs delay > 0; use method='brl' for delay 0")
         eps_d = opts.pop("eps_d", None) if method == "wirtinger" else None
-        eps_d = None if eps_d is None else float(eps_d) / sc.t0  # seconds -> scaled time
         delay_s = delay / sc.t0
         prob = _LMIProblem(method, plants, umax_s, eps, solver, 1e-8, **opts)
+        if isinstance(eps_d, str):
+            if eps_d != "search":
+                raise ValueError(f"eps_d must be a time [s], None or 'search', got {eps_d!r}")
+            eps_d = _search_eps_d(prob, delay_s)
+        else:
+            eps_d = None if eps_d is None else float(eps_d) / sc.t0  # seconds -> scaled time
         try:
             res = lmi_design(plants, delay_s, method=method, umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi, rtol=rtol, eps_d=eps_d, problem=prob, **opts)
         except InfeasibleDesignError:
@@ -873,6 +878,33 @@ def verify_design(design: MasterDesign, *, grid: int = 3, raise_on_fail: bool = 
     if raise_on_fail and not rep.passed:
         raise DesignVerificationError("design failed verification:\n" + rep.summary(), rep)
     return rep
+
+
+def _search_eps_d(prob: _LMIProblem, tau_s: float, lo: float = 0.5, hi: float = 10.0, iters: int = 8) -> Optional[float]:
+    """Golden-section search of the Wirtinger slack eps_d in [lo, hi] * tau on log scale, by the min-delta value.
+
+    Returns eps_d in scaled time (None: the default rule, if no trial was feasible).
+    """
+    g = (math.sqrt(5) - 1) / 2
+    cache: dict = {}
+
+    def f(le: float) -> float:
+        if le not in cache:
+            d = prob.guess(tau_s, math.exp(le) * tau_s)
+            cache[le] = math.inf if d is None else d
+        return cache[le]
+
+    a, b = math.log(lo), math.log(hi)
+    c, d = b - g * (b - a), a + g * (b - a)
+    for _ in range(iters):
+        if f(c) <= f(d):
+            b, d = d, c
+            c = b - g * (b - a)
+        else:
+            a, c = c, d
+            d = a + g * (b - a)
+    best = min(cache, key=cache.get)
+    return math.exp(best) * tau_s if math.isfinite(cache[best]) else None
 
 
 def _default_eps_d(delay: float) -> float:
