@@ -1,36 +1,143 @@
-//! Criterion benches of the compiled core (docs: benches/README.md).
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+//! Criterion benches of the compiled core (figures and commands: benches/README.md).
+//!
+//! Every group reports throughput in elements = integration steps (single runs)
+//! or trajectory-steps (batches), so criterion's "thrpt" is steps per second and
+//! time / elements is ns per (trajectory-)step.
+//!
+//! Kept short on purpose (shared 2-core machine): small sample sizes and
+//! measurement times; override on the command line (`-- --measurement-time 10`).
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::hint::black_box;
+use std::time::Duration;
+use suspension::delay::DelayLine;
+use suspension::lanes::{simulate_lanes_using, Kernel, LaneJob};
 use suspension::params::{Actuator, Car};
-use suspension::plant::Gain;
+use suspension::plant::{Gain, Plant, State};
+use suspension::rk4::rk4_finish;
 use suspension::road::Road;
 use suspension::sim::{simulate, Controller, SimConfig};
-use suspension::slave::SlaveParams;
+use suspension::slave::{adapt, slave_law, SlaveParams};
 
-fn seed_controller() -> Controller {
-    Controller::MasterSlave(SlaveParams {
-        k: Gain::new(19.2347, 66.7809, 2.2915, -4.8484, -2.3538),
-        h1: 200.0,
-        gamma_tau: 1e-3,
-        tau_hat0: 1.0 / 30.0,
-        tau_min: 0.01,
-        tau_max: 0.1,
-    })
+const SEED_K: [f64; 5] = [19.2347, 66.7809, 2.2915, -4.8484, -2.3538];
+
+fn slave_params(k: [f64; 5]) -> SlaveParams {
+    // The Python defaults: MasterSlave(SEED_K, h1=200, gamma_tau=0.05).
+    SlaveParams { k: Gain::from_column_slice(&k), h1: 200.0, gamma_tau: 0.05, tau_hat0: 1.0 / 30.0, tau_min: 0.01, tau_max: 0.1 }
 }
 
-fn bump_run(c: &mut Criterion) {
+/// The seed's 60 mm, 8 Hz bump, 3 s at dt = 1e-4, delay 2 ms (20 steps), metrics only.
+fn seed_cfg() -> SimConfig {
+    SimConfig { n_steps: 30_000, delay_steps: 20, record: false, ..Default::default() }
+}
+
+/// One closed-loop step as `sim::run` does it (controller at the step start,
+/// delay line, RK4 with the road at the stage times), without the metrics.
+fn rk4_step(c: &mut Criterion) {
     let car = Car::default();
     let act = Actuator::default();
+    let plant = Plant::new(car, act, false);
+    let p = slave_params(SEED_K);
     let road = Road::bump(0.06, 8.0, 0.0).unwrap();
-    let ctrl = seed_controller();
-    let cfg = SimConfig { n_steps: 30_000, delay_steps: 20, record: false, ..Default::default() };
-    let mut g = c.benchmark_group("trajectory");
-    g.throughput(Throughput::Elements(cfg.n_steps as u64));
-    g.bench_function("bump_3s_dt1e-4_master_slave", |b| {
-        b.iter(|| simulate(black_box(&car), &act, &ctrl, &road, &cfg).unwrap())
+    let dt = 1e-4;
+    let (boe, als, inv_tau) = (act.beta / act.eta, act.alpha * act.area, 1.0 / act.tau);
+    let mut g = c.benchmark_group("step");
+    g.throughput(Throughput::Elements(1));
+    g.sample_size(20).measurement_time(Duration::from_secs(2)).warm_up_time(Duration::from_millis(500));
+    g.bench_function("closed_loop_rk4_step_scalar", |b| {
+        let x0 = State::new(0.01, -0.001, 0.2, -0.1, 0.02, 1e-5);
+        let mut delay = DelayLine::new(20);
+        b.iter(|| {
+            // The same state each time (on the bump, step 300: the road's sin/cos is evaluated).
+            let x = black_box(x0);
+            let k = black_box(300usize);
+            let tau_hat = black_box(p.tau_hat0);
+            let xrd0 = road.at(k, 0.0, dt).1;
+            let mut k1 = plant.derivative(&x, 0.0, xrd0);
+            let uh = p.k.dot(&x.fixed_rows::<5>(0));
+            let uh_dot = p.k.dot(&k1.fixed_rows::<5>(0));
+            let (ud, ud_dot) = delay.push((uh, uh_dot));
+            let (w0, _) = plant.w0(&x);
+            let o = slave_law(&p, &x, w0, boe, als, act.sigma, ud, ud_dot, tau_hat);
+            k1[5] = (o.u - x[5]) * inv_tau;
+            let xrd = [xrd0, road.at(k, 0.5, dt).1, road.at(k, 1.0, dt).1];
+            let xn = rk4_finish(|s, y: &State| plant.derivative(y, o.u, xrd[s]), &x, k1, dt);
+            (xn, adapt(&p, tau_hat, o.tau_hat_dot, dt))
+        })
     });
     g.finish();
 }
 
-criterion_group!(benches, bump_run);
+fn trajectory(c: &mut Criterion) {
+    let car = Car::default();
+    let act = Actuator::default();
+    let road = Road::bump(0.06, 8.0, 0.0).unwrap();
+    let ctrl = Controller::MasterSlave(slave_params(SEED_K));
+    let cfg = seed_cfg();
+    let mut g = c.benchmark_group("trajectory");
+    g.throughput(Throughput::Elements(cfg.n_steps as u64));
+    g.sample_size(20).measurement_time(Duration::from_secs(3)).warm_up_time(Duration::from_secs(1));
+    g.bench_function("bump_3s_dt1e-4_master_slave_scalar", |b| {
+        b.iter(|| simulate(black_box(&car), &act, &ctrl, &road, &cfg).unwrap())
+    });
+    // One trajectory through the lane kernel (a 4-lane group, 3 lanes padding).
+    let job = [LaneJob { car: &car, act: &act, ctrl: &ctrl, road: &road, cfg: &cfg }];
+    let k = Kernel::detect();
+    g.bench_function(format!("bump_3s_dt1e-4_master_slave_lanes_{k:?}_x4"), |b| {
+        b.iter(|| simulate_lanes_using(black_box(&job), k, 4).unwrap())
+    });
+    g.finish();
+}
+
+/// 1,024 runs of the seed bump with per-run masses, valve time constant and gain
+/// (a Monte-Carlo-like spread), one thread.
+fn batch(c: &mut Criterion) {
+    const N: usize = 1024;
+    let cars: Vec<Car> = (0..N)
+        .map(|i| {
+            let u = (i as f64 + 0.5) / N as f64;
+            Car { ms: 973.0 * (0.9 + 0.2 * u), mu: 114.0 * (1.1 - 0.2 * ((i * 7919) % N) as f64 / N as f64), ..Car::default() }
+        })
+        .collect();
+    let acts: Vec<Actuator> =
+        (0..N).map(|i| Actuator { tau: (1.0 / 30.0) * (0.8 + 0.4 * ((i * 104729) % N) as f64 / N as f64), ..Actuator::default() }).collect();
+    let ctrls: Vec<Controller> = (0..N)
+        .map(|i| {
+            let mut k = SEED_K;
+            k[i % 5] *= 1.0 + 0.05 * ((i % 13) as f64 / 13.0 - 0.5);
+            Controller::MasterSlave(slave_params(k))
+        })
+        .collect();
+    let road = Road::bump(0.06, 8.0, 0.0).unwrap();
+    let cfg = seed_cfg();
+    let jobs: Vec<LaneJob<'_>> =
+        (0..N).map(|i| LaneJob { car: &cars[i], act: &acts[i], ctrl: &ctrls[i], road: &road, cfg: &cfg }).collect();
+
+    let mut g = c.benchmark_group("batch1024");
+    g.throughput(Throughput::Elements((N * cfg.n_steps) as u64));
+    g.sample_size(10).measurement_time(Duration::from_secs(4)).warm_up_time(Duration::from_secs(1));
+    for (kernel, lanes) in [
+        (Kernel::Portable, 4),
+        (Kernel::Avx2, 4),
+        (Kernel::Avx2, 8),
+        (Kernel::Avx2, 16),
+        (Kernel::Avx512, 8),
+        (Kernel::Avx512, 16),
+        (Kernel::Avx512, 32),
+    ] {
+        if !kernel.available() {
+            continue;
+        }
+        g.bench_with_input(BenchmarkId::new("lanes_1thread", format!("{kernel:?}_x{lanes}")), &lanes, |b, &l| {
+            b.iter(|| simulate_lanes_using(black_box(&jobs), kernel, l).unwrap())
+        });
+    }
+    g.bench_function("scalar_1thread", |b| {
+        b.iter(|| {
+            jobs.iter().map(|j| simulate(j.car, j.act, j.ctrl, j.road, j.cfg).unwrap().metrics).collect::<Vec<_>>()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, rk4_step, trajectory, batch);
 criterion_main!(benches);

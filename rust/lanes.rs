@@ -88,8 +88,8 @@ impl Kernel {
     pub fn default_lanes(self) -> usize {
         match self {
             Kernel::Portable => 4,
-            Kernel::Avx2 => 8,
-            Kernel::Avx512 => 16,
+            Kernel::Avx2 => 4,
+            Kernel::Avx512 => 8,
         }
     }
 }
@@ -235,7 +235,21 @@ macro_rules! kernels {
             }
         )*
         fn dispatch(kernel: Kernel, lanes: usize, g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+            #[allow(unreachable_patterns)] // (Avx2, 4) and (Avx512, 8): the explicit-SIMD copies
             match (kernel, lanes) {
+                // SAFETY: `simulate_lanes_using` checked `kernel.available()`.
+                #[cfg(target_arch = "x86_64")]
+                (Kernel::Avx2, 4) => unsafe { avx2_simd4(g, ring, out) },
+                #[cfg(target_arch = "x86_64")]
+                (Kernel::Avx512, 8) => unsafe { avx512_simd8(g, ring, out) },
+                #[cfg(target_arch = "x86_64")]
+                (Kernel::Avx2, 8) => unsafe { avx2_simd8(g, ring, out) },
+                #[cfg(target_arch = "x86_64")]
+                (Kernel::Avx2, 16) => unsafe { avx2_simd16(g, ring, out) },
+                #[cfg(target_arch = "x86_64")]
+                (Kernel::Avx512, 16) => unsafe { avx512_simd16(g, ring, out) },
+                #[cfg(target_arch = "x86_64")]
+                (Kernel::Avx512, 32) => unsafe { avx512_simd32(g, ring, out) },
                 $(
                     (Kernel::Portable, $l) => $p(g, ring, out),
                     // SAFETY: `simulate_lanes_using` checked `kernel.available()`.
@@ -248,6 +262,42 @@ macro_rules! kernels {
             }
         }
     };
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn avx2_simd4(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+    simd::run_simd::<simd::F4>(g, ring, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn avx512_simd8(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+    simd::run_simd::<simd::F8>(g, ring, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn avx2_simd8(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+    simd::run_simd::<simd::Pair<simd::F4>>(g, ring, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn avx2_simd16(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+    simd::run_simd::<simd::Pair<simd::Pair<simd::F4>>>(g, ring, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn avx512_simd16(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+    simd::run_simd::<simd::Pair<simd::F8>>(g, ring, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn avx512_simd32(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+    simd::run_simd::<simd::Pair<simd::Pair<simd::F8>>>(g, ring, out)
 }
 
 kernels! {
@@ -410,6 +460,16 @@ fn run_group<const L: usize>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metr
         _ => None,
     });
     let any_valve = valve.iter().any(|v| v.is_some());
+    let same_n = n.iter().all(|&m| m == n[0]);
+    let shared_road: Option<LaneRoad<'_>> = match roads[0] {
+        LaneRoad::Zero if roads.iter().all(|r| matches!(r, LaneRoad::Zero)) => Some(LaneRoad::Zero),
+        LaneRoad::Table(t0)
+            if same_n && roads.iter().all(|r| matches!(r, LaneRoad::Table(t) if std::ptr::eq(t.as_ptr(), t0.as_ptr()))) =>
+        {
+            Some(LaneRoad::Table(t0))
+        }
+        _ => None,
+    };
     let not_passive: [bool; L] = std::array::from_fn(|l| !p.passive[l]);
     let inv_static_load: V<L> = f(&|j| 1.0 / j.car.static_tire_load());
     let inv_zmax: V<L> = f(&|j| 1.0 / j.cfg.zmax);
@@ -426,6 +486,8 @@ fn run_group<const L: usize>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metr
     let delay: [usize; L] = std::array::from_fn(|l| delay_of(jobs[l]));
     let mut wslot = 0usize;
     let mut rslot: [usize; L] = std::array::from_fn(|l| (cap - delay[l]) % cap);
+    let same_delay = delay.iter().all(|&d| d == delay[0]);
+    let mut next_end = n.iter().copied().min().unwrap_or(0);
 
     // Metric accumulators (MetricsAcc), per lane.
     let mut peak_acc = [0.0f64; L];
@@ -448,21 +510,34 @@ fn run_group<const L: usize>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metr
         let mut r0 = [0.0; L];
         let mut rm = [0.0; L];
         let mut re = [0.0; L];
-        for l in 0..L {
-            let kk = k.min(n[l]);
-            match roads[l] {
-                LaneRoad::Zero => {}
-                LaneRoad::Table(t) => {
-                    r0[l] = t[2 * kk];
-                    rm[l] = t[2 * kk + 1];
-                    re[l] = t[2 * kk + 2];
-                }
-                LaneRoad::Profile(h) => {
-                    let s = kk.min(n[l] - 1);
-                    let v = (h[s + 1] - h[s]) / p.dt[l];
-                    r0[l] = v;
-                    rm[l] = v;
-                    re[l] = v;
+        match shared_road {
+            Some(LaneRoad::Zero) => {}
+            Some(LaneRoad::Table(t)) => {
+                // Every lane on the same table and the same n_steps: one load, broadcast.
+                let kk = k.min(n[0]);
+                let (a, b, c) = (t[2 * kk], t[2 * kk + 1], t[2 * kk + 2]);
+                r0 = [a; L];
+                rm = [b; L];
+                re = [c; L];
+            }
+            _ => {
+                for l in 0..L {
+                    let kk = k.min(n[l]);
+                    match roads[l] {
+                        LaneRoad::Zero => {}
+                        LaneRoad::Table(t) => {
+                            r0[l] = t[2 * kk];
+                            rm[l] = t[2 * kk + 1];
+                            re[l] = t[2 * kk + 2];
+                        }
+                        LaneRoad::Profile(h) => {
+                            let s = kk.min(n[l] - 1);
+                            let v = (h[s + 1] - h[s]) / p.dt[l];
+                            r0[l] = v;
+                            rm[l] = v;
+                            re[l] = v;
+                        }
+                    }
                 }
             }
         }
@@ -495,11 +570,19 @@ fn run_group<const L: usize>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metr
             let base = 2 * L * wslot;
             ring.buf[base..base + L].copy_from_slice(&uh);
             ring.buf[base + L..base + 2 * L].copy_from_slice(&uhd);
-            for l in 0..L {
-                let b = 2 * L * rslot[l];
-                ud[l] = ring.buf[b + l];
-                udd[l] = ring.buf[b + L + l];
-                rslot[l] = if rslot[l] + 1 == cap { 0 } else { rslot[l] + 1 };
+            if same_delay {
+                let b = 2 * L * rslot[0];
+                ud.copy_from_slice(&ring.buf[b..b + L]);
+                udd.copy_from_slice(&ring.buf[b + L..b + 2 * L]);
+                let r = if rslot[0] + 1 == cap { 0 } else { rslot[0] + 1 };
+                rslot = [r; L];
+            } else {
+                for l in 0..L {
+                    let b = 2 * L * rslot[l];
+                    ud[l] = ring.buf[b + l];
+                    udd[l] = ring.buf[b + L + l];
+                    rslot[l] = if rslot[l] + 1 == cap { 0 } else { rslot[l] + 1 };
+                }
             }
             wslot = if wslot + 1 == cap { 0 } else { wslot + 1 };
         }
@@ -553,6 +636,7 @@ fn run_group<const L: usize>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metr
         }
 
         // Lanes that reach their last sample end here (before their RK4 step).
+        if k == next_end {
         for l in 0..L {
             if active[l] && k == n[l] {
                 active[l] = false;
@@ -566,6 +650,8 @@ fn run_group<const L: usize>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metr
                     );
                 }
             }
+        }
+        next_end = (0..L).filter(|&l| active[l]).map(|l| n[l]).min().unwrap_or(usize::MAX);
         }
         if n_active == 0 {
             break;
@@ -669,6 +755,522 @@ fn finish(
         samples,
     }
 }
+
+// ---- explicit SIMD (std::arch) ------------------------------------------------
+//
+// LLVM's SLP vectoriser scalarises the 4/8-lane array body above (the per-lane
+// loops are unrolled before the loop vectoriser sees them), so the AVX2 x4 and
+// AVX-512 x8 kernels are written once more on a small trait over one register.
+// Same operation order, IEEE ops only (no FMA): bit-identical again.
+
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use std::arch::x86_64::*;
+
+    pub const MAXW: usize = 32;
+
+    /// One register of W f64 lanes. All methods are only called from functions
+    /// compiled with the matching target feature.
+    pub trait Simd: Copy {
+        const W: usize;
+        unsafe fn splat(v: f64) -> Self;
+        /// a[0..W] (the caller guarantees a.len() >= W).
+        unsafe fn load(a: &[f64]) -> Self;
+        unsafe fn store(self, a: &mut [f64]);
+        unsafe fn add(self, o: Self) -> Self;
+        unsafe fn sub(self, o: Self) -> Self;
+        unsafe fn mul(self, o: Self) -> Self;
+        unsafe fn div(self, o: Self) -> Self;
+        unsafe fn sqrt(self) -> Self;
+        unsafe fn abs(self) -> Self;
+        /// f64::max(o, self) for a non-NaN `o` (maxpd returns its second operand on NaN).
+        unsafe fn max_onto(self, o: Self) -> Self;
+        /// if self < o { x } else { y } (ordered: false on NaN).
+        unsafe fn lt_sel(self, o: Self, x: Self, y: Self) -> Self;
+        /// if self > o { x } else { y }.
+        unsafe fn gt_sel(self, o: Self, x: Self, y: Self) -> Self;
+        /// if self != 0 { x } else { y } (mask vectors of 0.0 / 1.0).
+        unsafe fn nz_sel(self, x: Self, y: Self) -> Self;
+        /// if self is not NaN { x } else { y }.
+        unsafe fn ord_sel(self, x: Self, y: Self) -> Self;
+        /// Bit l set where self[l] < o[l].
+        unsafe fn lt_bits(self, o: Self) -> u32;
+    }
+
+    #[derive(Clone, Copy)]
+    pub struct F4(__m256d);
+    #[derive(Clone, Copy)]
+    pub struct F8(__m512d);
+
+    impl Simd for F4 {
+        const W: usize = 4;
+        #[inline(always)]
+        unsafe fn splat(v: f64) -> Self { F4(_mm256_set1_pd(v)) }
+        #[inline(always)]
+        unsafe fn load(a: &[f64]) -> Self { debug_assert!(a.len() >= 4); F4(_mm256_loadu_pd(a.as_ptr())) }
+        #[inline(always)]
+        unsafe fn store(self, a: &mut [f64]) { debug_assert!(a.len() >= 4); _mm256_storeu_pd(a.as_mut_ptr(), self.0) }
+        #[inline(always)]
+        unsafe fn add(self, o: Self) -> Self { F4(_mm256_add_pd(self.0, o.0)) }
+        #[inline(always)]
+        unsafe fn sub(self, o: Self) -> Self { F4(_mm256_sub_pd(self.0, o.0)) }
+        #[inline(always)]
+        unsafe fn mul(self, o: Self) -> Self { F4(_mm256_mul_pd(self.0, o.0)) }
+        #[inline(always)]
+        unsafe fn div(self, o: Self) -> Self { F4(_mm256_div_pd(self.0, o.0)) }
+        #[inline(always)]
+        unsafe fn sqrt(self) -> Self { F4(_mm256_sqrt_pd(self.0)) }
+        #[inline(always)]
+        unsafe fn abs(self) -> Self { F4(_mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0)) }
+        #[inline(always)]
+        unsafe fn max_onto(self, o: Self) -> Self { F4(_mm256_max_pd(self.0, o.0)) }
+        #[inline(always)]
+        unsafe fn lt_sel(self, o: Self, x: Self, y: Self) -> Self {
+            F4(_mm256_blendv_pd(y.0, x.0, _mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0)))
+        }
+        #[inline(always)]
+        unsafe fn gt_sel(self, o: Self, x: Self, y: Self) -> Self {
+            F4(_mm256_blendv_pd(y.0, x.0, _mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0)))
+        }
+        #[inline(always)]
+        unsafe fn nz_sel(self, x: Self, y: Self) -> Self {
+            F4(_mm256_blendv_pd(y.0, x.0, _mm256_cmp_pd::<_CMP_NEQ_UQ>(self.0, _mm256_setzero_pd())))
+        }
+        #[inline(always)]
+        unsafe fn ord_sel(self, x: Self, y: Self) -> Self {
+            F4(_mm256_blendv_pd(y.0, x.0, _mm256_cmp_pd::<_CMP_ORD_Q>(self.0, self.0)))
+        }
+        #[inline(always)]
+        unsafe fn lt_bits(self, o: Self) -> u32 { _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0)) as u32 }
+    }
+
+    impl Simd for F8 {
+        const W: usize = 8;
+        #[inline(always)]
+        unsafe fn splat(v: f64) -> Self { F8(_mm512_set1_pd(v)) }
+        #[inline(always)]
+        unsafe fn load(a: &[f64]) -> Self { debug_assert!(a.len() >= 8); F8(_mm512_loadu_pd(a.as_ptr())) }
+        #[inline(always)]
+        unsafe fn store(self, a: &mut [f64]) { debug_assert!(a.len() >= 8); _mm512_storeu_pd(a.as_mut_ptr(), self.0) }
+        #[inline(always)]
+        unsafe fn add(self, o: Self) -> Self { F8(_mm512_add_pd(self.0, o.0)) }
+        #[inline(always)]
+        unsafe fn sub(self, o: Self) -> Self { F8(_mm512_sub_pd(self.0, o.0)) }
+        #[inline(always)]
+        unsafe fn mul(self, o: Self) -> Self { F8(_mm512_mul_pd(self.0, o.0)) }
+        #[inline(always)]
+        unsafe fn div(self, o: Self) -> Self { F8(_mm512_div_pd(self.0, o.0)) }
+        #[inline(always)]
+        unsafe fn sqrt(self) -> Self { F8(_mm512_sqrt_pd(self.0)) }
+        #[inline(always)]
+        unsafe fn abs(self) -> Self { F8(_mm512_abs_pd(self.0)) }
+        #[inline(always)]
+        unsafe fn max_onto(self, o: Self) -> Self { F8(_mm512_max_pd(self.0, o.0)) }
+        #[inline(always)]
+        unsafe fn lt_sel(self, o: Self, x: Self, y: Self) -> Self {
+            F8(_mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, o.0), y.0, x.0))
+        }
+        #[inline(always)]
+        unsafe fn gt_sel(self, o: Self, x: Self, y: Self) -> Self {
+            F8(_mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_GT_OQ>(self.0, o.0), y.0, x.0))
+        }
+        #[inline(always)]
+        unsafe fn nz_sel(self, x: Self, y: Self) -> Self {
+            F8(_mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(self.0, _mm512_setzero_pd()), y.0, x.0))
+        }
+        #[inline(always)]
+        unsafe fn ord_sel(self, x: Self, y: Self) -> Self {
+            F8(_mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_ORD_Q>(self.0, self.0), y.0, x.0))
+        }
+        #[inline(always)]
+        unsafe fn lt_bits(self, o: Self) -> u32 { _mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, o.0) as u32 }
+    }
+
+    /// Two registers side by side (W = 2 S::W): independent dependency chains
+    /// interleaved instruction by instruction, to hide sqrt/div latency.
+    #[derive(Clone, Copy)]
+    pub struct Pair<S>(S, S);
+
+    impl<S: Simd> Simd for Pair<S> {
+        const W: usize = 2 * S::W;
+        #[inline(always)]
+        unsafe fn splat(v: f64) -> Self { Pair(S::splat(v), S::splat(v)) }
+        #[inline(always)]
+        unsafe fn load(a: &[f64]) -> Self { Pair(S::load(a), S::load(&a[S::W..])) }
+        #[inline(always)]
+        unsafe fn store(self, a: &mut [f64]) { self.0.store(a); self.1.store(&mut a[S::W..]) }
+        #[inline(always)]
+        unsafe fn add(self, o: Self) -> Self { Pair(self.0.add(o.0), self.1.add(o.1)) }
+        #[inline(always)]
+        unsafe fn sub(self, o: Self) -> Self { Pair(self.0.sub(o.0), self.1.sub(o.1)) }
+        #[inline(always)]
+        unsafe fn mul(self, o: Self) -> Self { Pair(self.0.mul(o.0), self.1.mul(o.1)) }
+        #[inline(always)]
+        unsafe fn div(self, o: Self) -> Self { Pair(self.0.div(o.0), self.1.div(o.1)) }
+        #[inline(always)]
+        unsafe fn sqrt(self) -> Self { Pair(self.0.sqrt(), self.1.sqrt()) }
+        #[inline(always)]
+        unsafe fn abs(self) -> Self { Pair(self.0.abs(), self.1.abs()) }
+        #[inline(always)]
+        unsafe fn max_onto(self, o: Self) -> Self { Pair(self.0.max_onto(o.0), self.1.max_onto(o.1)) }
+        #[inline(always)]
+        unsafe fn lt_sel(self, o: Self, x: Self, y: Self) -> Self {
+            Pair(self.0.lt_sel(o.0, x.0, y.0), self.1.lt_sel(o.1, x.1, y.1))
+        }
+        #[inline(always)]
+        unsafe fn gt_sel(self, o: Self, x: Self, y: Self) -> Self {
+            Pair(self.0.gt_sel(o.0, x.0, y.0), self.1.gt_sel(o.1, x.1, y.1))
+        }
+        #[inline(always)]
+        unsafe fn nz_sel(self, x: Self, y: Self) -> Self { Pair(self.0.nz_sel(x.0, y.0), self.1.nz_sel(x.1, y.1)) }
+        #[inline(always)]
+        unsafe fn ord_sel(self, x: Self, y: Self) -> Self { Pair(self.0.ord_sel(x.0, y.0), self.1.ord_sel(x.1, y.1)) }
+        #[inline(always)]
+        unsafe fn lt_bits(self, o: Self) -> u32 { self.0.lt_bits(o.0) | (self.1.lt_bits(o.1) << S::W) }
+    }
+
+    use super::{delay_of, finish, Controller, Group, LaneJob, LaneRoad, Metrics, Ring};
+    use crate::iso2631::WkFilter;
+    use crate::road::Road;
+
+    struct P<S> {
+        ks: S, cs: S, kt: S, ct: S, inv_ms: S, inv_mu: S, s_over_eta: S, neg_beta: S, eta_alpha_s: S,
+        eta_sigma: S, inv_eta: S, inv_tau: S, floor2: S, ps: S, xv_lo: S, xv_hi: S, k: [S; 5], neg_h1: S,
+        neg_gamma: S, tau_min: S, tau_max: S, neg_boe: S, alpha_s: S, sigma: S, dt: S, h2: S, dt6: S,
+        ms: S, passive: S, not_passive: S, wk: [[S; 5]; 4],
+    }
+
+    #[inline(always)]
+    unsafe fn sgn<S: Simd>(x: S) -> S {
+        let (z, o) = (S::splat(0.0), S::splat(1.0));
+        x.gt_sel(z, o, z).sub(x.lt_sel(z, o, z))
+    }
+
+    #[inline(always)]
+    unsafe fn deriv<S: Simd>(p: &P<S>, y: &[S; 6], u: S, xrd: S) -> [S; 6] {
+        let z = S::splat(0.0);
+        let rel_v = y[2].sub(y[3]);
+        let fs = p.ks.mul(y[0]).add(p.cs.mul(rel_v));
+        let fa = p.s_over_eta.mul(y[4]);
+        let arg = p.ps.sub(sgn(y[5]).mul(y[4]).mul(p.inv_eta));
+        let w0 = arg.max_onto(p.floor2).sqrt();
+        let dx5 = p.neg_beta.mul(y[4]).sub(p.eta_alpha_s.mul(rel_v)).add(p.eta_sigma.mul(y[5]).mul(w0));
+        let dx6 = u.sub(y[5]).mul(p.inv_tau);
+        let wv = y[3].sub(xrd);
+        [
+            rel_v,
+            wv,
+            fa.sub(fs).mul(p.inv_ms), // (-fs + fa) exactly
+            fs.sub(p.kt.mul(y[1])).sub(p.ct.mul(wv)).sub(fa).mul(p.inv_mu),
+            p.passive.nz_sel(z, dx5),
+            p.passive.nz_sel(z, dx6),
+        ]
+    }
+
+    #[inline(always)]
+    unsafe fn axpy<S: Simd>(x: &[S; 6], k: &[S; 6], h: S) -> [S; 6] {
+        [x[0].add(k[0].mul(h)), x[1].add(k[1].mul(h)), x[2].add(k[2].mul(h)),
+         x[3].add(k[3].mul(h)), x[4].add(k[4].mul(h)), x[5].add(k[5].mul(h))]
+    }
+
+    #[inline(always)]
+    fn arr(v: [f64; MAXW]) -> [f64; MAXW] {
+        v
+    }
+
+    #[inline(always)]
+    pub(super) unsafe fn run_simd<S: Simd>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+        let w = S::W;
+        let live = g.idx.len();
+        let jobs: [&LaneJob<'_>; MAXW] = std::array::from_fn(|l| &g.jobs[g.idx[l.min(live - 1)]]);
+        let f = |h: &dyn Fn(&LaneJob<'_>) -> f64| -> [f64; MAXW] { std::array::from_fn(|l| h(jobs[l])) };
+        let v = |a: [f64; MAXW]| S::load(&arr(a)[..]);
+        let slave = |j: &LaneJob<'_>| match j.ctrl {
+            Controller::MasterSlave(s) => Some(*s),
+            _ => None,
+        };
+        let mut wk = [[[0.0; MAXW]; 5]; 4];
+        let mut wk_ok = [false; MAXW];
+        for l in 0..w {
+            if let Ok(fl) = WkFilter::new(jobs[l].cfg.dt) {
+                wk_ok[l] = true;
+                for (s, b) in fl.sections().iter().enumerate() {
+                    wk[s][0][l] = b.b0;
+                    wk[s][1][l] = b.b1;
+                    wk[s][2][l] = b.b2;
+                    wk[s][3][l] = b.a1;
+                    wk[s][4][l] = b.a2;
+                }
+            }
+        }
+        let is_ms: [bool; MAXW] = std::array::from_fn(|l| slave(jobs[l]).is_some());
+        let is_passive: [bool; MAXW] = std::array::from_fn(|l| matches!(jobs[l].ctrl, Controller::Passive));
+        let p = P::<S> {
+            ks: v(f(&|j| j.car.ks)),
+            cs: v(f(&|j| j.car.cs)),
+            kt: v(f(&|j| j.car.kt)),
+            ct: v(f(&|j| j.car.ct)),
+            inv_ms: v(f(&|j| 1.0 / j.car.ms)),
+            inv_mu: v(f(&|j| 1.0 / j.car.mu)),
+            s_over_eta: v(f(&|j| j.act.area / j.act.eta)),
+            neg_beta: v(f(&|j| -j.act.beta)),
+            eta_alpha_s: v(f(&|j| j.act.eta * j.act.alpha * j.act.area)),
+            eta_sigma: v(f(&|j| j.act.eta * j.act.sigma)),
+            inv_eta: v(f(&|j| 1.0 / j.act.eta)),
+            inv_tau: v(f(&|j| 1.0 / j.act.tau)),
+            floor2: v(f(&|j| j.act.w0_floor * j.act.w0_floor)),
+            ps: v(f(&|j| j.act.ps)),
+            xv_lo: v(f(&|j| -j.act.xv_max)),
+            xv_hi: v(f(&|j| j.act.xv_max)),
+            k: std::array::from_fn(|i| v(f(&|j| slave(j).map_or(0.0, |s| s.k[i])))),
+            neg_h1: v(f(&|j| slave(j).map_or(0.0, |s| -s.h1))),
+            neg_gamma: v(f(&|j| slave(j).map_or(0.0, |s| -s.gamma_tau))),
+            tau_min: v(f(&|j| slave(j).map_or(1.0, |s| s.tau_min))),
+            tau_max: v(f(&|j| slave(j).map_or(1.0, |s| s.tau_max))),
+            neg_boe: v(f(&|j| -(j.act.beta / j.act.eta))),
+            alpha_s: v(f(&|j| j.act.alpha * j.act.area)),
+            sigma: v(f(&|j| j.act.sigma)),
+            dt: v(f(&|j| j.cfg.dt)),
+            h2: v(f(&|j| 0.5 * j.cfg.dt)),
+            dt6: v(f(&|j| j.cfg.dt / 6.0)),
+            ms: v(std::array::from_fn(|l| if is_ms[l] { 1.0 } else { 0.0 })),
+            passive: v(std::array::from_fn(|l| if is_passive[l] { 1.0 } else { 0.0 })),
+            not_passive: v(std::array::from_fn(|l| if is_passive[l] { 0.0 } else { 1.0 })),
+            wk: std::array::from_fn(|s| std::array::from_fn(|c| v(wk[s][c]))),
+        };
+        let dt_l = f(&|j| j.cfg.dt);
+        let n: [usize; MAXW] = std::array::from_fn(|l| jobs[l].cfg.n_steps);
+        let n_max = n[..w].iter().copied().max().unwrap_or(0);
+        let roads: [LaneRoad<'_>; MAXW] = std::array::from_fn(|l| {
+            let i = g.idx[l.min(live - 1)];
+            match (jobs[l].road, g.tables.of_job[i]) {
+                (Road::Profile { heights }, _) => LaneRoad::Profile(heights.as_slice()),
+                (_, Some(t)) => LaneRoad::Table(g.tables.tables[t].as_slice()),
+                _ => LaneRoad::Zero,
+            }
+        });
+        let valve: [Option<&[f64]>; MAXW] = std::array::from_fn(|l| match jobs[l].ctrl {
+            Controller::Valve(u) => Some(u.as_slice()),
+            _ => None,
+        });
+        let any_valve = valve[..w].iter().any(|v| v.is_some());
+        let same_n = n[..w].iter().all(|&m| m == n[0]);
+        let shared_road: Option<LaneRoad<'_>> = match roads[0] {
+            LaneRoad::Zero if roads[..w].iter().all(|r| matches!(r, LaneRoad::Zero)) => Some(LaneRoad::Zero),
+            LaneRoad::Table(t0)
+                if same_n && roads[..w].iter().all(|r| matches!(r, LaneRoad::Table(t) if std::ptr::eq(t.as_ptr(), t0.as_ptr()))) =>
+            {
+                Some(LaneRoad::Table(t0))
+            }
+            _ => None,
+        };
+        let inv_static_load = f(&|j| 1.0 / j.car.static_tire_load());
+        let inv_zmax = f(&|j| 1.0 / j.cfg.zmax);
+        let inv_force_limit = f(&|j| 1.0 / j.cfg.force_limit);
+
+        let mut x: [S; 6] = std::array::from_fn(|i| {
+            v(std::array::from_fn(|l| if is_passive[l] && i >= 4 { 0.0 } else { jobs[l].cfg.x0[i] }))
+        });
+        let mut tau_hat = v(f(&|j| slave(j).map_or(1.0, |s| s.tau_hat0)));
+        let cap = ring.cap;
+        ring.buf.clear();
+        ring.buf.resize(2 * MAXW * cap, 0.0);
+        let delay: [usize; MAXW] = std::array::from_fn(|l| delay_of(jobs[l]));
+        let mut wslot = 0usize;
+        let mut rslot: [usize; MAXW] = std::array::from_fn(|l| (cap - delay[l]) % cap);
+        let same_delay = delay[..w].iter().all(|&d| d == delay[0]);
+        let mut next_end = n[..w].iter().copied().min().unwrap_or(0);
+
+        let z = S::splat(0.0);
+        let one = S::splat(1.0);
+        let two = S::splat(2.0);
+        let nan = S::splat(f64::NAN);
+        let bound = S::splat(1e6);
+        let (mut peak_acc, mut sum_acc2, mut sum_wk2, mut sum_e2, mut n_e, mut floor_steps) = (z, z, z, z, z, z);
+        let (mut max_x1, mut max_x2, mut max_x5, mut max_x6) = (z, z, z, z);
+        let mut wks = [[z; 2]; 4];
+        let full: u32 = if w >= 32 { u32::MAX } else { (1u32 << w) - 1 };
+        let mut active: u32 = full;
+
+        // Snapshot of one lane's accumulators into its Metrics.
+        macro_rules! end_lane {
+            ($l:expr, $k:expr, $div:expr) => {{
+                let l = $l;
+                if l < live {
+                    let mut a = [[0.0; MAXW]; 11];
+                    for (d, s) in a.iter_mut().zip([peak_acc, sum_acc2, sum_wk2, sum_e2, n_e, floor_steps,
+                                                    max_x1, max_x2, max_x5, max_x6, tau_hat]) {
+                        s.store(d);
+                    }
+                    out[l] = finish(
+                        jobs[l], $k as u64 + 1, a[0][l], a[1][l], if wk_ok[l] { a[2][l] } else { f64::NAN },
+                        a[3][l], a[4][l] as u64, a[6][l], a[7][l], a[8][l], a[9][l], a[5][l] as u64,
+                        if is_ms[l] { a[10][l] } else { f64::NAN }, $div,
+                        inv_zmax[l], inv_static_load[l], inv_force_limit[l],
+                    );
+                }
+            }};
+        }
+
+        for k in 0..=n_max {
+            let (r0, rm, re) = match shared_road {
+                Some(LaneRoad::Zero) => (z, z, z),
+                Some(LaneRoad::Table(t)) => {
+                    let kk = k.min(n[0]);
+                    (S::splat(t[2 * kk]), S::splat(t[2 * kk + 1]), S::splat(t[2 * kk + 2]))
+                }
+                _ => {
+                    let (mut a, mut b, mut c) = ([0.0; MAXW], [0.0; MAXW], [0.0; MAXW]);
+                    for l in 0..w {
+                        let kk = k.min(n[l]);
+                        match roads[l] {
+                            LaneRoad::Zero => {}
+                            LaneRoad::Table(t) => {
+                                a[l] = t[2 * kk];
+                                b[l] = t[2 * kk + 1];
+                                c[l] = t[2 * kk + 2];
+                            }
+                            LaneRoad::Profile(h) => {
+                                let s = kk.min(n[l] - 1);
+                                let q = (h[s + 1] - h[s]) / dt_l[l];
+                                a[l] = q;
+                                b[l] = q;
+                                c[l] = q;
+                            }
+                        }
+                    }
+                    (S::load(&a), S::load(&b), S::load(&c))
+                }
+            };
+
+            let mut k1 = deriv(&p, &x, z, r0);
+            let arg = p.ps.sub(sgn(x[5]).mul(x[4]).mul(p.inv_eta));
+            let w0 = arg.max_onto(p.floor2).sqrt();
+            floor_steps = floor_steps.add(arg.lt_sel(p.floor2, p.not_passive, z));
+
+            let mut uh = z;
+            let mut uhd = z;
+            for i in 0..5 {
+                uh = uh.add(p.k[i].mul(x[i]));
+                uhd = uhd.add(p.k[i].mul(k1[i]));
+            }
+            let (ud, udd) = {
+                let b = 2 * MAXW * wslot;
+                uh.store(&mut ring.buf[b..b + MAXW]);
+                uhd.store(&mut ring.buf[b + MAXW..b + 2 * MAXW]);
+                wslot = if wslot + 1 == cap { 0 } else { wslot + 1 };
+                if same_delay {
+                    let b = 2 * MAXW * rslot[0];
+                    let r = if rslot[0] + 1 == cap { 0 } else { rslot[0] + 1 };
+                    rslot[0] = r;
+                    (S::load(&ring.buf[b..b + MAXW]), S::load(&ring.buf[b + MAXW..b + 2 * MAXW]))
+                } else {
+                    let (mut a, mut c) = ([0.0; MAXW], [0.0; MAXW]);
+                    for l in 0..w {
+                        let b = 2 * MAXW * rslot[l];
+                        a[l] = ring.buf[b + l];
+                        c[l] = ring.buf[b + MAXW + l];
+                        rslot[l] = if rslot[l] + 1 == cap { 0 } else { rslot[l] + 1 };
+                    }
+                    (S::load(&a), S::load(&c))
+                }
+            };
+
+            let u_ext = if any_valve {
+                let mut a = [0.0; MAXW];
+                for l in 0..w {
+                    if let Some(c) = valve[l] {
+                        a[l] = c[k.min(c.len() - 1)];
+                    }
+                }
+                S::load(&a)
+            } else {
+                z
+            };
+            let vv = x[5].mul(w0);
+            let el = vv.sub(ud);
+            let phi = p.neg_boe.mul(x[4]).sub(p.alpha_s.mul(x[2].sub(x[3]))).add(p.sigma.mul(vv));
+            let nu = p.neg_h1.mul(el).add(x[5].abs().mul(phi).div(two.mul(w0))).add(udd);
+            let u_law = x[5].add(tau_hat.div(w0).mul(nu));
+            let u = p.ms.nz_sel(u_law, u_ext);
+            let e = p.ms.nz_sel(el, nan);
+            let thd = p.neg_gamma.mul(el).mul(nu);
+
+            // Metrics sample.
+            let a = k1[2];
+            peak_acc = a.abs().max_onto(peak_acc);
+            sum_acc2 = sum_acc2.add(a.mul(a));
+            let mut y = a;
+            for s in 0..4 {
+                let c = &p.wk[s];
+                let yo = c[0].mul(y).add(wks[s][0]);
+                wks[s][0] = c[1].mul(y).sub(c[3].mul(yo)).add(wks[s][1]);
+                wks[s][1] = c[2].mul(y).sub(c[4].mul(yo));
+                y = yo;
+            }
+            sum_wk2 = sum_wk2.add(y.mul(y));
+            max_x1 = x[0].abs().max_onto(max_x1);
+            max_x2 = x[1].abs().max_onto(max_x2);
+            max_x5 = x[4].abs().max_onto(max_x5);
+            max_x6 = x[5].abs().max_onto(max_x6);
+            sum_e2 = sum_e2.add(e.ord_sel(e.mul(e), z));
+            n_e = n_e.add(e.ord_sel(one, z));
+
+            if k == next_end {
+                for l in 0..w {
+                    if active & (1 << l) != 0 && k == n[l] {
+                        active &= !(1 << l);
+                        end_lane!(l, k, f64::NAN);
+                    }
+                }
+                next_end = (0..w).filter(|&l| active & (1 << l) != 0).map(|l| n[l]).min().unwrap_or(usize::MAX);
+            }
+            if active == 0 {
+                break;
+            }
+
+            k1[5] = p.passive.nz_sel(z, u.sub(x[5]).mul(p.inv_tau));
+            let k2 = deriv(&p, &axpy(&x, &k1, p.h2), u, rm);
+            let k3 = deriv(&p, &axpy(&x, &k2, p.h2), u, rm);
+            let k4 = deriv(&p, &axpy(&x, &k3, p.dt), u, re);
+            for i in 0..6 {
+                x[i] = x[i].add(k1[i].add(k2[i].add(k3[i]).mul(two)).add(k4[i]).mul(p.dt6));
+            }
+            let x6 = x[5].lt_sel(p.xv_lo, p.xv_lo, x[5]);
+            x[5] = x6.gt_sel(p.xv_hi, p.xv_hi, x6);
+            let t = tau_hat.add(p.dt.mul(thd));
+            let t = t.lt_sel(p.tau_min, p.tau_min, t);
+            tau_hat = t.gt_sel(p.tau_max, p.tau_max, t);
+            let mut ok = full;
+            for i in 0..6 {
+                ok &= x[i].abs().lt_bits(bound);
+            }
+            let bad = active & !ok & full;
+            if bad != 0 {
+                let mut xs = [[0.0; MAXW]; 6];
+                for i in 0..6 {
+                    x[i].store(&mut xs[i]);
+                }
+                for l in 0..w {
+                    if bad & (1 << l) != 0 {
+                        active &= !(1 << l);
+                        end_lane!(l, k, (k + 1) as f64 * dt_l[l]);
+                        for xi in xs.iter_mut() {
+                            xi[l] = 0.0;
+                        }
+                    }
+                }
+                for i in 0..6 {
+                    x[i] = S::load(&xs[i]);
+                }
+                if active == 0 {
+                    break;
+                }
+            }
+        }
+    }
+}
+
 
 #[cfg(test)]
 mod tests {
