@@ -432,7 +432,7 @@ class _Store:
         self.path = os.fspath(path)
         self.manifest = manifest
         mpath = os.path.join(self.path, "manifest.json")
-        if os.path.isdir(self.path) and os.listdir(self.path):
+        if os.path.isdir(self.path) and [f for f in os.listdir(self.path) if not f.startswith(".tmp-")]:
             if not os.path.exists(mpath):
                 raise ValueError(f"results directory {self.path!r} is not empty and has no manifest.json: "
                                  f"refusing to write into it")
@@ -450,6 +450,8 @@ class _Store:
                 if old.get(k) != manifest[k]:
                     raise ValueError(f"results directory {self.path!r} belongs to another run: its {k} is "
                                      f"{old.get(k)!r}, this run's is {manifest[k]!r}")
+            if not os.path.exists(os.path.join(self.path, "inputs.npz")):  # killed right after the manifest
+                self._atomic(os.path.join(self.path, "inputs.npz"), lambda f: np.savez(f, **inputs))
         else:
             os.makedirs(self.path, exist_ok=True)
             self._atomic(mpath, lambda f: f.write(json.dumps(manifest, indent=2, sort_keys=True).encode()))
