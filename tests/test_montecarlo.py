@@ -217,6 +217,18 @@ def test_thread_pool_executor_equals_local(iso_samples, reference):
     _assert_same(reference, r)
 
 
+def test_process_pool_executor_equals_local(capsys):
+    import multiprocessing
+
+    from concurrent.futures import ProcessPoolExecutor
+
+    s = mc.mass_box(12, seed=1)
+    kw = dict(road="iso8608:C", t_end=0.05, chunk_size=5)
+    local = mc.monte_carlo(SEED_K, s, progress=True, **kw)  # with the tqdm bar
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as ex:
+        _assert_same(local, mc.monte_carlo(SEED_K, s, executor=ex, progress=False, **kw))
+
+
 def test_dask_local_cluster_equals_local(iso_samples, reference, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cl, \
