@@ -12,8 +12,11 @@ Peers:
                compiler). Timed on a shorter run and scaled linearly.
   * scipy   -- scipy.integrate.solve_ivp, one call per control step of dt with
                the input held (the way a user would drive a sampled controller),
-               RK45 at rtol=1e-9 / atol scaled per state (accuracy matched to
-               the fixed-step RK4: see the agreement check). Timed on a shorter
+               RK45 at rtol=1e-7 / atol scaled per state: accuracy matched to
+               the fixed-step RK4 at dt=1e-4, whose own truncation error against
+               the exact held-input solution is ~1e-6 relative here (tighter
+               tolerances change the agreement by less than that and only make
+               scipy slower). Timed on a shorter
                run and scaled.
   * numba   -- the same `loop` function under numba.njit (optional extra
                "bench": pip install suspension[bench]).
@@ -174,7 +177,7 @@ def run_scipy(n_steps: int) -> np.ndarray:
         return [rel, y[3] - rv, (-fs + fa) / ms, (fs - kt * y[1] - ct * (y[3] - rv) - fa) / mu,
                 -beta * y[4] - eta * alpha * area * rel + eta * sigma * y[5] * w0, (u - y[5]) / tau]
 
-    atol = np.array([1e-12, 1e-12, 1e-10, 1e-10, 1e-12, 1e-14])
+    atol = np.array([1e-10, 1e-10, 1e-8, 1e-8, 1e-10, 1e-12])
     x = np.zeros(6)
     out = np.zeros((n_steps + 1, 6))
     for k in range(n_steps + 1):
@@ -192,10 +195,29 @@ def run_scipy(n_steps: int) -> np.ndarray:
         phi = -beta / eta * x[4] - alpha * area * (x[2] - x[3]) + sigma * v
         nu = -h1 * e + abs(x[5]) * phi / (2.0 * w0) + udd
         u = x[5] + tau_hat / w0 * nu
-        sol = solve_ivp(rhs, (t, t + DT), x, method="RK45", rtol=1e-9, atol=atol, args=(u,))
+        sol = solve_ivp(rhs, (t, t + DT), x, method="RK45", rtol=1e-7, atol=atol, args=(u,))
         x = sol.y[:, -1]
         tau_hat = min(max(tau_hat - DT * gam * e * nu, tmin), tmax)
     return out
+
+
+def batch_args(n_runs: int) -> dict:
+    """Arguments of suspension._core.simulate_batch for n_runs copies of the closed loop."""
+    from suspension.simulate import actuator_tuple, car_tuple
+
+    h1, gam, tau0, tmin, tmax = CTRL.slave_params()
+    one = np.ones(n_runs)
+    return dict(
+        car=car_tuple(CAR), actuator=actuator_tuple(ACT),
+        ms=CAR.ms * one, mu=CAR.mu * one, tau=ACT.tau * one, delay=DELAY * one,
+        controller=np.full(n_runs, 2, dtype=np.int64),
+        gain=np.tile(np.asarray(SEED_K, dtype=float), (n_runs, 1)),
+        slave=np.tile([h1, gam, tau0, tmin, tmax], (n_runs, 1)).astype(float),
+        road_kind=np.full(n_runs, 1, dtype=np.int64),
+        road_params=np.tile([ROAD.height, ROAD.frequency, ROAD.start], (n_runs, 1)).astype(float),
+        road_seed=np.zeros(n_runs, dtype=np.uint64), run_index=np.arange(n_runs, dtype=np.uint64),
+        dt=DT, n_steps=round(T_END / DT),
+    )
 
 
 def run_core(t_end: float = T_END):
@@ -220,7 +242,7 @@ def rel_err(a: np.ndarray, b: np.ndarray) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="shorter peer runs (for a smoke test)")
-    ap.add_argument("--batch", type=int, default=16, help="runs in the two-core batch")
+    ap.add_argument("--batch", type=int, default=64, help="runs in the two-core batch")
     args = ap.parse_args()
     n = round(T_END / DT)
     n_py = 1000 if args.quick else 3000  # python loop: 0.1 / 0.3 s of the 3 s, scaled
@@ -236,7 +258,7 @@ def main() -> int:
     py = run_python(n_py)
     checks.append(("python RK4 loop", rel_err(py, core[: n_py + 1]), 1e-9, f"first {n_py} steps"))
     sp = run_scipy(n_sp)
-    checks.append(("scipy solve_ivp", rel_err(sp, core[: n_sp + 1]), 1e-6, f"first {n_sp} steps"))
+    checks.append(("scipy solve_ivp", rel_err(sp, core[: n_sp + 1]), 1e-5, f"first {n_sp} steps"))
     if numba is not None:
         nb = run_numba(n)
         checks.append(("numba njit loop", rel_err(nb, core), 1e-9, f"all {n} steps"))
@@ -270,17 +292,33 @@ def main() -> int:
     nb_runs = args.batch
     workers = 2
     core_batch = getattr(suspension._core, "simulate_batch", None)
-    how_core = "ThreadPoolExecutor(2) over suspension.simulate (the core releases the GIL)"
+    print(f"\nbatch of {nb_runs} trajectories on {workers} threads:")
+    tb_core = None
     if core_batch is not None:
-        how_core += "; suspension._core.simulate_batch exists but its signature is another issue's: not used here"
-
+        kw = batch_args(nb_runs)
+        # Agreement first: the batch's metrics against suspension.simulate, bitwise.
+        single = run_core().metrics
+        for lanes in (None, 1):
+            got = core_batch(**kw, threads=workers, lanes=lanes)
+            same = all(float(got[f][0]) == getattr(single, f) for f in ("rms_acc", "peak_acc", "wk_rms", "max_force"))
+            if not same:
+                print(f"  simulate_batch(lanes={lanes}) disagrees with simulate: not timing it", file=sys.stderr)
+                return 1
+        for lanes, label in ((None, "SIMD lane kernel"), (1, "scalar loop per run")):
+            t = best_of(lambda: core_batch(**kw, threads=workers, lanes=lanes), 3)
+            print(f"  suspension core    {t:8.3f} s  {t / (nb_runs * n) * 1e9:8.2f} ns/trajectory-step  "
+                  f"[suspension._core.simulate_batch(threads=2, lanes={lanes}): {label}; metrics bit-identical to simulate]")
+            if lanes is None:
+                tb_core = t
     def core_pool():
         with ThreadPoolExecutor(workers) as ex:
             list(ex.map(lambda _: run_core(), range(nb_runs)))
 
-    tb_core = best_of(core_pool, 2)
-    print(f"\nbatch of {nb_runs} trajectories on {workers} threads:")
-    print(f"  suspension core    {tb_core:8.3f} s  {tb_core / (nb_runs * n) * 1e9:8.2f} ns/trajectory-step  [{how_core}]")
+    t_pool = best_of(core_pool, 2)
+    print(f"  suspension core    {t_pool:8.3f} s  {t_pool / (nb_runs * n) * 1e9:8.2f} ns/trajectory-step  "
+          f"[ThreadPoolExecutor(2) over suspension.simulate, trajectories recorded; the core releases the GIL]")
+    if tb_core is None:
+        tb_core = t_pool
     if numba is not None:
         def numba_pool():
             with ThreadPoolExecutor(workers) as ex:

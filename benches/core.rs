@@ -79,9 +79,9 @@ fn trajectory(c: &mut Criterion) {
     g.bench_function("bump_3s_dt1e-4_master_slave_scalar", |b| {
         b.iter(|| simulate(black_box(&car), &act, &ctrl, &road, &cfg).unwrap())
     });
-    // One trajectory through the lane kernel (a 4-lane group, 3 lanes padding).
+    // One trajectory through the lane kernel (one 4-lane AVX2 group, 3 lanes padding).
     let job = [LaneJob { car: &car, act: &act, ctrl: &ctrl, road: &road, cfg: &cfg }];
-    let k = Kernel::detect();
+    let k = if Kernel::Avx2.available() { Kernel::Avx2 } else { Kernel::Portable };
     g.bench_function(format!("bump_3s_dt1e-4_master_slave_lanes_{k:?}_x4"), |b| {
         b.iter(|| simulate_lanes_using(black_box(&job), k, 4).unwrap())
     });

@@ -88,8 +88,8 @@ impl Kernel {
     pub fn default_lanes(self) -> usize {
         match self {
             Kernel::Portable => 4,
-            Kernel::Avx2 => 4,
-            Kernel::Avx512 => 8,
+            Kernel::Avx2 => 8,
+            Kernel::Avx512 => 16,
         }
     }
 }
