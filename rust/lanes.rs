@@ -25,6 +25,7 @@
 //! at the half-step stage times, by `Road::at` itself (so the values are the
 //! scalar path's); a Profile is read directly (its slope is constant over a step).
 //! Only metrics are produced (`cfg.record` / `decimate` are ignored).
+#![allow(clippy::needless_range_loop)] // per-lane / per-component index loops are the clearest form here
 
 use crate::error::{CoreError, CoreResult};
 use crate::iso2631::WkFilter;
