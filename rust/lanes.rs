@@ -948,7 +948,7 @@ mod simd {
     }
 
     #[inline(always)]
-    unsafe fn deriv<S: Simd>(p: &P<S>, y: &[S; 6], u: S, xrd: S) -> [S; 6] {
+    unsafe fn deriv<S: Simd, const MIXED: bool>(p: &P<S>, y: &[S; 6], u: S, xrd: S) -> [S; 6] {
         let z = S::splat(0.0);
         let rel_v = y[2].sub(y[3]);
         let fs = p.ks.mul(y[0]).add(p.cs.mul(rel_v));
@@ -963,8 +963,8 @@ mod simd {
             wv,
             fa.sub(fs).mul(p.inv_ms), // (-fs + fa) exactly
             fs.sub(p.kt.mul(y[1])).sub(p.ct.mul(wv)).sub(fa).mul(p.inv_mu),
-            p.passive.nz_sel(z, dx5),
-            p.passive.nz_sel(z, dx6),
+            if MIXED { p.passive.nz_sel(z, dx5) } else { dx5 },
+            if MIXED { p.passive.nz_sel(z, dx6) } else { dx6 },
         ]
     }
 
@@ -979,8 +979,20 @@ mod simd {
         v
     }
 
+    /// The kernel; MIXED = the group has passive or valve lanes (else every
+    /// lane is master-slave and the per-lane controller selects are skipped).
     #[inline(always)]
     pub(super) unsafe fn run_simd<S: Simd>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+        let all_ms = g.idx.iter().all(|&i| matches!(g.jobs[i].ctrl, Controller::MasterSlave(_)));
+        if all_ms {
+            run_simd_k::<S, false>(g, ring, out)
+        } else {
+            run_simd_k::<S, true>(g, ring, out)
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn run_simd_k<S: Simd, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
         let w = S::W;
         let live = g.idx.len();
         let jobs: [&LaneJob<'_>; MAXW] = std::array::from_fn(|l| &g.jobs[g.idx[l.min(live - 1)]]);
@@ -1144,7 +1156,7 @@ mod simd {
                 }
             };
 
-            let mut k1 = deriv(&p, &x, z, r0);
+            let mut k1 = deriv::<S, MIXED>(&p, &x, z, r0);
             let arg = p.ps.sub(sgn(x[5]).mul(x[4]).mul(p.inv_eta));
             let w0 = arg.max_onto(p.floor2).sqrt();
             floor_steps = floor_steps.add(arg.lt_sel(p.floor2, p.not_passive, z));
@@ -1193,8 +1205,8 @@ mod simd {
             let phi = p.neg_boe.mul(x[4]).sub(p.alpha_s.mul(x[2].sub(x[3]))).add(p.sigma.mul(vv));
             let nu = p.neg_h1.mul(el).add(x[5].abs().mul(phi).div(two.mul(w0))).add(udd);
             let u_law = x[5].add(tau_hat.div(w0).mul(nu));
-            let u = p.ms.nz_sel(u_law, u_ext);
-            let e = p.ms.nz_sel(el, nan);
+            let u = if MIXED { p.ms.nz_sel(u_law, u_ext) } else { u_law };
+            let e = if MIXED { p.ms.nz_sel(el, nan) } else { el };
             let thd = p.neg_gamma.mul(el).mul(nu);
 
             // Metrics sample.
@@ -1230,10 +1242,11 @@ mod simd {
                 break;
             }
 
-            k1[5] = p.passive.nz_sel(z, u.sub(x[5]).mul(p.inv_tau));
-            let k2 = deriv(&p, &axpy(&x, &k1, p.h2), u, rm);
-            let k3 = deriv(&p, &axpy(&x, &k2, p.h2), u, rm);
-            let k4 = deriv(&p, &axpy(&x, &k3, p.dt), u, re);
+            let d6 = u.sub(x[5]).mul(p.inv_tau);
+            k1[5] = if MIXED { p.passive.nz_sel(z, d6) } else { d6 };
+            let k2 = deriv::<S, MIXED>(&p, &axpy(&x, &k1, p.h2), u, rm);
+            let k3 = deriv::<S, MIXED>(&p, &axpy(&x, &k2, p.h2), u, rm);
+            let k4 = deriv::<S, MIXED>(&p, &axpy(&x, &k3, p.dt), u, re);
             for i in 0..6 {
                 x[i] = x[i].add(k1[i].add(k2[i].add(k3[i]).mul(two)).add(k4[i]).mul(p.dt6));
             }
