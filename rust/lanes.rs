@@ -1087,7 +1087,7 @@ mod simd {
         let mut tau_hat = v(f(&|j| slave(j).map_or(1.0, |s| s.tau_hat0)));
         let cap = ring.cap;
         ring.buf.clear();
-        ring.buf.resize(2 * MAXW * cap, 0.0);
+        ring.buf.resize(2 * w * cap, 0.0);
         let delay: [usize; MAXW] = std::array::from_fn(|l| delay_of(jobs[l]));
         let mut wslot = 0usize;
         let mut rslot: [usize; MAXW] = std::array::from_fn(|l| (cap - delay[l]) % cap);
@@ -1168,21 +1168,21 @@ mod simd {
                 uhd = uhd.add(p.k[i].mul(k1[i]));
             }
             let (ud, udd) = {
-                let b = 2 * MAXW * wslot;
-                uh.store(&mut ring.buf[b..b + MAXW]);
-                uhd.store(&mut ring.buf[b + MAXW..b + 2 * MAXW]);
+                let b = 2 * w * wslot;
+                uh.store(&mut ring.buf[b..b + w]);
+                uhd.store(&mut ring.buf[b + w..b + 2 * w]);
                 wslot = if wslot + 1 == cap { 0 } else { wslot + 1 };
                 if same_delay {
-                    let b = 2 * MAXW * rslot[0];
+                    let b = 2 * w * rslot[0];
                     let r = if rslot[0] + 1 == cap { 0 } else { rslot[0] + 1 };
                     rslot[0] = r;
-                    (S::load(&ring.buf[b..b + MAXW]), S::load(&ring.buf[b + MAXW..b + 2 * MAXW]))
+                    (S::load(&ring.buf[b..b + w]), S::load(&ring.buf[b + w..b + 2 * w]))
                 } else {
                     let (mut a, mut c) = ([0.0; MAXW], [0.0; MAXW]);
                     for l in 0..w {
-                        let b = 2 * MAXW * rslot[l];
+                        let b = 2 * w * rslot[l];
                         a[l] = ring.buf[b + l];
-                        c[l] = ring.buf[b + MAXW + l];
+                        c[l] = ring.buf[b + w + l];
                         rslot[l] = if rslot[l] + 1 == cap { 0 } else { rslot[l] + 1 };
                     }
                     (S::load(&a), S::load(&c))
@@ -1428,6 +1428,30 @@ mod tests {
         let auto = simulate_lanes(&jobs);
         for (a, s) in auto.iter().zip(&scalar) {
             assert!(same(a.as_ref().unwrap(), s));
+        }
+    }
+
+    /// Lanes sharing one delay and one road (the vector-load ring path and the
+    /// broadcast road path), 20 jobs: partial last groups at every width.
+    #[test]
+    fn shared_delay_and_road_equal_scalar_bitwise() {
+        let road = Road::bump(0.06, 8.0, 0.0).unwrap();
+        let cfg = SimConfig { n_steps: 4000, delay_steps: 20, record: false, ..Default::default() };
+        let cars: Vec<Car> = (0..20).map(|i| Car { ms: 800.0 + 20.0 * i as f64, ..Car::default() }).collect();
+        let act = Actuator::default();
+        let ctrl = ms(SEED_K, 200.0, 0.05);
+        let jobs: Vec<LaneJob<'_>> = cars.iter().map(|c| LaneJob { car: c, act: &act, ctrl: &ctrl, road: &road, cfg: &cfg }).collect();
+        let scalar: Vec<Metrics> = cars.iter().map(|c| simulate(c, &act, &ctrl, &road, &cfg).unwrap().metrics).collect();
+        for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::Avx512] {
+            if !kernel.available() {
+                continue;
+            }
+            for lanes in SUPPORTED_LANES {
+                let got = simulate_lanes_using(&jobs, kernel, lanes).unwrap();
+                for (i, (g, s)) in got.iter().zip(&scalar).enumerate() {
+                    assert!(same(g.as_ref().unwrap(), s), "{kernel:?} x{lanes} job {i}");
+                }
+            }
         }
     }
 
