@@ -23,7 +23,7 @@ fn row(i: usize, n: usize) -> BatchRow {
         road: RoadSpec::Bump { height: 0.06, freq: 8.0, t0: 0.0 },
         ctrl: CtrlKind::MasterSlave,
         slave: SlaveParams {
-            k: Gain::new(19.2347, 66.7809, 2.2915, -4.8484, -2.3538),
+            k: Gain::from_column_slice(&suspension::params::SEED_K),
             h1: 200.0,
             gamma_tau: 0.05,
             tau_hat0: 1.0 / 30.0,

@@ -18,7 +18,7 @@ use suspension::road::Road;
 use suspension::sim::{simulate, Controller, SimConfig};
 use suspension::slave::{adapt, slave_law, SlaveParams};
 
-const SEED_K: [f64; 5] = [19.2347, 66.7809, 2.2915, -4.8484, -2.3538];
+use suspension::params::SEED_K;
 
 fn slave_params(k: [f64; 5]) -> SlaveParams {
     // The Python defaults: MasterSlave(SEED_K, h1=200, gamma_tau=0.05).

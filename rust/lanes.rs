@@ -130,7 +130,7 @@ pub fn simulate_lanes_using(jobs: &[LaneJob<'_>], kernel: Kernel, lanes: usize) 
     let tables = RoadTables::build(jobs, &valid);
     let max_delay = valid.iter().map(|&i| delay_of(&jobs[i])).max().unwrap_or(0);
     let mut ring = Ring { cap: max_delay + 1, buf: Vec::new() };
-    let mut metrics = vec![empty_metrics(); 32];
+    let mut metrics = vec![Metrics::empty(); 32];
     for chunk in valid.chunks(lanes) {
         let g = Group { jobs, idx: chunk, tables: &tables };
         dispatch(kernel, lanes, &g, &mut ring, &mut metrics);
@@ -146,25 +146,6 @@ fn delay_of(j: &LaneJob<'_>) -> usize {
         j.cfg.delay_steps
     } else {
         0
-    }
-}
-
-fn empty_metrics() -> Metrics {
-    Metrics {
-        peak_acc: 0.0,
-        rms_acc: 0.0,
-        wk_rms: f64::NAN,
-        max_deflection: 0.0,
-        max_deflection_ratio: 0.0,
-        max_tire_ratio: 0.0,
-        max_force: 0.0,
-        max_force_ratio: 0.0,
-        max_valve: 0.0,
-        rms_tracking: f64::NAN,
-        final_tau_hat: f64::NAN,
-        w0_floor_steps: 0,
-        diverged_at: f64::NAN,
-        samples: 0,
     }
 }
 
@@ -1304,7 +1285,7 @@ mod tests {
         })
     }
 
-    const SEED_K: [f64; 5] = [19.2347, 66.7809, 2.2915, -4.8484, -2.3538];
+    use crate::params::SEED_K;
 
     struct Case {
         car: Car,

@@ -37,6 +37,26 @@ pub struct Metrics {
 }
 
 impl Metrics {
+    /// The figures before the first sample (maxima 0, "not applicable" NaN).
+    pub fn empty() -> Self {
+        Metrics {
+            peak_acc: 0.0,
+            rms_acc: 0.0,
+            wk_rms: f64::NAN,
+            max_deflection: 0.0,
+            max_deflection_ratio: 0.0,
+            max_tire_ratio: 0.0,
+            max_force: 0.0,
+            max_force_ratio: 0.0,
+            max_valve: 0.0,
+            rms_tracking: f64::NAN,
+            final_tau_hat: f64::NAN,
+            w0_floor_steps: 0,
+            diverged_at: f64::NAN,
+            samples: 0,
+        }
+    }
+
     pub fn diverged(&self) -> bool {
         !self.diverged_at.is_nan()
     }
@@ -61,22 +81,7 @@ impl MetricsAcc {
     /// must lie below Nyquist); wk_rms is then NaN.
     pub fn new(dt: f64, zmax: f64, static_load: f64, force_limit: f64) -> Self {
         MetricsAcc {
-            m: Metrics {
-                peak_acc: 0.0,
-                rms_acc: 0.0,
-                wk_rms: f64::NAN,
-                max_deflection: 0.0,
-                max_deflection_ratio: 0.0,
-                max_tire_ratio: 0.0,
-                max_force: 0.0,
-                max_force_ratio: 0.0,
-                max_valve: 0.0,
-                rms_tracking: f64::NAN,
-                final_tau_hat: f64::NAN,
-                w0_floor_steps: 0,
-                diverged_at: f64::NAN,
-                samples: 0,
-            },
+            m: Metrics::empty(),
             sum_acc2: 0.0,
             sum_wk2: 0.0,
             sum_e2: 0.0,

@@ -4,6 +4,10 @@
 
 use crate::error::{nonnegative, positive, CoreError, CoreResult};
 
+/// The seed's published master gain (section IV) on x1..x5, in m sqrt(Pa) per state
+/// unit. Unstable under the seed's own 5 ms delay (docs/model.md erratum 11).
+pub const SEED_K: [f64; 5] = [19.2347, 66.7809, 2.2915, -4.8484, -2.3538];
+
 /// Quarter-car mechanics (seed eq. 1, section IV).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Car {

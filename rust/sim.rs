@@ -256,7 +256,7 @@ mod tests {
     #[test]
     fn rest_stays_at_rest() {
         let p = SlaveParams {
-            k: Gain::new(19.2347, 66.7809, 2.2915, -4.8484, -2.3538),
+            k: Gain::from_column_slice(&crate::params::SEED_K),
             h1: 200.0,
             gamma_tau: 1e-3,
             tau_hat0: 1.0 / 30.0,

@@ -33,6 +33,7 @@ import scipy.linalg as sla
 from scipy.optimize import brentq, minimize_scalar
 
 from .errors import DesignVerificationError, InfeasibleDesignError
+from . import params as _params
 from .params import HydraulicActuator, QuarterCar, Uncertainty
 
 __all__ = [
@@ -54,7 +55,8 @@ __all__ = [
 ]
 
 #: The seed's published master gain (section IV), in the units of eq. (7): v = K x.
-SEED_K = np.array([19.2347, 66.7809, 2.2915, -4.8484, -2.3538])
+SEED_K = np.array(_params.SEED_K)
+SEED_K.setflags(write=False)
 
 
 # --------------------------------------------------------------------------- model

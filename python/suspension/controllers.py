@@ -14,13 +14,15 @@ from typing import Any, Callable, Tuple, Union
 
 import numpy as np
 
+from . import params
 from .params import check_nonnegative, check_positive, real_array
 
 __all__ = ["Passive", "ValveCommand", "MasterSlave", "Controller", "SEED_K",
            "DEFAULT_H1", "DEFAULT_GAMMA_TAU", "DEFAULT_TAU_BOUNDS"]
 
 #: The seed's published gain (section IV), on x1..x5, in m*sqrt(Pa) per state unit.
-SEED_K = np.array([19.2347, 66.7809, 2.2915, -4.8484, -2.3538])
+SEED_K = np.array(params.SEED_K)
+SEED_K.setflags(write=False)
 
 #: Slave error decay rate [1/s]; chosen in docs/model.md sec. 6.3.
 DEFAULT_H1 = 200.0

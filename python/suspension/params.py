@@ -11,13 +11,19 @@ from dataclasses import dataclass, fields, replace
 from typing import Optional
 
 __all__ = ["QuarterCar", "HydraulicActuator", "Uncertainty", "GRAVITY", "check_positive", "check_finite",
-           "check_nonnegative", "real_array"]
+           "check_nonnegative", "real_array", "SEED_K"]
+
+#: The seed's published master gain (section IV), on x1..x5, in m*sqrt(Pa) per state
+#: unit (v = K x, seed eq. 30). Unstable under the seed's own 5 ms delay (docs/model.md erratum 11).
+SEED_K = (19.2347, 66.7809, 2.2915, -4.8484, -2.3538)
 
 #: Standard gravity [m/s^2]; used in the tire-load ratio kt*x2/((ms+mu) g) (seed eq. 8).
 GRAVITY = 9.81
 
 
 def check_finite(name: str, value: float) -> float:
+    if isinstance(value, bool):  # True would pass as 1.0: almost always a mistake
+        raise ValueError(f"{name} must be a real number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):

@@ -33,7 +33,7 @@ import numpy as np
 
 from .controllers import SEED_K, MasterSlave, Passive, ValveCommand
 from .errors import DesignVerificationError, InfeasibleDesignError, SolverError
-from .params import HydraulicActuator, QuarterCar, Uncertainty
+from .params import HydraulicActuator, QuarterCar, Uncertainty, check_finite, check_nonnegative, check_positive
 from .roads import KMH, bump
 from .simulate import SimResult, simulate
 
@@ -117,19 +117,9 @@ def _as_bool(name: str, v: Any) -> bool:
 
 
 def _as_float(name: str, v: Any, *, positive: bool = True, nonneg: bool = False) -> float:
-    if isinstance(v, bool):
-        raise ValueError(f"{name} must be a number, got {v!r}")
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {v!r}") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{name} must be finite, got {v!r}")
-    if nonneg and x < 0:
-        raise ValueError(f"{name} must be >= 0, got {v!r}")
-    if positive and not nonneg and x <= 0:
-        raise ValueError(f"{name} must be > 0, got {v!r}")
-    return x
+    if nonneg:
+        return check_nonnegative(name, v)
+    return check_positive(name, v) if positive else check_finite(name, v)
 
 
 def _as_int(name: str, v: Any, lo: int) -> int:

@@ -215,7 +215,7 @@ def simulate(
     states = raw["states"]
     for a in ("t", "states", "u", "u_desired", "force", "tau_hat", "body_acc", "error", "road"):
         raw[a].setflags(write=False)
-    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run may hold huge values
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # a diverged run may hold huge values
         defl = states[:, 0] / zmax
         tire = car.kt * states[:, 1] / car.static_tire_load
     return SimResult(

@@ -35,7 +35,7 @@ import scipy.linalg as sla
 
 from . import analysis as _an
 from .errors import DesignVerificationError, InfeasibleDesignError, SolverError
-from .params import HydraulicActuator, QuarterCar, Uncertainty
+from .params import HydraulicActuator, QuarterCar, Uncertainty, check_nonnegative, check_positive
 
 __all__ = [
     "MasterDesign",
@@ -628,29 +628,15 @@ class MasterDesign:
 
 # ---------------------------------------------------------------- validation
 def _check_spec(uncertainty: Uncertainty, car: QuarterCar, delay, zmax, umax, eps, fmax, method) -> None:
-    def fin(name, v):
-        try:
-            x = float(v)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a real number, got {v!r}") from None
-        if not math.isfinite(x):
-            raise ValueError(f"{name} must be finite, got {v!r}")
-        return x
-
-    if fin("delay", delay) < 0:
-        raise ValueError(f"delay must be >= 0, got {delay!r}")
-    if fin("zmax", zmax) <= 0:
-        raise ValueError(f"zmax must be > 0, got {zmax!r}")
-    if umax is not None and fin("umax", umax) <= 0:
-        raise ValueError(f"umax must be > 0, got {umax!r}")
-    if fin("eps", eps) <= 0:
-        raise ValueError(f"eps must be > 0, got {eps!r}")
-    if fmax is not None and fin("fmax", fmax) <= 0:
-        raise ValueError(f"fmax must be > 0, got {fmax!r}")
+    check_nonnegative("delay", delay)
+    check_positive("zmax", zmax)
+    if umax is not None:
+        check_positive("umax", umax)
+    check_positive("eps", eps)
+    if fmax is not None:
+        check_positive("fmax", fmax)
     for name in ("ms", "mu"):
-        v = fin(f"uncertainty.{name}", getattr(uncertainty, name))
-        if v < 0:
-            raise ValueError(f"uncertainty.{name} must be >= 0, got {v!r}")
+        v = check_nonnegative(f"uncertainty.{name}", getattr(uncertainty, name))
         if v >= getattr(car, name):
             raise ValueError(f"uncertainty.{name}={v!r} must be smaller than car.{name}={getattr(car, name)!r}")
     if method not in METHODS:
