@@ -409,3 +409,8 @@ def test_extreme_valid_values_never_crash(car, act, K, x0, h1, gamma, height, de
     assert r.diverged or np.all(np.isfinite(r.states))
     if r.diverged:
         assert 0 < r.diverged_at <= n * dt + 1e-12
+
+
+def test_delay_of_absurd_length_is_value_error():
+    # Found by hypothesis: delay / dt overflowed to inf and round() raised OverflowError.
+    raises_named(lambda: s.simulate(road=roads.flat(), dt=1e-300, t_end=1e-300, delay=1e300), "delay")

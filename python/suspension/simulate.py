@@ -134,8 +134,11 @@ def steps_of(t_end: float, dt: float) -> int:
 
 def _check_delay(delay: float, dt: float) -> float:
     d = check_nonnegative("delay", delay)
-    n = round(d / dt)
-    if abs(d / dt - n) > 1e-9 * max(n, 1):
+    ratio = d / dt
+    if not ratio <= MAX_STEPS:
+        raise ValueError(f"delay={delay!r} is {ratio:.3g} steps of dt={dt!r}, more than the limit {MAX_STEPS:.0e}")
+    n = round(ratio)
+    if abs(ratio - n) > 1e-9 * max(n, 1):
         raise ValueError(f"delay={delay!r} must be a whole multiple of dt={dt!r}")
     return d
 
