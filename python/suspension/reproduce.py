@@ -19,9 +19,6 @@ Every option has the seed's value by default (:data:`DEFAULTS`); the CLI
 """
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import glob
 import json
 import math
 import os
@@ -180,41 +177,15 @@ def check_config(overrides: Optional[dict] = None) -> dict:
 
 
 # --------------------------------------------------------------------- helpers
-@contextlib.contextmanager
 def blas_threads(n: int = 1):
-    """Limit OpenBLAS threads (numpy's and scipy's) inside the block.
+    """Limit the BLAS threads of numpy and scipy inside the block (threadpoolctl).
 
     The analysis solves many tiny eigenproblems; with threaded OpenBLAS on a
-    loaded 2-core machine each one is 10-50x slower.  Best effort: a no-op
-    where the libraries are not found.
+    loaded 2-core machine each one is 10-50x slower.
     """
-    libs = []
-    try:
-        import numpy as _np
-        import scipy as _sp
+    from threadpoolctl import threadpool_limits
 
-        for base in (_np.__file__, _sp.__file__):
-            for p in glob.glob(os.path.join(os.path.dirname(base) + ".libs", "*openblas*")):
-                lib = ctypes.CDLL(p)
-                for s, g in (("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
-                             ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
-                             ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
-                             ("openblas_set_num_threads", "openblas_get_num_threads")):
-                    if hasattr(lib, s) and hasattr(lib, g):
-                        old = int(getattr(lib, g)())
-                        getattr(lib, s)(int(n))
-                        libs.append((getattr(lib, s), old))
-                        break
-    except Exception:  # pragma: no cover - best effort
-        pass
-    try:
-        yield
-    finally:
-        for setter, old in libs:
-            try:
-                setter(old)
-            except Exception:  # pragma: no cover
-                pass
+    return threadpool_limits(limits=int(n), user_api="blas")
 
 
 def _finite(x: Any) -> Optional[float]:
