@@ -401,3 +401,40 @@ def test_examples_run_small(script, tmp_path):
                        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() and (tmp_path / "fig.png").exists()
+
+
+def test_killed_process_keeps_chunks_and_resume_is_identical(tmp_path):
+    """A real SIGKILL in the middle of a run (no Python handler can run): every
+    chunk written before it survives intact, and resume=True gives the same
+    numbers as an uninterrupted run (reference: the same call without ``out``)."""
+    import signal
+    import time
+
+    out = tmp_path / "mc"
+    n, chunk = 200, 2
+    code = (
+        "import suspension as sp\n"
+        "from suspension import montecarlo as mc\n"
+        f"mc.monte_carlo(sp.SEED_K, {n}, road=mc.ISO8608('C'), t_end=3.0, seed=5, chunk_size={chunk},\n"
+        f"               threads=1, progress=False, out={str(out)!r})\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(out.glob("chunk_*.npz"))) < 2:
+            assert p.poll() is None, "the run ended before it could be killed"
+            assert time.monotonic() < deadline, "no chunk written within 60 s"
+            time.sleep(0.02)
+        p.send_signal(signal.SIGKILL)
+        p.wait(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == -signal.SIGKILL
+    (out / ".tmp-killed-midwrite.part").write_bytes(b"PK\x03")  # as a kill during a write leaves
+    kept = sorted(out.glob("chunk_*.npz"))
+    assert 2 <= len(kept) < n // chunk, len(kept)
+    kw = dict(road=mc.ISO8608("C"), t_end=3.0, seed=5, chunk_size=chunk, threads=1, progress=False)
+    resumed = mc.monte_carlo(SEED_K, n, out=out, resume=True, **kw)
+    _assert_same(mc.monte_carlo(SEED_K, n, **kw), resumed)
+    assert not list(out.glob(".tmp-*"))

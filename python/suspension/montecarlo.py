@@ -450,6 +450,14 @@ class _Store:
                 if old.get(k) != manifest[k]:
                     raise ValueError(f"results directory {self.path!r} belongs to another run: its {k} is "
                                      f"{old.get(k)!r}, this run's is {manifest[k]!r}")
+            # A write cut short by a killed process leaves a temporary file that was never
+            # renamed into place: it holds nothing valid, so a resume clears it.
+            for f in os.listdir(self.path):
+                if f.startswith(".tmp-") and f.endswith(".part"):
+                    try:
+                        os.unlink(os.path.join(self.path, f))
+                    except OSError:
+                        pass
             if not os.path.exists(os.path.join(self.path, "inputs.npz")):  # killed right after the manifest
                 self._atomic(os.path.join(self.path, "inputs.npz"), lambda f: np.savez(f, **inputs))
         else:
