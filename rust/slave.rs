@@ -58,6 +58,7 @@ pub struct SlaveOutput {
     pub tau_hat_dot: f64,
 }
 
+#[allow(clippy::too_many_arguments)]
 /// The law. `phi_coef` are (beta/eta, alpha S, varsigma) so that
 /// Phi = -beta x5/eta - alpha S (x3 - x4) + varsigma x6 w0 = x5'/eta (M11).
 #[inline(always)]
