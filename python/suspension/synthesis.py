@@ -104,20 +104,14 @@ class _NP:
         return np.eye(r)
 
 
-class _CP:
+class _CP(_NP):
+    """The same block builders over cvxpy expressions (constants stay numpy)."""
+
     def __init__(self, cp):
         self.cp = cp
 
     def bmat(self, rows):
         return self.cp.bmat(rows)
-
-    @staticmethod
-    def zeros(r, c):
-        return np.zeros((r, c))
-
-    @staticmethod
-    def eye(r):
-        return np.eye(r)
 
 
 def _peak_blocks(P_like, K_bar, plants: Sequence[Plant], umax: Optional[float], eps: float, lib, tag: str, X_like=None):
