@@ -17,7 +17,7 @@ from suspension.figures import FIGURES
 from suspension.reproduce import DEFAULTS, SEED_CLAIMS, check_config, run_reproduction
 
 # spec delay 5 ms (so the seed method fails and the published K diverges), short runs, coarse grids
-SMALL = dict(t_end=0.3, delay_sweep_points=3, freq_points=30, verify_grid=0, seed_check_delay=0.0,
+SMALL = dict(t_end=0.3, delay_sweep_points=3, gamma_curve_points=2, freq_points=30, verify_grid=0, seed_check_delay=0.0,
              methods=["wirtinger"])
 CLAIM_IDS = ["gamma_min", "K", "max_deflection", "max_tire_ratio", "valve", "tau_hat", "published_K_stable",
              "body_acc_vs_open_loop"]
@@ -107,6 +107,26 @@ def test_numbers_agree_with_direct_library_calls(repro):
     # the published K's verdict, from analysis directly
     root = analysis.rightmost_root(car, act, SEED_K, cfg["delay"], *verts[0])
     assert (root.real > 0) == (rep.report["published_k"]["verdict"] == "unstable")
+    # the certified-gamma curve, point by point (grid (0, 8 ms] with 2 points: 4 and 8 ms)
+    from suspension.errors import InfeasibleDesignError
+
+    cg = rep.report["delay_sweep"]["certified_gamma"]
+    assert set(cg) == {"seed", "wirtinger"}
+    for m, c in cg.items():
+        assert c["delays"] == pytest.approx([0.004, 0.008])
+        for t, g in zip(c["delays"], c["gamma"]):
+            try:
+                ref = design_master(car, act, Uncertainty(cfg["ms_uncertainty"], cfg["mu_uncertainty"]), delay=t,
+                                    zmax=cfg["zmax"], umax=cfg["umax"], eps=cfg["eps"], method=m, verify=False,
+                                    search_delay=False).gamma
+            except InfeasibleDesignError:
+                ref = None
+            assert (g is None) == (ref is None), (m, t, g, ref)
+            if ref is not None:
+                assert g == pytest.approx(ref, rel=1e-6)
+    # the seed's method has no certificate at 4 ms (its limit is ~2.66 ms); Wirtinger has at both
+    assert cg["seed"]["gamma"] == [None, None]
+    assert all(g is not None for g in cg["wirtinger"]["gamma"])
 
 
 def test_adaptation_and_plot_helper(repro):

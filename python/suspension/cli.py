@@ -153,7 +153,7 @@ _REPRO_TYPES: dict[str, Callable] = {
     "bump_height": pos_float, "bump_frequency": pos_float, "speed_kmh": pos_float,
     "t_end": pos_float, "dt": pos_float, "decimate": pos_int, "h1": pos_float, "gamma_tau": nonneg_float,
     "true_valve_tau": pos_float, "delay_sweep_max": pos_float, "delay_sweep_points": pos_int,
-    "freq_points": pos_int, "verify_grid": nonneg_int,
+    "freq_points": pos_int, "verify_grid": nonneg_int, "gamma_curve_points": nonneg_int,
 }
 
 
@@ -177,7 +177,7 @@ def _metavar(key: str) -> str:
     units = {"delay": "S", "ms_uncertainty": "KG", "mu_uncertainty": "KG", "zmax": "M", "umax": "M_SQRT_PA",
              "eps": "EPS", "methods": "LIST", "seed_check_delay": "S", "bump_height": "M", "bump_frequency": "HZ", "speed_kmh": "KMH",
              "t_end": "S", "dt": "S", "decimate": "N", "h1": "PER_S", "gamma_tau": "GAIN", "true_valve_tau": "S",
-             "delay_sweep_max": "S", "delay_sweep_points": "N", "freq_points": "N", "verify_grid": "N"}
+             "delay_sweep_max": "S", "delay_sweep_points": "N", "freq_points": "N", "verify_grid": "N", "gamma_curve_points": "N"}
     return units.get(key, key.upper())
 
 

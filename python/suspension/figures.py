@@ -282,6 +282,11 @@ def fig10(rep, ax=None):
     for de in rep.designs:
         axs[0].semilogy([de.design.delay * 1e3], [de.design.gamma], "*", ms=11, color=cols[de.name],
                         label=f"certified γ of {de.name} at {de.design.delay * 1e3:.3g} ms")
+    # Certified gamma of each method re-solved at each delay (no curve where it finds no certificate).
+    for j, (m, c) in enumerate(sorted(sw.get("certified_gamma", {}).items())):
+        g = np.array([np.nan if v is None else v for v in c["gamma"]], float)
+        axs[0].semilogy(np.asarray(c["delays"]) * 1e3, g, "s--", ms=4, lw=1.2, color=("k", "0.45")[j % 2],
+                        mfc="none", label=f"certified γ, method {m} re-solved per delay")
     axs[0].axhline(7.6986, color="k", ls=":", lw=0.9, label="seed's γ_min = 7.6986")
     axs[1].axhline(0.0, color="k", lw=0.8)
     for a in axs:

@@ -68,6 +68,7 @@ DEFAULTS: dict[str, Any] = {
     "true_valve_tau": 0.05,
     "delay_sweep_max": 0.008,
     "delay_sweep_points": 17,
+    "gamma_curve_points": 8,
     "freq_points": 400,
     "verify_grid": 3,
     "figures": True,
@@ -96,6 +97,9 @@ OPTION_HELP: dict[str, str] = {
     "true_valve_tau": "true valve time constant of the adaptation run [s] (default 0.05; nominal 1/30)",
     "delay_sweep_max": "largest delay of the gamma / rightmost-root sweep [s] (default 0.008)",
     "delay_sweep_points": "number of delays in that sweep [-] (default 17)",
+    "gamma_curve_points": "delays (evenly spaced in (0, delay_sweep_max]) at which the seed's method and the "
+                          "wirtinger method are re-solved for the certified gamma-against-delay curve [-] "
+                          "(default 8; 0 = off)",
     "freq_points": "frequencies in the frequency-response figure [-] (default 400)",
     "verify_grid": "mass-grid size n (n x n) of each design's verification [-] (default 3)",
     "figures": "write the PNG figures (true/false; default true)",
@@ -163,6 +167,7 @@ def check_config(overrides: Optional[dict] = None) -> dict:
     cfg["decimate"] = _as_int("decimate", cfg["decimate"], 1)
     cfg["delay_sweep_points"] = _as_int("delay_sweep_points", cfg["delay_sweep_points"], 2)
     cfg["freq_points"] = _as_int("freq_points", cfg["freq_points"], 10)
+    cfg["gamma_curve_points"] = _as_int("gamma_curve_points", cfg["gamma_curve_points"], 0)
     cfg["verify_grid"] = _as_int("verify_grid", cfg["verify_grid"], 0)
     cfg["methods"] = _as_methods(cfg["methods"])
     cfg["figures"] = _as_bool("figures", cfg["figures"])
@@ -313,6 +318,36 @@ PUBLISHED = "published K"
 def _design(design_master, car, act, unc, cfg, method, delay, search_delay=True):
     return design_master(car, act, unc, delay=delay, zmax=cfg["zmax"], umax=cfg["umax"], eps=cfg["eps"],
                          method=method, grid=cfg["verify_grid"], search_delay=search_delay)
+
+
+def _certified_gamma_curves(design_master, car, act, unc, cfg, bar) -> dict:
+    """Certified gamma against delay: each method re-solved at each delay of the
+    grid (analysis.gamma_vs_delay). The LMI certificate is kept only where its
+    blocks, rebuilt in numpy, are negative definite (synthesis does that check);
+    the full verification of the designs actually used is done elsewhere."""
+    from .analysis import gamma_vs_delay
+
+    n = cfg["gamma_curve_points"]
+    if n == 0:
+        return {}
+    delays = np.linspace(0.0, cfg["delay_sweep_max"], n + 1)[1:]  # the delay methods need tau > 0
+    methods = ["seed"] + [m for m in cfg["methods"] if m in ("wirtinger",)]
+    out = {}
+    with bar(len(methods) * n, "certified gamma") as b:
+        for m in methods:
+            def g(t, m=m):
+                try:
+                    return design_master(car, act, unc, delay=float(t), zmax=cfg["zmax"], umax=cfg["umax"],
+                                         eps=cfg["eps"], method=m, verify=False, search_delay=False).gamma
+                except SolverError:
+                    return None
+                finally:
+                    b.update(1)
+
+            c = gamma_vs_delay(g, delays, refine=0)
+            out[m] = {"delays": [float(v) for v in c.delays], "gamma": [_finite(v) for v in c.gammas],
+                      "largest_certified_delay_on_grid": float(c.largest_delay)}
+    return out
 
 
 def _outcome(method: str, delay: float, fn: Callable) -> tuple[Any, dict]:
@@ -504,6 +539,7 @@ def run_reproduction(out_dir: Optional[str] = None, *, log: Optional[Callable[[s
         delays = np.linspace(0.0, cfg["delay_sweep_max"], cfg["delay_sweep_points"])
         with bar(len(Ks) * len(delays), "delay sweep") as b:
             sweep = _sweep(car, act, verts, Ks, delays, 300, b)
+        sweep["certified_gamma"] = _certified_gamma_curves(design_master, car, act, unc, cfg, bar)
         timing["analysis"] = time.perf_counter() - t0
 
     rep = Reproduction(cfg, car, act, unc, verts, designs, primary, runs, published, adaptation, sweep)
@@ -706,7 +742,9 @@ def _build_report(rep: Reproduction, spec: dict, other: list, timing: dict) -> d
     sw = rep.delay_sweep
     sweep = {"delays": sw["delays"]}
     for k, v in sw.items():
-        if k != "delays":
+        if k == "certified_gamma":
+            sweep[k] = v
+        elif k != "delays":
             sweep[k] = {"rightmost_root": v["rightmost_root"], "hinf": v["hinf"]}
     ad = rep.adaptation
     adaptation = None
@@ -792,6 +830,14 @@ def _markdown(r: dict) -> str:
     for o in r["other_syntheses"]:
         if not o.get("verified"):
             L.append(f"| – | {o['method']} | {o['delay'] * 1e3:.4g} | – | – | – | {o.get('status')}: {o.get('message')} |")
+    cg = (r.get("delay_sweep") or {}).get("certified_gamma") or {}
+    if cg:
+        ms_list = next(iter(cg.values()))["delays"]
+        L += ["", "Certified γ against delay (each method re-solved at each delay; – = no certificate):", "",
+              "| method | " + " | ".join(f"{d * 1e3:.3g} ms" for d in ms_list) + " |",
+              "|---|" + "---|" * len(ms_list)]
+        for m, c in cg.items():
+            L.append(f"| {m} | " + " | ".join("–" if g is None else f"{g:.4g}" for g in c["gamma"]) + " |")
     p = r["published_k"]
     L += ["", "## 4. The published K", "",
           f"K = {_fmt(p['K'])} at {p['delay'] * 1e3:g} ms: **{p['verdict']}** (rightmost root Re "
