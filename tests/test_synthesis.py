@@ -190,3 +190,16 @@ def test_to_control_names_package_or_works():
     else:
         sys_ = m.to_control()
         assert sys_.nstates == 5
+
+
+def test_design_plot_is_bounded_by_gamma(tmp_path):
+    """The plotted curves are the delayed-loop responses: their peak stays below the certified gamma."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    d = sy.design_master(delay=0.002, method="seed", grid=0)
+    ax = d.plot()
+    peaks = [line.get_ydata().max() for line in ax.get_lines()[:4]]
+    assert len(peaks) == 4 and max(peaks) <= d.gamma
+    assert max(peaks) == pytest.approx(d.verification.max_hinf, rel=0.02)
+    ax.figure.savefig(tmp_path / "d.png")

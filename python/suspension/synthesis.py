@@ -601,11 +601,12 @@ class MasterDesign:
             s += "\n" + self.verification.summary()
         return s
 
-    def plot(self, ax=None, delay: Optional[float] = None):  # pragma: no cover - optional, needs matplotlib
-        """Swept |G(jw)| from dxr/dt to z1 at each vertex (needs matplotlib)."""
-        import matplotlib.pyplot as plt
+    def plot(self, ax=None, delay: Optional[float] = None):
+        """Swept |G(jw)| from dxr/dt to z1 of the delayed loop at each vertex, against gamma (needs matplotlib)."""
+        from .plots import pyplot
 
-        ax = ax or plt.gca()
+        plt = pyplot()
+        ax = ax or plt.subplots(figsize=(7, 4.5))[1]
         tau = self.delay if delay is None else delay
         w = np.logspace(-1, 4, 800)
         car, act = self.spec["car"], self.spec["actuator"]
@@ -613,10 +614,12 @@ class MasterDesign:
             m = _an.linear_model(car, act, ms, mu)
             G = _an._freq_response(m.A, m.B @ self.K.reshape(1, -1), m.B1, m.C1, np.zeros((1, 5)), tau, w)
             ax.loglog(w, np.abs(G[:, 0, 0]), label=f"ms={ms:g}, mu={mu:g}")
-        ax.axhline(self.gamma, ls="--", color="k", label="gamma")
-        ax.set_xlabel("w [rad/s]")
-        ax.set_ylabel("|z1/dxr|")
-        ax.legend()
+        ax.axhline(self.gamma, ls="--", color="k", label=f"γ = {self.gamma:.4g} ({'certificate' if self.certificate else 'not a certificate'})")
+        ax.set_xlabel("ω [rad/s]")
+        ax.set_ylabel("|z1 / ẋr| [1/s]")
+        ax.set_title(f"method {self.method}, delay {tau * 1e3:g} ms: body acceleration per road velocity", fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
         return ax
 
 
