@@ -435,3 +435,18 @@ def test_stable_loop_does_not_diverge():
     r = s.simulate(controller=s.MasterSlave(s.SEED_K), road=roads.bump(), t_end=3.0, delay=2e-3)
     assert not r.diverged and math.isnan(r.diverged_at)
     assert np.abs(r.states[-1, :4]).max() < 1e-4
+
+
+def test_valve_travel_limit_clamps_x6():
+    """Off by default; when set, |x6| never exceeds it (the bound is the reference), and the
+    unlimited run does exceed it, so the check can fail."""
+    ctrl = s.MasterSlave(s.SEED_K)
+    free = s.simulate(controller=ctrl, road=roads.bump(), t_end=0.5, delay=0.002)
+    assert s.HydraulicActuator().xv_max is None
+    lim = 5e-4
+    assert free.metrics.max_valve > 2 * lim
+    capped = s.simulate(actuator=s.HydraulicActuator(xv_max=lim), controller=ctrl, road=roads.bump(),
+                        t_end=0.5, delay=0.002)
+    assert np.max(np.abs(capped.valve)) <= lim
+    assert capped.metrics.max_valve == pytest.approx(lim, rel=1e-12)  # it does reach the stop
+    assert not capped.diverged
