@@ -169,10 +169,23 @@ pub fn validate_batch(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -
     prepare_all(rows, cfg, profiles).map(|_| ())
 }
 
+/// Most steps one batch run may take (2e7: 2000 s at dt = 1e-4, ~160 MB of road
+/// table per run in flight).
+pub const MAX_BATCH_STEPS: usize = 20_000_000;
+
 fn prepare_all(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<Vec<Prepared>> {
     crate::error::positive("dt", cfg.dt)?;
     if cfg.n_steps == 0 {
         return Err(CoreError::invalid("n_steps", cfg.n_steps, "must be >= 1"));
+    }
+    // Each run in flight holds O(n_steps) road tables (one lane group per thread):
+    // bound it so a long run is an error, not an allocator abort.
+    if cfg.n_steps > MAX_BATCH_STEPS {
+        return Err(CoreError::invalid(
+            "n_steps",
+            cfg.n_steps,
+            format!("must be <= {MAX_BATCH_STEPS} per batch run (t_end / dt); split long runs"),
+        ));
     }
     for (j, p) in profiles.iter().enumerate() {
         if !matches!(p, Road::Profile { .. }) {

@@ -438,3 +438,9 @@ def test_killed_process_keeps_chunks_and_resume_is_identical(tmp_path):
     resumed = mc.monte_carlo(SEED_K, n, out=out, resume=True, **kw)
     _assert_same(mc.monte_carlo(SEED_K, n, **kw), resumed)
     assert not list(out.glob(".tmp-*"))
+
+
+def test_too_long_runs_are_refused_before_anything_runs():
+    # 1e9 steps per run would need GBs of road table per run in flight.
+    with pytest.raises(ValueError, match="t_end"):
+        mc.monte_carlo(SEED_K, 2, road=roads.iso8608("C"), t_end=1e5, progress=False)

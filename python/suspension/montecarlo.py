@@ -38,6 +38,9 @@ from .params import HydraulicActuator, QuarterCar, Uncertainty, check_nonnegativ
 from .roads import Bump, Flat, Profile, Road, Sine
 from .simulate import actuator_tuple, car_tuple, steps_of
 
+#: Most steps one Monte-Carlo run may take (rust/batch.rs MAX_BATCH_STEPS).
+MAX_BATCH_STEPS = 20_000_000
+
 __all__ = [
     "monte_carlo", "MonteCarloResult", "Summary", "ISO8608", "iso8608",
     "Uniform", "Normal", "Choice", "mass_box", "sample", "table", "load", "run_chunk",
@@ -560,6 +563,9 @@ def monte_carlo(
         seed = int(getattr(road, "seed", 0)) if type(road).__name__ == "Iso8608" else 0
     road = _parse_road(road)
     n_steps = steps_of(t_end, dt)
+    if n_steps > MAX_BATCH_STEPS:
+        raise ValueError(f"t_end={t_end!r} at dt={dt!r} is {n_steps} steps per run, more than the batch limit "
+                         f"{MAX_BATCH_STEPS:.0e} (each run in flight holds O(steps) road tables)")
     check_positive("zmax", zmax)
     check_positive("force_limit", force_limit)
     check_positive("valve_limit", valve_limit)
