@@ -35,7 +35,8 @@ from . import _core
 from .controllers import (DEFAULT_GAMMA_TAU, DEFAULT_H1, DEFAULT_TAU_BOUNDS, MasterSlave, Passive,
                           ValveCommand, _as_gain)
 from .params import HydraulicActuator, QuarterCar, Uncertainty, check_nonnegative, check_positive
-from .roads import Bump, Flat, Profile, Road, Sine
+from .roads import ISO8608_CLASSES as _CLASSES
+from .roads import Bump, Flat, Iso8608 as _SingleIso, Profile, Road, Sine
 from .simulate import actuator_tuple, car_tuple, steps_of
 
 #: Most steps one Monte-Carlo run may take (rust/batch.rs MAX_BATCH_STEPS).
@@ -60,7 +61,6 @@ METRICS = ("peak_acc", "rms_acc", "wk_rms", "max_deflection", "max_deflection_ra
            "diverged_at", "samples")
 _INT_METRICS = ("w0_floor_steps", "samples")
 
-_CLASSES = "ABCDEFGH"
 _CTRL_CODE = {"passive": 0, "closed_valve": 1, "master_slave": 2}
 _ROAD_CODE = {"flat": 0, "bump": 1, "sine": 2, "profile": 3, "iso8608": 4}
 
@@ -81,18 +81,17 @@ class ISO8608(Road):
     kind = "iso8608"
 
     def __post_init__(self):
-        c = str(self.road_class).strip().upper()
-        if len(c) != 1 or c not in _CLASSES:
-            raise ValueError(f"unknown ISO 8608 road class {self.road_class!r}: must be one of A..H")
-        object.__setattr__(self, "road_class", c)
-        object.__setattr__(self, "speed", check_positive("road speed", self.speed))
-        object.__setattr__(self, "cutoff", check_positive("road cutoff", self.cutoff))
+        one = self.at(0, 0)  # roads.Iso8608 validates class, speed and cut-off
+        for name in ("road_class", "speed", "cutoff"):
+            object.__setattr__(self, name, getattr(one, name))
+
+    def at(self, seed: int, run_index: int) -> _SingleIso:
+        """The single-run road that run ``run_index`` of a batch seeded ``seed`` drives on."""
+        return _SingleIso(self.road_class, self.speed, int(seed), int(run_index), self.cutoff)
 
     def profile(self, n_steps: int, dt: float, seed: int, run_index: int) -> Profile:
         """The sampled profile run ``run_index`` of a batch seeded ``seed`` drives on."""
-        h = _core.iso8608_profile(self.road_class, self.speed, dt, n_steps + 1, int(seed), int(run_index),
-                                  self.cutoff)
-        return Profile(h, dt)
+        return Profile(self.at(seed, run_index).heights(n_steps + 1, dt), dt)
 
     def core_args(self, n_steps, dt):  # single runs need a concrete profile
         raise ValueError("an ISO8608 road needs a seed and a run index: use ISO8608.profile(n_steps, dt, seed, i)")
@@ -103,8 +102,6 @@ def iso8608(road_class: str = "C", speed: float = 20.0, cutoff: float = 0.01) ->
 
 
 def _parse_road(road: Union[str, Road]) -> Road:
-    from .roads import Iso8608 as _SingleIso
-
     if isinstance(road, _SingleIso):  # a single-run road: its class, speed and cut-off; every run its own seed
         return ISO8608(road.road_class, road.speed, road.cutoff)
     if isinstance(road, Road):
