@@ -107,27 +107,25 @@ def gain(text: str) -> list:
     return [_number(p, "gain") for p in parts]
 
 
-def _writable_dir(path: str) -> str:
-    """Create ``path`` if needed and check a file can be written in it (else UsageError)."""
-    try:
-        os.makedirs(path, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-test-"):
-            pass
-    except OSError as e:
-        raise UsageError(f"{PROG}: error: cannot write to output directory {path!r}: {e.strerror or e}") from None
-    return path
-
-
-def _writable_file(path: str) -> str:
-    d = os.path.dirname(os.path.abspath(path))
-    if os.path.isdir(path):
-        raise UsageError(f"{PROG}: error: output file {path!r} is a directory")
+def _probe_write(d: str, what: str) -> None:
+    """Create folder ``d`` if needed and check a file can be written in it (else UsageError)."""
     try:
         os.makedirs(d, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=d, prefix=".write-test-"):
             pass
     except OSError as e:
-        raise UsageError(f"{PROG}: error: cannot write output file {path!r}: {e.strerror or e}") from None
+        raise UsageError(f"{PROG}: error: cannot write {what}: {e.strerror or e}") from None
+
+
+def _writable_dir(path: str) -> str:
+    _probe_write(path, f"to output directory {path!r}")
+    return path
+
+
+def _writable_file(path: str) -> str:
+    if os.path.isdir(path):
+        raise UsageError(f"{PROG}: error: output file {path!r} is a directory")
+    _probe_write(os.path.dirname(os.path.abspath(path)), f"output file {path!r}")
     return path
 
 
