@@ -12,11 +12,11 @@ use std::time::Duration;
 use suspension::delay::DelayLine;
 use suspension::lanes::{simulate_lanes_using, Kernel, LaneJob};
 use suspension::params::{Actuator, Car};
-use suspension::plant::{Gain, Plant, State};
-use suspension::rk4::rk4_finish;
+use suspension::plant::Gain;
 use suspension::road::Road;
 use suspension::sim::{simulate, Controller, SimConfig};
-use suspension::slave::{adapt, slave_law, SlaveParams};
+use suspension::slave::{adapt, law, SlaveParams};
+use suspension::step::{advance, dot5, start, Coef};
 
 use suspension::params::SEED_K;
 
@@ -30,38 +30,41 @@ fn seed_cfg() -> SimConfig {
     SimConfig { n_steps: 30_000, delay_steps: 20, record: false, ..Default::default() }
 }
 
-/// One closed-loop step as `sim::run` does it (controller at the step start,
-/// delay line, RK4 with the road at the stage times), without the metrics.
+/// The step of `sim::run`, compiled with FMA as `sim::run` is on this CPU.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma")]
+unsafe fn one_step(coef: &Coef<f64>, delay: &mut DelayLine, road: &Road, x: [f64; 6], k: usize, tau_hat: f64) -> ([f64; 6], f64) {
+    let dt = coef.dt;
+    let st = start::<f64, false>(coef, &x, road.at(k, 0.0, dt).1);
+    let (ud, ud_dot) = delay.push((dot5(&coef.k, &x), dot5(&coef.k, &st.k1)));
+    let o = law(coef, &x, &st, ud, ud_dot, tau_hat);
+    let (xn, _) = advance::<f64, false>(coef, &x, &st, o.du, road.at(k, 0.5, dt).1, road.at(k, 1.0, dt).1);
+    (xn, adapt(coef, tau_hat, o.tau_hat_dot))
+}
+
+/// One closed-loop step as `sim::run` does it (stage 1 and the slave law at the
+/// step start, delay line, the rest of RK4 with the road at the stage times),
+/// without the metrics.
 fn rk4_step(c: &mut Criterion) {
     let car = Car::default();
     let act = Actuator::default();
-    let plant = Plant::new(car, act, false);
     let p = slave_params(SEED_K);
     let road = Road::bump(0.06, 8.0, 0.0).unwrap();
     let dt = 1e-4;
-    let (boe, als, inv_tau) = (act.beta / act.eta, act.alpha * act.area, 1.0 / act.tau);
+    let coef = Coef::new(&car, &act, Some(&p), false, dt);
     let mut g = c.benchmark_group("step");
     g.throughput(Throughput::Elements(1));
     g.sample_size(20).measurement_time(Duration::from_secs(2)).warm_up_time(Duration::from_millis(500));
     g.bench_function("closed_loop_rk4_step_scalar", |b| {
-        let x0 = State::new(0.01, -0.001, 0.2, -0.1, 0.02, 1e-5);
+        let x0 = [0.01, -0.001, 0.2, -0.1, 0.02, 1e-5];
         let mut delay = DelayLine::new(20);
         b.iter(|| {
             // The same state each time (on the bump, step 300: the road's sin/cos is evaluated).
             let x = black_box(x0);
             let k = black_box(300usize);
             let tau_hat = black_box(p.tau_hat0);
-            let xrd0 = road.at(k, 0.0, dt).1;
-            let mut k1 = plant.derivative(&x, 0.0, xrd0);
-            let uh = p.k.dot(&x.fixed_rows::<5>(0));
-            let uh_dot = p.k.dot(&k1.fixed_rows::<5>(0));
-            let (ud, ud_dot) = delay.push((uh, uh_dot));
-            let (w0, _) = plant.w0(&x);
-            let o = slave_law(&p, &x, w0, boe, als, act.sigma, ud, ud_dot, tau_hat);
-            k1[5] = (o.u - x[5]) * inv_tau;
-            let xrd = [xrd0, road.at(k, 0.5, dt).1, road.at(k, 1.0, dt).1];
-            let xn = rk4_finish(|s, y: &State| plant.derivative(y, o.u, xrd[s]), &x, k1, dt);
-            (xn, adapt(&p, tau_hat, o.tau_hat_dot, dt))
+            // SAFETY: the bench machine has FMA (x86-64-v3 or later).
+            unsafe { one_step(&coef, &mut delay, &road, x, k, tau_hat) }
         })
     });
     g.finish();

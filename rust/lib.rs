@@ -12,6 +12,8 @@ pub mod plant;
 pub mod delay;
 pub mod slave;
 pub mod rk4;
+pub mod arith;
+pub mod step;
 pub mod road;
 pub mod iso8608;
 pub mod iso2631;

@@ -6,10 +6,10 @@ use crate::delay::DelayLine;
 use crate::error::{positive, CoreError, CoreResult};
 use crate::metrics::{Metrics, MetricsAcc};
 use crate::params::{Actuator, Car};
-use crate::plant::{Plant, State};
-use crate::rk4::rk4_finish;
+use crate::plant::State;
 use crate::road::Road;
-use crate::slave::{adapt, slave_law, SlaveParams};
+use crate::slave::{adapt, law, SlaveParams};
+use crate::step::{advance, dot5, start, start_exact, Coef};
 
 /// What drives the valve.
 #[derive(Clone, Debug, PartialEq)]
@@ -158,11 +158,28 @@ pub fn simulate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: 
 }
 
 pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> SimOutput {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has FMA.
+        return unsafe { run_fma(car, act, ctrl, road, cfg) };
+    }
+    // Elsewhere `f64::mul_add` is still one rounding (libm's fma): same bits, slower.
+    run_body(car, act, ctrl, road, cfg)
+}
+
+/// `run_body` compiled with hardware FMA (the wheel's baseline is plain x86-64).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma")]
+unsafe fn run_fma(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> SimOutput {
+    run_body(car, act, ctrl, road, cfg)
+}
+
+#[inline(always)]
+fn run_body(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> SimOutput {
     let passive = matches!(ctrl, Controller::Passive);
-    let plant = Plant::new(*car, *act, passive);
     let dt = cfg.dt;
     let n = cfg.n_steps;
-    let mut x = cfg.x0;
+    let mut x: [f64; 6] = std::array::from_fn(|i| cfg.x0[i]);
     if passive {
         x[4] = 0.0;
         x[5] = 0.0;
@@ -171,54 +188,55 @@ pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg
         Controller::MasterSlave(p) => Some(*p),
         _ => None,
     };
+    let c = Coef::new(car, act, slave.as_ref(), passive, dt);
     let mut tau_hat = slave.map_or(f64::NAN, |p| p.tau_hat0);
     let mut delay = DelayLine::new(if slave.is_some() { cfg.delay_steps } else { 0 });
-    let beta_over_eta = act.beta / act.eta;
-    let alpha_s = act.alpha * act.area;
-    let inv_tau = 1.0 / act.tau;
 
     let mut acc = MetricsAcc::new(dt, cfg.zmax, car.static_tire_load(), cfg.force_limit);
     let mut traj = if cfg.record { Some(Trajectory::with_capacity(n / cfg.decimate + 1)) } else { None };
     let mut diverged_at = f64::NAN;
 
+    // SAFETY (every `unsafe` below): `Arith` for f64 is plain f64 arithmetic.
     for k in 0..=n {
         // Road at the three stage times of step k; the last sample (k = n) is the
         // end of step n - 1 (a profile has no segment n).
         let (ks, frac0) = if k < n { (k, 0.0) } else { (n - 1, 1.0) };
         let (xr, xrd0) = road.at(ks, frac0, dt);
-        let mut k1 = plant.derivative(&x, 0.0, xrd0);
-
-        let (u, ud, e, tau_hat_dot) = match ctrl {
-            Controller::Passive => (0.0, 0.0, f64::NAN, 0.0),
-            Controller::Valve(cmd) => (cmd[k.min(cmd.len() - 1)], 0.0, f64::NAN, 0.0),
-            Controller::MasterSlave(p) => {
-                // Master on x1..x5 and its exact derivative (x1'..x5' do not depend on u).
-                let uh = p.k.dot(&x.fixed_rows::<5>(0));
-                let uh_dot = p.k.dot(&k1.fixed_rows::<5>(0));
-                let (ud, ud_dot) = delay.push((uh, uh_dot));
-                let (w0, floored) = plant.w0(&x);
-                if floored {
-                    acc.floor_step();
-                }
-                let o = slave_law(p, &x, w0, beta_over_eta, alpha_s, act.sigma, ud, ud_dot, tau_hat);
-                (o.u, ud, o.e, o.tau_hat_dot)
-            }
+        let st = unsafe {
+            let s = start::<f64, true>(&c, &x, xrd0);
+            if start_exact(&c, &s) { s } else { start::<f64, false>(&c, &x, xrd0) }
         };
-        if slave.is_none() && !passive && plant.w0(&x).1 {
+        if st.arg < c.floor2 && !passive {
             acc.floor_step();
         }
 
+        let (u, du, ud, e, tau_hat_dot) = match ctrl {
+            Controller::Passive => (0.0, 0.0 - x[5], 0.0, f64::NAN, 0.0),
+            Controller::Valve(cmd) => {
+                let u = cmd[k.min(cmd.len() - 1)];
+                (u, u - x[5], 0.0, f64::NAN, 0.0)
+            }
+            Controller::MasterSlave(_) => unsafe {
+                // Master on x1..x5 and its exact derivative (x1'..x5' do not depend on u).
+                let uh = dot5(&c.k, &x);
+                let uh_dot = dot5(&c.k, &st.k1);
+                let (ud, ud_dot) = delay.push((uh, uh_dot));
+                let o = law(&c, &x, &st, ud, ud_dot, tau_hat);
+                (o.u, o.du, ud, o.e, o.tau_hat_dot)
+            },
+        };
+
         let force = act.force(x[4]);
-        acc.sample(k1[2], x[0], car.kt * x[1], force, x[5], e);
+        acc.sample(st.k1[2], x[0], car.kt * x[1], force, x[5], e);
         if let Some(tr) = traj.as_mut() {
             if k % cfg.decimate == 0 {
                 tr.t.push(k as f64 * dt);
-                tr.states.extend_from_slice(x.as_slice());
+                tr.states.extend_from_slice(&x);
                 tr.u.push(u);
                 tr.u_desired.push(ud);
                 tr.force.push(force);
                 tr.tau_hat.push(tau_hat);
-                tr.body_acc.push(k1[2]);
+                tr.body_acc.push(st.k1[2]);
                 tr.error.push(e);
                 tr.road.push(xr);
             }
@@ -227,20 +245,16 @@ pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg
             break;
         }
 
-        if !passive {
-            k1[5] = (u - x[5]) * inv_tau;
-        }
         let rd_mid = road.at(k, 0.5, dt).1;
         let rd_end = road.at(k, 1.0, dt).1;
-        let xrd = [xrd0, rd_mid, rd_end];
-        x = rk4_finish(|s, y: &State| plant.derivative(y, u, xrd[s]), &x, k1, dt);
-        if act.xv_max.is_finite() {
-            x[5] = x[5].clamp(-act.xv_max, act.xv_max);
+        x = unsafe {
+            let (xn, ok) = advance::<f64, true>(&c, &x, &st, du, rd_mid, rd_end);
+            if ok { xn } else { advance::<f64, false>(&c, &x, &st, du, rd_mid, rd_end).0 }
+        };
+        if slave.is_some() {
+            tau_hat = unsafe { adapt(&c, tau_hat, tau_hat_dot) };
         }
-        if let Some(p) = slave.as_ref() {
-            tau_hat = adapt(p, tau_hat, tau_hat_dot, dt);
-        }
-        if !x.iter().all(|v| v.is_finite() && v.abs() < DIVERGENCE_BOUND) {
+        if !x.iter().all(|v| v.abs() < DIVERGENCE_BOUND) {
             diverged_at = (k + 1) as f64 * dt;
             break;
         }

@@ -3,7 +3,9 @@
 //! "alpha S (x2 - x4)" is alpha S (x3 - x4)).
 
 use crate::error::{finite, nonnegative, positive, CoreError, CoreResult};
-use crate::plant::{Gain, State};
+use crate::arith::Arith;
+use crate::plant::Gain;
+use crate::step::{Coef, Start};
 
 /// Parameters of the master-slave law.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -47,51 +49,61 @@ impl SlaveParams {
 
 /// What the slave law computes at one instant.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct SlaveOutput {
+pub struct Law<S> {
     /// Valve input u (M13).
-    pub u: f64,
+    pub u: S,
+    /// u - x6 as the law forms it (the valve row x6' = (u - x6) / tau uses it).
+    pub du: S,
     /// Tracking error e = x6 w0 - u_hat_d (M10).
-    pub e: f64,
-    /// nu = -h1 e + |x6| Phi / (2 w0) + d/dt u_hat_d (M12).
-    pub nu: f64,
+    pub e: S,
     /// d/dt tau_hat = -gamma_tau e nu before projection (M14).
-    pub tau_hat_dot: f64,
+    pub tau_hat_dot: S,
 }
 
-#[allow(clippy::too_many_arguments)]
-/// The law. `phi_coef` are (beta/eta, alpha S, varsigma) so that
-/// Phi = -beta x5/eta - alpha S (x3 - x4) + varsigma x6 w0 = x5'/eta (M11).
+/// The law (M10-M14) at the step start, from the stage-1 evaluation `st`, the
+/// delayed master output `ud` = u_hat_d and its derivative `ud_dot`.
+///
+/// u = x6 + tau_hat nu / w0 (M13) is formed as
+/// u - x6 = tau_hat (c0 + c1 / w0 + c2 / w0^2), with
+/// c0 = -h1 x6, c1 = h1 ud + ud_dot + varsigma |x6| x6 / 2, c2 = |x6| Phi0 / 2
+/// and Phi0 = -beta x5 / eta - alpha S (x3 - x4) (the flow-free part of Phi, M11):
+/// the same expression expanded, so that u is two fmas after w0 and 1/w0^2
+/// (which `start` computes in parallel) instead of a division after w0.
 #[inline(always)]
-pub fn slave_law(
-    p: &SlaveParams,
-    x: &State,
-    w0: f64,
-    beta_over_eta: f64,
-    alpha_s: f64,
-    sigma: f64,
-    ud: f64,
-    ud_dot: f64,
-    tau_hat: f64,
-) -> SlaveOutput {
-    let v = x[5] * w0;
-    let e = v - ud;
-    let phi = -beta_over_eta * x[4] - alpha_s * (x[2] - x[3]) + sigma * v;
-    let nu = -p.h1 * e + x[5].abs() * phi / (2.0 * w0) + ud_dot;
-    let u = x[5] + tau_hat / w0 * nu;
-    SlaveOutput { u, e, nu, tau_hat_dot: -p.gamma_tau * e * nu }
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn law<S: Arith>(c: &Coef<S>, x: &[S; 6], st: &Start<S>, ud: S, ud_dot: S, tau_hat: S) -> Law<S> {
+    let x6 = x[5];
+    let half_ax6 = S::splat(0.5).mul(x6.abs());
+    let iw = st.w0.mul(st.ia);
+    let v = x6.mul(st.w0);
+    let e = v.sub(ud);
+    let phi0 = c.neg_boe.mul_add(x[4], c.neg_alpha_s.mul(st.rel));
+    let c0 = c.neg_h1.mul(x6);
+    let c1 = c.half_sigma.mul(x6.abs()).mul_add(x6, c.h1.mul_add(ud, ud_dot));
+    let c2 = half_ax6.mul(phi0);
+    // c1 / w0 = (c1 / w0^2) w0: one fma after w0.
+    let du = tau_hat.mul(c1.mul(st.ia).mul_add(st.w0, c2.mul_add(st.ia, c0)));
+    // nu (M12) itself, for the adaptation: -h1 e + |x6| Phi / (2 w0) + ud_dot.
+    let phi = c.sigma.mul_add(v, phi0);
+    let nu = c.neg_h1.mul_add(e, half_ax6.mul(phi).mul_add(iw, ud_dot));
+    Law { u: x6.add(du), du, e, tau_hat_dot: c.neg_gamma.mul(e).mul(nu) }
 }
 
 /// One explicit step of the adaptation with projection onto [tau_min, tau_max]:
 /// the discrete form of the projection operator (the update is stopped at a
 /// bound it pushes against), held over the step like the control.
 #[inline(always)]
-pub fn adapt(p: &SlaveParams, tau_hat: f64, tau_hat_dot: f64, dt: f64) -> f64 {
-    (tau_hat + dt * tau_hat_dot).clamp(p.tau_min, p.tau_max)
+pub unsafe fn adapt<S: Arith>(c: &Coef<S>, tau_hat: S, tau_hat_dot: S) -> S {
+    let t = c.dt.mul_add(tau_hat_dot, tau_hat);
+    let t = t.lt_sel(c.tau_min, c.tau_min, t);
+    t.gt_sel(c.tau_max, c.tau_max, t)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::params::{Actuator, Car};
+    use crate::step::start;
 
     fn params() -> SlaveParams {
         SlaveParams { k: Gain::zeros(), h1: 100.0, gamma_tau: 1e-3, tau_hat0: 0.03, tau_min: 0.01, tau_max: 0.1 }
@@ -101,26 +113,40 @@ mod tests {
     /// check e' computed from the plant equations by hand.
     #[test]
     fn error_dynamics_are_minus_h1_e() {
-        let (ps, eta, alpha, s, beta, sigma, tau) = (1.0e7, 1e-7, 4.5e13, 3.35e-4, 1.0, 1.5e9, 1.0 / 30.0);
+        let act = Actuator {
+            ps: 1.0e7, eta: 1e-7, alpha: 4.5e13, area: 3.35e-4, beta: 1.0, sigma: 1.5e9, tau: 1.0 / 30.0,
+            ..Actuator::default()
+        };
+        let (ps, eta, alpha, s, beta, sigma, tau) = (act.ps, act.eta, act.alpha, act.area, act.beta, act.sigma, act.tau);
         let p = params();
-        let x = State::new(0.01, 0.0, 0.2, -0.3, 0.02, 2e-4);
-        let w0 = (ps - x[4] / eta).sqrt();
-        let (ud, ud_dot) = (0.3, -2.0);
-        let o = slave_law(&p, &x, w0, beta / eta, alpha * s, sigma, ud, ud_dot, tau);
-        // e' = x6' w0 + x6 w0' - ud', with w0' = -sgn(x6) x5' / (2 eta w0).
-        let x5d = -beta * x[4] - eta * alpha * s * (x[2] - x[3]) + eta * sigma * x[5] * w0;
-        let x6d = (o.u - x[5]) / tau;
-        let w0d = -x5d / (2.0 * eta * w0);
-        let edot = x6d * w0 + x[5] * w0d - ud_dot;
-        assert!((edot + p.h1 * o.e).abs() < 1e-9 * (p.h1 * o.e).abs().max(1.0), "{edot} vs {}", -p.h1 * o.e);
+        let c = Coef::new(&Car::default(), &act, Some(&p), false, 1e-4);
+        for x in [[0.01, 0.0, 0.2, -0.3, 0.02, 2e-4f64], [0.01, 0.0, 0.2, -0.3, -0.3, -5e-4]] {
+            let sg = x[5].signum();
+            let w0 = (ps - sg * x[4] / eta).sqrt();
+            let (ud, ud_dot) = (0.3, -2.0);
+            let o = unsafe {
+                let st = start::<f64, false>(&c, &x, 0.0);
+                assert_eq!(st.w0, w0);
+                law(&c, &x, &st, ud, ud_dot, tau)
+            };
+            // e' = x6' w0 + x6 w0' - ud', with w0' = -sgn(x6) x5' / (2 eta w0).
+            let x5d = -beta * x[4] - eta * alpha * s * (x[2] - x[3]) + eta * sigma * x[5] * w0;
+            let x6d = (o.u - x[5]) / tau;
+            let w0d = -sg * x5d / (2.0 * eta * w0);
+            let edot = x6d * w0 + x[5] * w0d - ud_dot;
+            assert!((edot + p.h1 * o.e).abs() < 1e-9 * (p.h1 * o.e).abs().max(1.0), "{edot} vs {}", -p.h1 * o.e);
+        }
     }
 
     #[test]
     fn projection_holds_bounds() {
         let p = params();
-        assert_eq!(adapt(&p, 0.09, 1e3, 1e-4), 0.1);
-        assert_eq!(adapt(&p, 0.011, -1e3, 1e-4), 0.01);
-        assert_eq!(adapt(&p, 0.05, 1.0, 1e-4), 0.05 + 1e-4);
+        let c = Coef::new(&Car::default(), &Actuator::default(), Some(&p), false, 1e-4);
+        unsafe {
+            assert_eq!(adapt(&c, 0.09, 1e3), 0.1);
+            assert_eq!(adapt(&c, 0.011, -1e3), 0.01);
+            assert_eq!(adapt(&c, 0.05, 1.0), 0.05 + 1e-4);
+        }
     }
 
     #[test]

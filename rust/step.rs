@@ -1,0 +1,349 @@
+//! One closed-loop RK4 step, written once over [`Arith`] for the single
+//! trajectory (`sim.rs`, S = f64) and the lane kernel (`lanes.rs`, S = SIMD
+//! registers), so that both round identically (docs/model.md sec. 7).
+//!
+//! It is classical RK4 of the plant M1-M6 (the same stages as `rk4.rs` applied
+//! to `Plant::derivative`, to which a test compares it), evaluated in an order
+//! chosen for latency. One step is a serial chain through the four
+//! w0 = sqrt(Ps - sgn(x6) P_L) evaluations (M5): P_L of stage s+1 needs w0 of
+//! stage s. Here the next stage's sqrt argument is formed from w0 in one fused
+//! multiply-add (arg' = A w0 + B, with A and B known before w0), so the chain
+//! is sqrt -> fma -> sqrt -> ..., about 20 cycles per stage instead of ~42 for
+//! the textbook order (x5 stage value, sgn, two products, floor, sqrt, sum).
+//!
+//! `SPEC = true` (single trajectory only) also takes the sign selection and the
+//! w0 floor off that chain: it assumes sgn(x6) constant over the step and the
+//! floor inactive, and reports whether both held. When not, the caller re-runs
+//! the step with `SPEC = false`; when they hold, both give the same bits.
+
+use crate::arith::{sgn, Arith};
+use crate::params::{Actuator, Car};
+use crate::slave::SlaveParams;
+
+macro_rules! coef {
+    ($($(#[$m:meta])* $name:ident),* $(,)?) => {
+        /// Per-run constants of the step, one lane each.
+        #[derive(Clone, Copy, Debug)]
+        pub struct Coef<S> {
+            $($(#[$m])* pub $name: S,)*
+            /// Master gain K on x1..x5 (seed eq. 30).
+            pub k: [S; 5],
+        }
+
+        impl<S: Arith> Coef<S> {
+            /// Lane l from `per_lane[l]`; lanes past its end repeat its last entry.
+            #[inline(always)]
+            pub unsafe fn gather(per_lane: &[Coef<f64>]) -> Self {
+                let pick = |f: &dyn Fn(&Coef<f64>) -> f64| {
+                    let mut a = [0.0; 32];
+                    for (l, v) in a.iter_mut().enumerate().take(S::W) {
+                        *v = f(&per_lane[l.min(per_lane.len() - 1)]);
+                    }
+                    S::load(&a)
+                };
+                Coef { $($name: pick(&|c| c.$name),)* k: std::array::from_fn(|i| pick(&|c| c.k[i])) }
+            }
+        }
+    };
+}
+
+coef! {
+    ks, cs,
+    /// -kt and -ct: the tire terms of M4 enter with a minus sign.
+    neg_kt, neg_ct,
+    neg_inv_ms, inv_mu,
+    /// S / eta: actuator force per unit x5 (M6).
+    s_over_eta,
+    /// -beta, -eta alpha S, eta varsigma: the x5 row (M5). All zero for a
+    /// passive car, which then keeps x5 = x6 = 0 with the same arithmetic.
+    neg_beta, neg_eta_alpha_s, eta_sigma,
+    neg_inv_eta, floor2, ps,
+    /// The valve row x6' = (u - x6) / tau is linear with u held, so RK4 gives its
+    /// stage values and update in closed form: y6 = x6 + a (u - x6) at stages
+    /// 2-4 (a2, a3, a4) and x6 + g6 (u - x6) at the step end, z = dt / tau;
+    /// es_a = eta varsigma a gives the stage valve gains eta varsigma y6 directly.
+    a2, a3, a4, g6, es_a2, es_a3, es_a4,
+    /// dt / 2, dt, dt / 6.
+    h2, dt, dt6,
+    /// Valve travel bounds (+-inf when unlimited).
+    xv_lo, xv_hi,
+    /// Slave law (M10-M14): h1, -h1, varsigma, varsigma / 2, -beta / eta, -alpha S, -gamma_tau.
+    h1, neg_h1, sigma, half_sigma, neg_boe, neg_alpha_s, neg_gamma,
+    tau_min, tau_max,
+}
+
+impl Coef<f64> {
+    /// The constants of one run. `slave` is the master-slave law's parameters
+    /// (None: passive or a prescribed valve input).
+    pub fn new(car: &Car, act: &Actuator, slave: Option<&SlaveParams>, passive: bool, dt: f64) -> Self {
+        let hyd = |v: f64| if passive { 0.0 } else { v };
+        let s = |f: &dyn Fn(&SlaveParams) -> f64, none: f64| slave.map_or(none, f);
+        let eta_sigma = hyd(act.eta * act.sigma);
+        // RK4 on y' = (u - y) / tau: k1 = d / tau, k2 = (1 - z/2) k1, k3 = (1 - a3) k1, k4 = (1 - a4) k1
+        // with d = u - x6; the update is the RK4 stability polynomial 1 - R(-z).
+        let z = dt * hyd(1.0 / act.tau);
+        let a2 = 0.5 * z;
+        let a3 = 0.5 * z * (1.0 - 0.5 * z);
+        let a4 = z * (1.0 - a3);
+        let g6 = z * (1.0 - z * (0.5 - z * (1.0 / 6.0 - z / 24.0)));
+        Coef {
+            ks: car.ks,
+            cs: car.cs,
+            neg_kt: -car.kt,
+            neg_ct: -car.ct,
+            neg_inv_ms: -1.0 / car.ms,
+            inv_mu: 1.0 / car.mu,
+            s_over_eta: act.area / act.eta,
+            neg_beta: hyd(-act.beta),
+            neg_eta_alpha_s: hyd(-(act.eta * act.alpha * act.area)),
+            eta_sigma,
+            neg_inv_eta: -1.0 / act.eta,
+            a2,
+            a3,
+            a4,
+            g6,
+            es_a2: eta_sigma * a2,
+            es_a3: eta_sigma * a3,
+            es_a4: eta_sigma * a4,
+            floor2: act.w0_floor * act.w0_floor,
+            ps: act.ps,
+            h2: 0.5 * dt,
+            dt,
+            dt6: dt / 6.0,
+            xv_lo: -act.xv_max,
+            xv_hi: act.xv_max,
+            h1: s(&|p| p.h1, 0.0),
+            neg_h1: s(&|p| -p.h1, 0.0),
+            sigma: act.sigma,
+            half_sigma: 0.5 * act.sigma,
+            neg_boe: -(act.beta / act.eta),
+            neg_alpha_s: -(act.alpha * act.area),
+            neg_gamma: s(&|p| -p.gamma_tau, 0.0),
+            tau_min: s(&|p| p.tau_min, 1.0),
+            tau_max: s(&|p| p.tau_max, 1.0),
+            k: std::array::from_fn(|i| slave.map_or(0.0, |p| p.k[i])),
+        }
+    }
+}
+
+/// Stage 1 of step k: the derivative at the step start and what the slave needs.
+#[derive(Clone, Copy)]
+pub struct Start<S> {
+    /// x1'..x5' at the step start (x6' needs u).
+    pub k1: [S; 5],
+    /// w0 (M5, floored unless SPEC) and 1 / w0^2.
+    pub w0: S,
+    pub ia: S,
+    /// The sqrt argument before the floor (floored where arg < floor^2).
+    pub arg: S,
+    /// sgn(x6), the valve gain eta varsigma x6 and the rest of x5' (M5).
+    pub s1: S,
+    q: S,
+    r: S,
+    /// x3 - x4.
+    pub rel: S,
+}
+
+/// x1'..x4' (M1-M4) at stage state y with road velocity xrd; also x3 - x4.
+#[inline(always)]
+unsafe fn car_rows<S: Arith>(c: &Coef<S>, y: &[S; 6], xrd: S) -> ([S; 4], S) {
+    let rel = y[2].sub(y[3]);
+    let wv = y[3].sub(xrd);
+    let fs = c.ks.mul_add(y[0], c.cs.mul(rel)); // suspension force on the body, downwards
+    let t = fs.sub(c.s_over_eta.mul(y[4])); // minus the actuator force S P_L (M6)
+    let d3 = t.mul(c.neg_inv_ms);
+    let d4 = c.neg_kt.mul_add(y[1], c.neg_ct.mul_add(wv, t)).mul(c.inv_mu);
+    ([rel, wv, d3, d4], rel)
+}
+
+/// The x5 row M5 without its flow term: -beta x5 - eta alpha S (x3 - x4).
+#[inline(always)]
+unsafe fn x5_rest<S: Arith>(c: &Coef<S>, x5: S, rel: S) -> S {
+    c.neg_beta.mul_add(x5, c.neg_eta_alpha_s.mul(rel))
+}
+
+/// K v on x1..x5, in one fixed order (the master, seed eq. 30).
+#[inline(always)]
+pub unsafe fn dot5<S: Arith>(k: &[S; 5], v: &[S]) -> S {
+    let mut acc = k[0].mul(v[0]);
+    for i in 1..5 {
+        acc = k[i].mul_add(v[i], acc);
+    }
+    acc
+}
+
+#[inline(always)]
+pub unsafe fn start<S: Arith, const SPEC: bool>(c: &Coef<S>, x: &[S; 6], xrd: S) -> Start<S> {
+    let (d, rel) = car_rows(c, x, xrd);
+    let s1 = sgn(x[5]);
+    let arg = s1.mul(c.neg_inv_eta).mul_add(x[4], c.ps);
+    let argf = if SPEC { arg } else { arg.max_onto(c.floor2) };
+    let w0 = argf.sqrt();
+    // 1 / w0^2 by its own division, in parallel with the sqrt (the slave's u uses it).
+    let ia = S::splat(1.0).div(argf);
+    let r = x5_rest(c, x[4], rel);
+    let q = c.eta_sigma.mul(x[5]);
+    Start { k1: [d[0], d[1], d[2], d[3], q.mul_add(w0, r)], w0, ia, arg, s1, q, r, rel }
+}
+
+/// Whether `start::<_, true>` was exact: the floor inactive (NaN counts as active).
+#[inline(always)]
+pub unsafe fn start_exact<S: Arith>(c: &Coef<S>, st: &Start<S>) -> bool {
+    c.floor2.lt_bits(st.arg) == full::<S>()
+}
+
+#[inline(always)]
+fn full<S: Arith>() -> u32 {
+    if S::W >= 32 { u32::MAX } else { (1u32 << S::W) - 1 }
+}
+
+/// One RK4 stage: from stage (k, q, r, w0) the next stage's state y = x + h k
+/// (y5 and the next sqrt argument Ps - s y5 / eta each one fma away from w0,
+/// s = sgn of the next stage's x6), its x1'..x4' and the rest r of its x5'.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn stage<S: Arith>(c: &Coef<S>, x: &[S; 6], k: &[S; 5], q: S, r: S, w0: S, h: S, s: S, xrd: S) -> ([S; 4], S, S) {
+    let mut y = *x;
+    for i in 0..4 {
+        y[i] = k[i].mul_add(h, x[i]);
+    }
+    let p = r.mul_add(h, x[4]);
+    let hq = h.mul(q);
+    y[4] = hq.mul_add(w0, p);
+    let nse = s.mul(c.neg_inv_eta);
+    let arg = nse.mul(hq).mul_add(w0, nse.mul_add(p, c.ps));
+    let (d, rel) = car_rows(c, &y, xrd);
+    (d, x5_rest(c, y[4], rel), arg)
+}
+
+// No closures in the step: a closure does not inherit the `#[target_feature]`
+// of the kernel copy it is inlined into, and SIMD methods called from an
+// un-inlined closure become calls.
+
+/// sgn(y6) at a stage; SPEC: the step-start sign, recording whether it held.
+#[inline(always)]
+unsafe fn guess<S: Arith, const SPEC: bool>(y6: S, s1: S, ok: &mut u32) -> S {
+    if SPEC {
+        *ok &= sgn(y6).sub(s1).abs().lt_bits(S::splat(0.5));
+        s1
+    } else {
+        sgn(y6)
+    }
+}
+
+/// w0 = sqrt(max(arg, floor^2)) (M5, docs/model.md sec. 3); SPEC: no floor,
+/// recording whether it was needed (NaN counts as needed).
+#[inline(always)]
+unsafe fn root<S: Arith, const SPEC: bool>(c: &Coef<S>, arg: S, ok: &mut u32) -> S {
+    if SPEC {
+        *ok &= c.floor2.lt_bits(arg);
+        arg.sqrt()
+    } else {
+        arg.max_onto(c.floor2).sqrt()
+    }
+}
+
+/// RK4 stages 2-4 and the update (M17) with the valve input u held, given as
+/// du = u - x6 as the controller formed it. Returns x(t + dt), valve travel
+/// clamped, and (SPEC) whether the step's guesses held; SPEC = false: true.
+#[inline(always)]
+pub unsafe fn advance<S: Arith, const SPEC: bool>(
+    c: &Coef<S>,
+    x: &[S; 6],
+    st: &Start<S>,
+    du: S,
+    xrd_mid: S,
+    xrd_end: S,
+) -> ([S; 6], bool) {
+    let two = S::splat(2.0);
+    let mut ok = full::<S>();
+    // Valve position and gain eta varsigma y6 at stages 2-4 (closed form, see Coef).
+    let y6 = [c.a2.mul_add(du, x[5]), c.a3.mul_add(du, x[5]), c.a4.mul_add(du, x[5])];
+    let q = [c.es_a2.mul_add(du, st.q), c.es_a3.mul_add(du, st.q), c.es_a4.mul_add(du, st.q)];
+    let sign = [guess::<S, SPEC>(y6[0], st.s1, &mut ok), guess::<S, SPEC>(y6[1], st.s1, &mut ok), guess::<S, SPEC>(y6[2], st.s1, &mut ok)];
+    let (d2, r2, arg2) = stage(c, x, &st.k1, st.q, st.r, st.w0, c.h2, sign[0], xrd_mid);
+    let w2 = root::<S, SPEC>(c, arg2, &mut ok);
+    let k2 = [d2[0], d2[1], d2[2], d2[3], q[0].mul_add(w2, r2)];
+    let (d3, r3, arg3) = stage(c, x, &k2, q[0], r2, w2, c.h2, sign[1], xrd_mid);
+    let w3 = root::<S, SPEC>(c, arg3, &mut ok);
+    let k3 = [d3[0], d3[1], d3[2], d3[3], q[1].mul_add(w3, r3)];
+    let (d4, r4, arg4) = stage(c, x, &k3, q[1], r3, w3, c.dt, sign[2], xrd_end);
+    let w4 = root::<S, SPEC>(c, arg4, &mut ok);
+    let k1 = &st.k1;
+    let mut xn = *x;
+    for i in 0..4 {
+        xn[i] = k2[i].add(k3[i]).mul_add(two, k1[i].add(d4[i])).mul_add(c.dt6, x[i]);
+    }
+    // x5 += dt/6 (k1 + 2 k2 + 2 k3 + r4 + q4 w4): again one fma from the last w0.
+    let p = k2[4].add(k3[4]).mul_add(two, k1[4].add(r4)).mul_add(c.dt6, x[4]);
+    xn[4] = c.dt6.mul(q[2]).mul_add(w4, p);
+    // Valve travel limit (f64::clamp semantics, NaN kept).
+    let v = c.g6.mul_add(du, x[5]);
+    let v = v.lt_sel(c.xv_lo, c.xv_lo, v);
+    xn[5] = v.gt_sel(c.xv_hi, c.xv_hi, v);
+    (xn, ok == full::<S>())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::{Plant, State};
+    use crate::rk4::rk4_finish;
+
+    /// The fused step is classical RK4 of `Plant::derivative` (the readable
+    /// M1-M6), to rounding, across the sign changes of x6 and with the floor
+    /// active; SPEC agrees bit for bit where it reports success.
+    #[test]
+    fn step_is_rk4_of_the_plant() {
+        let car = Car::default();
+        let dt = 1e-4;
+        let mut n_spec_fail = 0;
+        for (case, act) in [Actuator::default(), Actuator { ps: 2e5, ..Actuator::default() }].into_iter().enumerate() {
+            let plant = Plant::new(car, act, false);
+            let c = Coef::new(&car, &act, None, false, dt);
+            for i in 0..400 {
+                let f = i as f64;
+                let x = State::new(
+                    0.01 * (0.3 * f).sin(),
+                    -0.002 * (0.7 * f).cos(),
+                    0.3 * (1.1 * f).sin(),
+                    -0.2 * (0.5 * f).cos(),
+                    act.eta * act.ps * 1.2 * (0.13 * f).sin(),
+                    2e-5 * (0.37 * f).sin(),
+                );
+                let u = 3e-5 * (0.29 * f).cos();
+                let xrd = [0.1 * (0.2 * f).sin(), 0.12 * (0.2 * f).sin(), 0.15 * (0.2 * f).sin()];
+                let mut k1 = plant.derivative(&x, u, xrd[0]);
+                k1[5] = (u - x[5]) / act.tau;
+                let mut reference = rk4_finish(|s, y: &State| plant.derivative(y, u, xrd[s]), &x, k1, dt);
+                reference[5] = reference[5].clamp(-act.xv_max, act.xv_max);
+                let xa: [f64; 6] = std::array::from_fn(|j| x[j]);
+                let (got, exact) = unsafe {
+                    let st = start::<f64, false>(&c, &xa, xrd[0]);
+                    let (a, _) = advance::<f64, false>(&c, &xa, &st, u - x[5], xrd[1], xrd[2]);
+                    let st_s = start::<f64, true>(&c, &xa, xrd[0]);
+                    let (b, ok) = advance::<f64, true>(&c, &xa, &st_s, u - x[5], xrd[1], xrd[2]);
+                    if ok && start_exact(&c, &st_s) {
+                        assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "case {case} i {i}");
+                    } else {
+                        n_spec_fail += 1;
+                    }
+                    (a, ok)
+                };
+                let _ = exact;
+                for j in 0..6 {
+                    let scale = reference[j].abs().max(x[j].abs()).max(1e-12);
+                    assert!(
+                        (got[j] - reference[j]).abs() <= 1e-12 * scale,
+                        "case {case} i {i} x{}: {} vs {}",
+                        j + 1,
+                        got[j],
+                        reference[j]
+                    );
+                }
+            }
+        }
+        // Both branches were exercised (sign changes and floors occur above).
+        assert!(n_spec_fail > 0 && n_spec_fail < 800, "{n_spec_fail}");
+    }
+}
