@@ -74,15 +74,15 @@ pub struct Law<S> {
 pub unsafe fn law<S: Arith>(c: &Coef<S>, x: &[S; 6], st: &Start<S>, ud: S, ud_dot: S, tau_hat: S) -> Law<S> {
     let x6 = x[5];
     let half_ax6 = S::splat(0.5).mul(x6.abs());
-    let iw = st.w0.mul(st.ia);
-    let v = x6.mul(st.w0);
+    let iw = st.stage.w0.mul(st.ia);
+    let v = x6.mul(st.stage.w0);
     let e = v.sub(ud);
     let phi0 = c.neg_boe.mul_add(x[4], c.neg_alpha_s.mul(st.rel));
     let c0 = c.neg_h1.mul(x6);
     let c1 = c.half_sigma.mul(x6.abs()).mul_add(x6, c.h1.mul_add(ud, ud_dot));
     let c2 = half_ax6.mul(phi0);
     // c1 / w0 = (c1 / w0^2) w0: one fma after w0.
-    let du = tau_hat.mul(c1.mul(st.ia).mul_add(st.w0, c2.mul_add(st.ia, c0)));
+    let du = tau_hat.mul(c1.mul(st.ia).mul_add(st.stage.w0, c2.mul_add(st.ia, c0)));
     // nu (M12) itself, for the adaptation: -h1 e + |x6| Phi / (2 w0) + ud_dot.
     let phi = c.sigma.mul_add(v, phi0);
     let nu = c.neg_h1.mul_add(e, half_ax6.mul(phi).mul_add(iw, ud_dot));
@@ -126,7 +126,7 @@ mod tests {
             let (ud, ud_dot) = (0.3, -2.0);
             let o = unsafe {
                 let st = start::<f64, false>(&c, &x, 0.0);
-                assert_eq!(st.w0, w0);
+                assert_eq!(st.stage.w0, w0);
                 law(&c, &x, &st, ud, ud_dot, tau)
             };
             // e' = x6' w0 + x6 w0' - ud', with w0' = -sgn(x6) x5' / (2 eta w0).

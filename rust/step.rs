@@ -48,12 +48,14 @@ macro_rules! coef {
 }
 
 coef! {
-    ks, cs,
-    /// -kt and -ct: the tire terms of M4 enter with a minus sign.
-    neg_kt, neg_ct,
+    ks, cs, kt, ct,
     neg_inv_ms, inv_mu,
-    /// S / eta: actuator force per unit x5 (M6).
-    s_over_eta,
+    /// -S / eta: minus the actuator force per unit x5 (M6).
+    neg_s_over_eta,
+    /// Stage recurrence constants (see `stage`) for h = dt/2 (`_h`) and h = dt (`_d`):
+    /// h / mu, -h / mu, -h (1/ms + 1/mu), cs and -eta alpha S times the latter, ct h / mu.
+    hm_h, neg_hm_h, c1h_h, csc1h_h, eac1h_h, cthm_h,
+    hm_d, neg_hm_d, c1h_d, csc1h_d, eac1h_d, cthm_d,
     /// -beta, -eta alpha S, eta varsigma: the x5 row (M5). All zero for a
     /// passive car, which then keeps x5 = x6 = 0 with the same arithmetic.
     neg_beta, neg_eta_alpha_s, eta_sigma,
@@ -63,6 +65,8 @@ coef! {
     /// 2-4 (a2, a3, a4) and x6 + g6 (u - x6) at the step end, z = dt / tau;
     /// es_a = eta varsigma a gives the stage valve gains eta varsigma y6 directly.
     a2, a3, a4, g6, es_a2, es_a3, es_a4,
+    /// 1 if 0 <= a2, a3 <= a4 (always, unless dt / tau is absurd), else 0.
+    mono,
     /// dt / 2, dt, dt / 6.
     h2, dt, dt6,
     /// Valve travel bounds (+-inf when unlimited).
@@ -79,6 +83,8 @@ impl Coef<f64> {
         let hyd = |v: f64| if passive { 0.0 } else { v };
         let s = |f: &dyn Fn(&SlaveParams) -> f64, none: f64| slave.map_or(none, f);
         let eta_sigma = hyd(act.eta * act.sigma);
+        let neg_eta_alpha_s = hyd(-(act.eta * act.alpha * act.area));
+        let rc = |h: f64| (h / car.mu, -h * (1.0 / car.ms + 1.0 / car.mu));
         // RK4 on y' = (u - y) / tau: k1 = d / tau, k2 = (1 - z/2) k1, k3 = (1 - a3) k1, k4 = (1 - a4) k1
         // with d = u - x6; the update is the RK4 stability polynomial 1 - R(-z).
         let z = dt * hyd(1.0 / act.tau);
@@ -89,19 +95,32 @@ impl Coef<f64> {
         Coef {
             ks: car.ks,
             cs: car.cs,
-            neg_kt: -car.kt,
-            neg_ct: -car.ct,
+            kt: car.kt,
+            ct: car.ct,
             neg_inv_ms: -1.0 / car.ms,
             inv_mu: 1.0 / car.mu,
-            s_over_eta: act.area / act.eta,
+            neg_s_over_eta: -(act.area / act.eta),
+            hm_h: rc(0.5 * dt).0,
+            neg_hm_h: -rc(0.5 * dt).0,
+            c1h_h: rc(0.5 * dt).1,
+            csc1h_h: car.cs * rc(0.5 * dt).1,
+            eac1h_h: neg_eta_alpha_s * rc(0.5 * dt).1,
+            cthm_h: car.ct * rc(0.5 * dt).0,
+            hm_d: rc(dt).0,
+            neg_hm_d: -rc(dt).0,
+            c1h_d: rc(dt).1,
+            csc1h_d: car.cs * rc(dt).1,
+            eac1h_d: neg_eta_alpha_s * rc(dt).1,
+            cthm_d: car.ct * rc(dt).0,
             neg_beta: hyd(-act.beta),
-            neg_eta_alpha_s: hyd(-(act.eta * act.alpha * act.area)),
+            neg_eta_alpha_s,
             eta_sigma,
             neg_inv_eta: -1.0 / act.eta,
             a2,
             a3,
             a4,
             g6,
+            mono: if 0.0 <= a2 && a2 <= a4 && 0.0 <= a3 && a3 <= a4 { 1.0 } else { 0.0 },
             es_a2: eta_sigma * a2,
             es_a3: eta_sigma * a3,
             es_a4: eta_sigma * a4,
@@ -126,40 +145,46 @@ impl Coef<f64> {
     }
 }
 
+/// What one RK4 stage passes to the next (docs/model.md sec. 7): the car rows
+/// are linear, and everything the next stage needs from them is carried by
+///   rel = y3 - y4, wv = y4 - xr', t = ks y1 + cs rel - S y5 / eta
+///   (spring, damper and actuator: the body row is x3' = -t / ms) and
+///   g = kt y2 + ct wv (the tire: x4' = (t - g) / mu),
+/// plus the x5 row's valve gain q = eta varsigma y6, its flow-free rest
+/// r = -beta y5 - eta alpha S rel and w0 (x5' = q w0 + r).
+#[derive(Clone, Copy)]
+pub struct Stage<S> {
+    pub rel: S,
+    pub wv: S,
+    pub t: S,
+    pub g: S,
+    pub q: S,
+    pub r: S,
+    pub w0: S,
+}
+
+impl<S: Arith> Stage<S> {
+    /// x1'..x5' of this stage.
+    #[inline(always)]
+    pub unsafe fn deriv(&self, c: &Coef<S>) -> [S; 5] {
+        [self.rel, self.wv, self.t.mul(c.neg_inv_ms), self.t.sub(self.g).mul(c.inv_mu), self.q.mul_add(self.w0, self.r)]
+    }
+}
+
 /// Stage 1 of step k: the derivative at the step start and what the slave needs.
 #[derive(Clone, Copy)]
 pub struct Start<S> {
+    pub stage: Stage<S>,
     /// x1'..x5' at the step start (x6' needs u).
     pub k1: [S; 5],
-    /// w0 (M5, floored unless SPEC) and 1 / w0^2.
-    pub w0: S,
+    /// 1 / w0^2 (w0 floored unless SPEC).
     pub ia: S,
     /// The sqrt argument before the floor (floored where arg < floor^2).
     pub arg: S,
-    /// sgn(x6), the valve gain eta varsigma x6 and the rest of x5' (M5).
+    /// sgn(x6).
     pub s1: S,
-    q: S,
-    r: S,
     /// x3 - x4.
     pub rel: S,
-}
-
-/// x1'..x4' (M1-M4) at stage state y with road velocity xrd; also x3 - x4.
-#[inline(always)]
-unsafe fn car_rows<S: Arith>(c: &Coef<S>, y: &[S; 6], xrd: S) -> ([S; 4], S) {
-    let rel = y[2].sub(y[3]);
-    let wv = y[3].sub(xrd);
-    let fs = c.ks.mul_add(y[0], c.cs.mul(rel)); // suspension force on the body, downwards
-    let t = fs.sub(c.s_over_eta.mul(y[4])); // minus the actuator force S P_L (M6)
-    let d3 = t.mul(c.neg_inv_ms);
-    let d4 = c.neg_kt.mul_add(y[1], c.neg_ct.mul_add(wv, t)).mul(c.inv_mu);
-    ([rel, wv, d3, d4], rel)
-}
-
-/// The x5 row M5 without its flow term: -beta x5 - eta alpha S (x3 - x4).
-#[inline(always)]
-unsafe fn x5_rest<S: Arith>(c: &Coef<S>, x5: S, rel: S) -> S {
-    c.neg_beta.mul_add(x5, c.neg_eta_alpha_s.mul(rel))
 }
 
 /// K v on x1..x5, in one fixed order (the master, seed eq. 30).
@@ -174,16 +199,20 @@ pub unsafe fn dot5<S: Arith>(k: &[S; 5], v: &[S]) -> S {
 
 #[inline(always)]
 pub unsafe fn start<S: Arith, const SPEC: bool>(c: &Coef<S>, x: &[S; 6], xrd: S) -> Start<S> {
-    let (d, rel) = car_rows(c, x, xrd);
+    let rel = x[2].sub(x[3]);
+    let wv = x[3].sub(xrd);
+    let t = c.neg_s_over_eta.mul_add(x[4], c.ks.mul_add(x[0], c.cs.mul(rel)));
+    let g = c.kt.mul_add(x[1], c.ct.mul(wv));
     let s1 = sgn(x[5]);
     let arg = s1.mul(c.neg_inv_eta).mul_add(x[4], c.ps);
     let argf = if SPEC { arg } else { arg.max_onto(c.floor2) };
     let w0 = argf.sqrt();
     // 1 / w0^2 by its own division, in parallel with the sqrt (the slave's u uses it).
     let ia = S::splat(1.0).div(argf);
-    let r = x5_rest(c, x[4], rel);
+    let r = c.neg_beta.mul_add(x[4], c.neg_eta_alpha_s.mul(rel));
     let q = c.eta_sigma.mul(x[5]);
-    Start { k1: [d[0], d[1], d[2], d[3], q.mul_add(w0, r)], w0, ia, arg, s1, q, r, rel }
+    let stage = Stage { rel, wv, t, g, q, r, w0 };
+    Start { stage, k1: stage.deriv(c), ia, arg, s1, rel }
 }
 
 /// Whether `start::<_, true>` was exact: the floor inactive (NaN counts as active).
@@ -197,38 +226,53 @@ fn full<S: Arith>() -> u32 {
     if S::W >= 32 { u32::MAX } else { (1u32 << S::W) - 1 }
 }
 
-/// One RK4 stage: from stage (k, q, r, w0) the next stage's state y = x + h k
-/// (y5 and the next sqrt argument Ps - s y5 / eta each one fma away from w0,
-/// s = sgn of the next stage's x6), its x1'..x4' and the rest r of its x5'.
+/// The stage-recurrence constants of one step size h.
+#[derive(Clone, Copy)]
+struct Hk<S> {
+    h: S,
+    hm: S,
+    neg_hm: S,
+    c1h: S,
+    csc1h: S,
+    eac1h: S,
+    cthm: S,
+}
+
+/// One RK4 stage: the next stage's state is y = x + h k(prev), so with
+/// e = h (x3' - x4')(prev) = -h (1/ms + 1/mu) t' + (h/mu) g':
+///   rel = (x3 - x4) + e,   wv = (x4 - xr') + (h/mu)(t' - g'),
+///   y1 = x1 + h rel',   y2 = x2 + h wv',   y5 = x5 + h (q' w0' + r'),
+/// and t, g, r of the new stage follow with t' and w0' each entering through
+/// one last fma. Also returns the new stage's sqrt argument Ps - s y5 / eta
+/// (s = sgn of its x6), one fma from w0'. `xrel` = x3 - x4, `x4r` = x4 - xr'.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-unsafe fn stage<S: Arith>(c: &Coef<S>, x: &[S; 6], k: &[S; 5], q: S, r: S, w0: S, h: S, s: S, xrd: S) -> ([S; 4], S, S) {
-    let mut y = *x;
-    for i in 0..4 {
-        y[i] = k[i].mul_add(h, x[i]);
-    }
-    let p = r.mul_add(h, x[4]);
-    let hq = h.mul(q);
-    y[4] = hq.mul_add(w0, p);
+unsafe fn stage<S: Arith>(c: &Coef<S>, x: &[S; 6], xrel: S, x4r: S, prev: &Stage<S>, k: &Hk<S>, s: S, q: S) -> (Stage<S>, S) {
+    let y0 = k.h.mul_add(prev.rel, x[0]);
+    let y1 = k.h.mul_add(prev.wv, x[1]);
+    let p = prev.r.mul_add(k.h, x[4]);
+    let hq = k.h.mul(prev.q);
+    let y4 = hq.mul_add(prev.w0, p);
     let nse = s.mul(c.neg_inv_eta);
-    let arg = nse.mul(hq).mul_add(w0, nse.mul_add(p, c.ps));
-    let (d, rel) = car_rows(c, &y, xrd);
-    (d, x5_rest(c, y[4], rel), arg)
+    let arg = nse.mul(hq).mul_add(prev.w0, nse.mul_add(p, c.ps));
+    let relb = k.hm.mul_add(prev.g, xrel);
+    let wvb = k.neg_hm.mul_add(prev.g, x4r);
+    let rel = k.c1h.mul_add(prev.t, relb);
+    let wv = k.hm.mul_add(prev.t, wvb);
+    let t = c.neg_s_over_eta.mul_add(y4, k.csc1h.mul_add(prev.t, c.ks.mul_add(y0, c.cs.mul(relb))));
+    let g = k.cthm.mul_add(prev.t, c.kt.mul_add(y1, c.ct.mul(wvb)));
+    let r = c.neg_beta.mul_add(y4, k.eac1h.mul_add(prev.t, c.neg_eta_alpha_s.mul(relb)));
+    (Stage { rel, wv, t, g, q, r, w0: S::splat(0.0) }, arg)
 }
 
 // No closures in the step: a closure does not inherit the `#[target_feature]`
 // of the kernel copy it is inlined into, and SIMD methods called from an
 // un-inlined closure become calls.
 
-/// sgn(y6) at a stage; SPEC: the step-start sign, recording whether it held.
+/// Bit mask of the lanes where sgn(y) = s.
 #[inline(always)]
-unsafe fn guess<S: Arith, const SPEC: bool>(y6: S, s1: S, ok: &mut u32) -> S {
-    if SPEC {
-        *ok &= sgn(y6).sub(s1).abs().lt_bits(S::splat(0.5));
-        s1
-    } else {
-        sgn(y6)
-    }
+unsafe fn same_sign<S: Arith>(y: S, s: S) -> u32 {
+    sgn(y).sub(s).abs().lt_bits(S::splat(0.5))
 }
 
 /// w0 = sqrt(max(arg, floor^2)) (M5, docs/model.md sec. 3); SPEC: no floor,
@@ -259,24 +303,37 @@ pub unsafe fn advance<S: Arith, const SPEC: bool>(
     let mut ok = full::<S>();
     // Valve position and gain eta varsigma y6 at stages 2-4 (closed form, see Coef).
     let y6 = [c.a2.mul_add(du, x[5]), c.a3.mul_add(du, x[5]), c.a4.mul_add(du, x[5])];
-    let q = [c.es_a2.mul_add(du, st.q), c.es_a3.mul_add(du, st.q), c.es_a4.mul_add(du, st.q)];
-    let sign = [guess::<S, SPEC>(y6[0], st.s1, &mut ok), guess::<S, SPEC>(y6[1], st.s1, &mut ok), guess::<S, SPEC>(y6[2], st.s1, &mut ok)];
-    let (d2, r2, arg2) = stage(c, x, &st.k1, st.q, st.r, st.w0, c.h2, sign[0], xrd_mid);
-    let w2 = root::<S, SPEC>(c, arg2, &mut ok);
-    let k2 = [d2[0], d2[1], d2[2], d2[3], q[0].mul_add(w2, r2)];
-    let (d3, r3, arg3) = stage(c, x, &k2, q[0], r2, w2, c.h2, sign[1], xrd_mid);
-    let w3 = root::<S, SPEC>(c, arg3, &mut ok);
-    let k3 = [d3[0], d3[1], d3[2], d3[3], q[1].mul_add(w3, r3)];
-    let (d4, r4, arg4) = stage(c, x, &k3, q[1], r3, w3, c.dt, sign[2], xrd_end);
-    let w4 = root::<S, SPEC>(c, arg4, &mut ok);
-    let k1 = &st.k1;
+    let q1 = st.stage.q;
+    let q = [c.es_a2.mul_add(du, q1), c.es_a3.mul_add(du, q1), c.es_a4.mul_add(du, q1)];
+    let sign = if SPEC {
+        // y6 moves monotonically from x6 towards u over the step (0 <= a2, a3 <= a4),
+        // so sgn(y6) is constant over the stages iff it is at the last one.
+        ok &= same_sign(y6[2], st.s1);
+        if c.mono.lt_bits(S::splat(0.5)) != 0 {
+            ok &= same_sign(y6[0], st.s1) & same_sign(y6[1], st.s1);
+        }
+        [st.s1; 3]
+    } else {
+        [sgn(y6[0]), sgn(y6[1]), sgn(y6[2])]
+    };
+    let half = Hk { h: c.h2, hm: c.hm_h, neg_hm: c.neg_hm_h, c1h: c.c1h_h, csc1h: c.csc1h_h, eac1h: c.eac1h_h, cthm: c.cthm_h };
+    let full_step = Hk { h: c.dt, hm: c.hm_d, neg_hm: c.neg_hm_d, c1h: c.c1h_d, csc1h: c.csc1h_d, eac1h: c.eac1h_d, cthm: c.cthm_d };
+    let (x4m, x4e) = (x[3].sub(xrd_mid), x[3].sub(xrd_end));
+    let (mut s2, arg2) = stage(c, x, st.rel, x4m, &st.stage, &half, sign[0], q[0]);
+    s2.w0 = root::<S, SPEC>(c, arg2, &mut ok);
+    let (mut s3, arg3) = stage(c, x, st.rel, x4m, &s2, &half, sign[1], q[1]);
+    s3.w0 = root::<S, SPEC>(c, arg3, &mut ok);
+    let (mut s4, arg4) = stage(c, x, st.rel, x4e, &s3, &full_step, sign[2], q[2]);
+    s4.w0 = root::<S, SPEC>(c, arg4, &mut ok);
+    let (k1, k2, k3) = (&st.k1, s2.deriv(c), s3.deriv(c));
+    let k4 = s4.deriv(c);
     let mut xn = *x;
     for i in 0..4 {
-        xn[i] = k2[i].add(k3[i]).mul_add(two, k1[i].add(d4[i])).mul_add(c.dt6, x[i]);
+        xn[i] = k2[i].add(k3[i]).mul_add(two, k1[i].add(k4[i])).mul_add(c.dt6, x[i]);
     }
     // x5 += dt/6 (k1 + 2 k2 + 2 k3 + r4 + q4 w4): again one fma from the last w0.
-    let p = k2[4].add(k3[4]).mul_add(two, k1[4].add(r4)).mul_add(c.dt6, x[4]);
-    xn[4] = c.dt6.mul(q[2]).mul_add(w4, p);
+    let p = k2[4].add(k3[4]).mul_add(two, k1[4].add(s4.r)).mul_add(c.dt6, x[4]);
+    xn[4] = c.dt6.mul(s4.q).mul_add(s4.w0, p);
     // Valve travel limit (f64::clamp semantics, NaN kept).
     let v = c.g6.mul_add(du, x[5]);
     let v = v.lt_sel(c.xv_lo, c.xv_lo, v);
