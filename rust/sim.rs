@@ -9,7 +9,7 @@ use crate::params::{Actuator, Car};
 use crate::plant::State;
 use crate::road::Road;
 use crate::slave::{adapt, law, SlaveParams};
-use crate::step::{advance, dot5, start, start_exact, Coef};
+use crate::step::{advance, dot5, start, start_exact, Coef, Start};
 
 /// What drives the valve.
 #[derive(Clone, Debug, PartialEq)]
@@ -158,56 +158,179 @@ pub fn simulate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: 
 }
 
 pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> SimOutput {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("fma") {
-        // SAFETY: the CPU has FMA.
-        return unsafe { run_fma(car, act, ctrl, road, cfg) };
-    }
-    // Elsewhere `f64::mul_add` is still one rounding (libm's fma): same bits, slower.
-    run_body(car, act, ctrl, road, cfg)
-}
-
-/// `run_body` compiled with hardware FMA (the wheel's baseline is plain x86-64).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "fma")]
-unsafe fn run_fma(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> SimOutput {
-    run_body(car, act, ctrl, road, cfg)
-}
-
-#[inline(always)]
-fn run_body(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> SimOutput {
     let passive = matches!(ctrl, Controller::Passive);
-    let dt = cfg.dt;
-    let n = cfg.n_steps;
+    let slave = match ctrl {
+        Controller::MasterSlave(p) => Some(*p),
+        _ => None,
+    };
     let mut x: [f64; 6] = std::array::from_fn(|i| cfg.x0[i]);
     if passive {
         x[4] = 0.0;
         x[5] = 0.0;
     }
-    let slave = match ctrl {
-        Controller::MasterSlave(p) => Some(*p),
-        _ => None,
+    let mut r = Run {
+        c: Coef::new(car, act, slave.as_ref(), passive, cfg.dt),
+        car,
+        act,
+        ctrl,
+        road,
+        cfg,
+        passive,
+        slave: slave.is_some(),
+        x,
+        tau_hat: slave.map_or(f64::NAN, |p| p.tau_hat0),
+        delay: DelayLine::new(if slave.is_some() { cfg.delay_steps } else { 0 }),
+        acc: MetricsAcc::new(cfg.dt, cfg.zmax, car.static_tire_load(), cfg.force_limit),
+        traj: if cfg.record { Some(Trajectory::with_capacity(cfg.n_steps / cfg.decimate + 1)) } else { None },
+        diverged_at: f64::NAN,
     };
-    let c = Coef::new(car, act, slave.as_ref(), passive, dt);
-    let mut tau_hat = slave.map_or(f64::NAN, |p| p.tau_hat0);
-    let mut delay = DelayLine::new(if slave.is_some() { cfg.delay_steps } else { 0 });
+    let isa = Isa::detect();
+    // The loop runs speculative steps (step.rs, SPEC) until a guess fails, then
+    // that step is finished exactly and the loop resumes. The exact code lives
+    // outside the hot loop, which keeps it small enough for the registers.
+    let mut k = 0;
+    // SAFETY (the calls): `Isa::detect` picked copies this CPU runs.
+    loop {
+        match unsafe { (isa.hot)(&mut r, k) } {
+            Stop::End | Stop::Continue => break,
+            Stop::Restart(kk) => match unsafe { (isa.exact)(&mut r, kk) } {
+                Stop::Continue => k = kk + 1,
+                _ => break,
+            },
+            Stop::Pending(kk, p) => {
+                if unsafe { (isa.finish)(&mut r, kk, p) } {
+                    break;
+                }
+                k = kk + 1;
+            }
+        }
+    }
+    SimOutput { trajectory: r.traj, metrics: r.acc.finish(r.tau_hat, r.diverged_at) }
+}
 
-    let mut acc = MetricsAcc::new(dt, cfg.zmax, car.static_tire_load(), cfg.force_limit);
-    let mut traj = if cfg.record { Some(Trajectory::with_capacity(n / cfg.decimate + 1)) } else { None };
-    let mut diverged_at = f64::NAN;
+/// A run's state between steps, and what it needs.
+struct Run<'a> {
+    c: Coef<f64>,
+    car: &'a Car,
+    act: &'a Actuator,
+    ctrl: &'a Controller,
+    road: &'a Road,
+    cfg: &'a SimConfig,
+    passive: bool,
+    slave: bool,
+    x: [f64; 6],
+    tau_hat: f64,
+    delay: DelayLine,
+    acc: MetricsAcc,
+    traj: Option<Trajectory>,
+    diverged_at: f64,
+}
 
+/// Why `steps` returned.
+enum Stop {
+    /// The run is over (n_steps reached or diverged).
+    End,
+    /// k_end reached, the run goes on.
+    Continue,
+    /// Step k's start guessed the w0 floor wrong; nothing of step k was done.
+    Restart(usize),
+    /// Step k's RK4 guessed wrong; step k is done up to its `advance`.
+    Pending(usize, Pending),
+}
+
+/// What finishing a step needs after its controller and samples are done.
+struct Pending {
+    st: Start<f64>,
+    du: f64,
+    rd_mid: f64,
+    rd_end: f64,
+    tau_hat_dot: f64,
+}
+
+/// The copies of the loop for one instruction set.
+struct Isa {
+    hot: unsafe fn(&mut Run<'_>, usize) -> Stop,
+    exact: unsafe fn(&mut Run<'_>, usize) -> Stop,
+    finish: unsafe fn(&mut Run<'_>, usize, Pending) -> bool,
+}
+
+macro_rules! isa_copies {
+    ($hot:ident, $exact:ident, $finish:ident $(, $feat:literal)?) => {
+        $(#[cfg(target_arch = "x86_64")] #[target_feature(enable = $feat)])?
+        unsafe fn $hot(r: &mut Run<'_>, k: usize) -> Stop {
+            steps::<true>(r, k, usize::MAX)
+        }
+        $(#[cfg(target_arch = "x86_64")] #[target_feature(enable = $feat)])?
+        unsafe fn $exact(r: &mut Run<'_>, k: usize) -> Stop {
+            steps::<false>(r, k, k + 1)
+        }
+        $(#[cfg(target_arch = "x86_64")] #[target_feature(enable = $feat)])?
+        unsafe fn $finish(r: &mut Run<'_>, k: usize, p: Pending) -> bool {
+            let xn = advance::<f64, false>(&r.c, &r.x, &p.st, p.du, p.rd_mid, p.rd_end).0;
+            let (mut x, mut tau_hat, mut diverged_at) = (r.x, r.tau_hat, r.diverged_at);
+            let end = commit(r, &mut x, &mut tau_hat, &mut diverged_at, xn, p.tau_hat_dot, k);
+            (r.x, r.tau_hat, r.diverged_at) = (x, tau_hat, diverged_at);
+            end
+        }
+    };
+}
+
+// Elsewhere `f64::mul_add` is still one rounding (libm's fma): same bits, slower.
+isa_copies!(hot_plain, exact_plain, finish_plain);
+// With hardware FMA (the wheel's baseline is plain x86-64).
+isa_copies!(hot_fma, exact_fma, finish_fma, "fma");
+
+impl Isa {
+    fn detect() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("fma") {
+            return Isa { hot: hot_fma, exact: exact_fma, finish: finish_fma };
+        }
+        Isa { hot: hot_plain, exact: exact_plain, finish: finish_plain }
+    }
+}
+
+/// x <- xn, the adaptation step and the divergence check at the end of step k;
+/// true when the run is over.
+#[inline(always)]
+fn commit(r: &Run<'_>, x: &mut [f64; 6], tau_hat: &mut f64, diverged_at: &mut f64, xn: [f64; 6], tau_hat_dot: f64, k: usize) -> bool {
+    *x = xn;
+    if r.slave {
+        // SAFETY: f64 arithmetic.
+        *tau_hat = unsafe { adapt(&r.c, *tau_hat, tau_hat_dot) };
+    }
+    if !x.iter().all(|v| v.abs() < DIVERGENCE_BOUND) {
+        *diverged_at = (k + 1) as f64 * r.cfg.dt;
+        return true;
+    }
+    false
+}
+
+/// Steps k0.. until k_end (exclusive), the run's end, or (SPEC) a wrong guess.
+/// The state is held in locals inside the loop and written back on return.
+#[inline(always)]
+fn steps<const SPEC: bool>(r: &mut Run<'_>, k0: usize, k_end: usize) -> Stop {
+    let (c, car, act, ctrl, road, cfg) = (r.c, r.car, r.act, r.ctrl, r.road, r.cfg);
+    let (dt, n, passive) = (cfg.dt, cfg.n_steps, r.passive);
+    let (mut x, mut tau_hat, mut diverged_at) = (r.x, r.tau_hat, r.diverged_at);
+    macro_rules! ret {
+        ($s:expr) => {{
+            (r.x, r.tau_hat, r.diverged_at) = (x, tau_hat, diverged_at);
+            return $s;
+        }};
+    }
     // SAFETY (every `unsafe` below): `Arith` for f64 is plain f64 arithmetic.
-    for k in 0..=n {
+    for k in k0..k_end.min(n + 1) {
         // Road at the three stage times of step k; the last sample (k = n) is the
         // end of step n - 1 (a profile has no segment n).
         let (ks, frac0) = if k < n { (k, 0.0) } else { (n - 1, 1.0) };
         let (xr, xrd0) = road.at(ks, frac0, dt);
-        let st = unsafe {
-            let s = start::<f64, true>(&c, &x, xrd0);
-            if start_exact(&c, &s) { s } else { start::<f64, false>(&c, &x, xrd0) }
-        };
+        let st = unsafe { start::<f64, SPEC>(&c, &x, xrd0) };
+        if SPEC && !unsafe { start_exact(&c, &st) } {
+            ret!(Stop::Restart(k));
+        }
         if st.arg < c.floor2 && !passive {
-            acc.floor_step();
+            r.acc.floor_step();
         }
 
         let (u, du, ud, e, tau_hat_dot) = match ctrl {
@@ -220,15 +343,15 @@ fn run_body(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &Sim
                 // Master on x1..x5 and its exact derivative (x1'..x5' do not depend on u).
                 let uh = dot5(&c.k, &x);
                 let uh_dot = dot5(&c.k, &st.k1);
-                let (ud, ud_dot) = delay.push((uh, uh_dot));
+                let (ud, ud_dot) = r.delay.push((uh, uh_dot));
                 let o = law(&c, &x, &st, ud, ud_dot, tau_hat);
                 (o.u, o.du, ud, o.e, o.tau_hat_dot)
             },
         };
 
         let force = act.force(x[4]);
-        acc.sample(st.k1[2], x[0], car.kt * x[1], force, x[5], e);
-        if let Some(tr) = traj.as_mut() {
+        r.acc.sample(st.k1[2], x[0], car.kt * x[1], force, x[5], e);
+        if let Some(tr) = r.traj.as_mut() {
             if k % cfg.decimate == 0 {
                 tr.t.push(k as f64 * dt);
                 tr.states.extend_from_slice(&x);
@@ -242,24 +365,20 @@ fn run_body(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &Sim
             }
         }
         if k == n {
-            break;
+            ret!(Stop::End);
         }
 
         let rd_mid = road.at(k, 0.5, dt).1;
         let rd_end = road.at(k, 1.0, dt).1;
-        x = unsafe {
-            let (xn, ok) = advance::<f64, true>(&c, &x, &st, du, rd_mid, rd_end);
-            if ok { xn } else { advance::<f64, false>(&c, &x, &st, du, rd_mid, rd_end).0 }
-        };
-        if slave.is_some() {
-            tau_hat = unsafe { adapt(&c, tau_hat, tau_hat_dot) };
+        let (xn, ok) = unsafe { advance::<f64, SPEC>(&c, &x, &st, du, rd_mid, rd_end) };
+        if SPEC && !ok {
+            ret!(Stop::Pending(k, Pending { st, du, rd_mid, rd_end, tau_hat_dot }));
         }
-        if !x.iter().all(|v| v.abs() < DIVERGENCE_BOUND) {
-            diverged_at = (k + 1) as f64 * dt;
-            break;
+        if commit(r, &mut x, &mut tau_hat, &mut diverged_at, xn, tau_hat_dot, k) {
+            ret!(Stop::End);
         }
     }
-    SimOutput { trajectory: traj, metrics: acc.finish(tau_hat, diverged_at) }
+    ret!(Stop::Continue)
 }
 
 #[cfg(test)]
