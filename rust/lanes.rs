@@ -34,7 +34,7 @@ use crate::arith::{F4, F8};
 use crate::arith::{Arith, Pair};
 use crate::error::{CoreError, CoreResult};
 use crate::iso2631::WkFilter;
-use crate::metrics::Metrics;
+use crate::metrics::{Metrics, Scales, Totals};
 use crate::params::{Actuator, Car};
 use crate::road::Road;
 use crate::sim::{validate, Controller, SimConfig};
@@ -278,47 +278,6 @@ enum LaneRoad<'a> {
     Profile(&'a [f64]),
 }
 
-/// MetricsAcc::finish for one lane.
-#[allow(clippy::too_many_arguments)]
-#[inline(never)]
-fn finish(
-    j: &LaneJob<'_>,
-    samples: u64,
-    peak_acc: f64,
-    sum_acc2: f64,
-    sum_wk2: f64,
-    sum_e2: f64,
-    n_e: u64,
-    max_x1: f64,
-    max_x2: f64,
-    max_x5: f64,
-    max_x6: f64,
-    floor_steps: u64,
-    final_tau_hat: f64,
-    diverged_at: f64,
-    inv_zmax: f64,
-    inv_static_load: f64,
-    inv_force_limit: f64,
-) -> Metrics {
-    let n = samples.max(1) as f64;
-    let max_force = j.act.area * max_x5 / j.act.eta;
-    Metrics {
-        peak_acc,
-        rms_acc: (sum_acc2 / n).sqrt(),
-        wk_rms: (sum_wk2 / n).sqrt(),
-        max_deflection: max_x1,
-        max_deflection_ratio: max_x1 * inv_zmax,
-        max_tire_ratio: (j.car.kt * max_x2 * inv_static_load).abs(),
-        max_force,
-        max_force_ratio: max_force * inv_force_limit,
-        max_valve: max_x6,
-        rms_tracking: if n_e > 0 { (sum_e2 / n_e as f64).sqrt() } else { f64::NAN },
-        final_tau_hat,
-        w0_floor_steps: floor_steps,
-        diverged_at,
-        samples,
-    }
-}
 
 /// The kernel; MIXED = the group has passive or valve lanes (else every
 /// lane is master-slave and the per-lane controller selects are skipped).
@@ -393,9 +352,7 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
         }
         _ => None,
     };
-    let inv_static_load = f(&|j| 1.0 / j.car.static_tire_load());
-    let inv_zmax = f(&|j| 1.0 / j.cfg.zmax);
-    let inv_force_limit = f(&|j| 1.0 / j.cfg.force_limit);
+    let scales: Vec<Scales> = (0..w).map(|l| Scales::new(jobs[l].car, jobs[l].act, jobs[l].cfg.zmax, jobs[l].cfg.force_limit)).collect();
 
     let mut x: [S; 6] = std::array::from_fn(|i| {
         v(std::array::from_fn(|l| if is_passive[l] && i >= 4 { 0.0 } else { jobs[l].cfg.x0[i] }))
@@ -430,12 +387,20 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
                                                 max_x1, max_x2, max_x5, max_x6, tau_hat]) {
                     s.store(d);
                 }
-                out[l] = finish(
-                    jobs[l], $k as u64 + 1, a[0][l], a[1][l], if wk_ok[l] { a[2][l] } else { f64::NAN },
-                    a[3][l], a[4][l] as u64, a[6][l], a[7][l], a[8][l], a[9][l], a[5][l] as u64,
-                    if is_ms[l] { a[10][l] } else { f64::NAN }, $div,
-                    inv_zmax[l], inv_static_load[l], inv_force_limit[l],
-                );
+                let t = Totals {
+                    samples: $k as u64 + 1,
+                    peak_acc: a[0][l],
+                    sum_acc2: a[1][l],
+                    sum_wk2: if wk_ok[l] { a[2][l] } else { f64::NAN },
+                    sum_e2: a[3][l],
+                    n_e: a[4][l] as u64,
+                    floor_steps: a[5][l] as u64,
+                    max_x1: a[6][l],
+                    max_x2: a[7][l],
+                    max_x5: a[8][l],
+                    max_x6: a[9][l],
+                };
+                out[l] = t.metrics(&scales[l], if is_ms[l] { a[10][l] } else { f64::NAN }, $div);
             }
         }};
     }

@@ -2,6 +2,7 @@
 //! so a batch never stores trajectories (memory O(runs), not O(runs x steps)).
 
 use crate::iso2631::WkFilter;
+use crate::params::{Actuator, Car};
 
 /// Per-run figures. NaN marks "not applicable" (e.g. tracking error without a slave).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,76 +63,125 @@ impl Metrics {
     }
 }
 
-/// Accumulator behind [`Metrics`].
+/// The running sums and maxima behind [`Metrics`] for one run (the lane
+/// kernel keeps them per lane and hands one over when its lane ends).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Totals {
+    pub samples: u64,
+    pub peak_acc: f64,
+    pub sum_acc2: f64,
+    /// Sum of squares of the Wk-weighted acceleration (NaN: no Wk filter at this dt).
+    pub sum_wk2: f64,
+    pub sum_e2: f64,
+    pub n_e: u64,
+    /// max |x1|, |x2|, |x5|, |x6|: |kt x2| and |S x5 / eta| are monotone in
+    /// them, so their maxima are formed once, in `Totals::metrics`.
+    pub max_x1: f64,
+    pub max_x2: f64,
+    pub max_x5: f64,
+    pub max_x6: f64,
+    pub floor_steps: u64,
+}
+
+/// The constants that turn [`Totals`] into [`Metrics`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scales {
+    pub kt: f64,
+    pub area: f64,
+    pub eta: f64,
+    pub inv_zmax: f64,
+    pub inv_static_load: f64,
+    pub inv_force_limit: f64,
+}
+
+impl Scales {
+    pub fn new(car: &Car, act: &Actuator, zmax: f64, force_limit: f64) -> Self {
+        Scales {
+            kt: car.kt,
+            area: act.area,
+            eta: act.eta,
+            inv_zmax: 1.0 / zmax,
+            inv_static_load: 1.0 / car.static_tire_load(),
+            inv_force_limit: 1.0 / force_limit,
+        }
+    }
+}
+
+/// `if v > m { v } else { m }`: a running maximum that keeps m when v is NaN
+/// (the lane kernel's `max_onto`, so both paths agree bit for bit).
+#[inline(always)]
+pub fn max_onto(v: f64, m: f64) -> f64 {
+    if v > m { v } else { m }
+}
+
+impl Totals {
+    pub fn metrics(&self, s: &Scales, final_tau_hat: f64, diverged_at: f64) -> Metrics {
+        let n = self.samples.max(1) as f64;
+        let max_force = s.area * self.max_x5 / s.eta; // Actuator::force
+        Metrics {
+            peak_acc: self.peak_acc,
+            rms_acc: (self.sum_acc2 / n).sqrt(),
+            wk_rms: (self.sum_wk2 / n).sqrt(),
+            max_deflection: self.max_x1,
+            max_deflection_ratio: self.max_x1 * s.inv_zmax,
+            max_tire_ratio: (s.kt * self.max_x2 * s.inv_static_load).abs(),
+            max_force,
+            max_force_ratio: max_force * s.inv_force_limit,
+            max_valve: self.max_x6,
+            rms_tracking: if self.n_e > 0 { (self.sum_e2 / self.n_e as f64).sqrt() } else { f64::NAN },
+            final_tau_hat,
+            w0_floor_steps: self.floor_steps,
+            diverged_at,
+            samples: self.samples,
+        }
+    }
+}
+
+/// [`Totals`] updated sample by sample, with the Wk filter.
 #[derive(Clone, Debug)]
 pub struct MetricsAcc {
-    m: Metrics,
-    sum_acc2: f64,
-    sum_wk2: f64,
-    sum_e2: f64,
-    n_e: u64,
+    t: Totals,
     wk: Option<WkFilter>,
-    inv_zmax: f64,
-    inv_static_load: f64,
-    inv_force_limit: f64,
+    scales: Scales,
 }
 
 impl MetricsAcc {
     /// `wk` is None when dt is too coarse for the Wk filter (its 100 Hz band edge
     /// must lie below Nyquist); wk_rms is then NaN.
-    pub fn new(dt: f64, zmax: f64, static_load: f64, force_limit: f64) -> Self {
-        MetricsAcc {
-            m: Metrics::empty(),
-            sum_acc2: 0.0,
-            sum_wk2: 0.0,
-            sum_e2: 0.0,
-            n_e: 0,
-            wk: WkFilter::new(dt).ok(),
-            inv_zmax: 1.0 / zmax,
-            inv_static_load: 1.0 / static_load,
-            inv_force_limit: 1.0 / force_limit,
-        }
+    pub fn new(dt: f64, scales: Scales) -> Self {
+        let wk = WkFilter::new(dt).ok();
+        let t = Totals { sum_wk2: if wk.is_some() { 0.0 } else { f64::NAN }, ..Totals::default() };
+        MetricsAcc { t, wk, scales }
     }
 
-    /// One sample at a step start. `e` is NaN when there is no slave.
+    /// One sample at a step start: body acceleration and the state. `e` is NaN
+    /// when there is no slave.
     #[inline(always)]
-    pub fn sample(&mut self, acc: f64, x1: f64, x2_kt: f64, force: f64, x6: f64, e: f64) {
-        let m = &mut self.m;
-        m.samples += 1;
-        m.peak_acc = m.peak_acc.max(acc.abs());
-        self.sum_acc2 += acc * acc;
+    pub fn sample(&mut self, acc: f64, x: &[f64; 6], e: f64) {
+        let t = &mut self.t;
+        t.samples += 1;
+        t.peak_acc = max_onto(acc.abs(), t.peak_acc);
+        t.sum_acc2 += acc * acc;
         if let Some(wk) = self.wk.as_mut() {
             let a = wk.push(acc);
-            self.sum_wk2 += a * a;
+            t.sum_wk2 += a * a;
         }
-        m.max_deflection = m.max_deflection.max(x1.abs());
-        m.max_tire_ratio = m.max_tire_ratio.max((x2_kt * self.inv_static_load).abs());
-        m.max_force = m.max_force.max(force.abs());
-        m.max_valve = m.max_valve.max(x6.abs());
+        t.max_x1 = max_onto(x[0].abs(), t.max_x1);
+        t.max_x2 = max_onto(x[1].abs(), t.max_x2);
+        t.max_x5 = max_onto(x[4].abs(), t.max_x5);
+        t.max_x6 = max_onto(x[5].abs(), t.max_x6);
         if !e.is_nan() {
-            self.sum_e2 += e * e;
-            self.n_e += 1;
+            t.sum_e2 += e * e;
+            t.n_e += 1;
         }
     }
 
     #[inline(always)]
     pub fn floor_step(&mut self) {
-        self.m.w0_floor_steps += 1;
+        self.t.floor_steps += 1;
     }
 
-    pub fn finish(mut self, final_tau_hat: f64, diverged_at: f64) -> Metrics {
-        let n = self.m.samples.max(1) as f64;
-        self.m.rms_acc = (self.sum_acc2 / n).sqrt();
-        if self.wk.is_some() {
-            self.m.wk_rms = (self.sum_wk2 / n).sqrt();
-        }
-        if self.n_e > 0 {
-            self.m.rms_tracking = (self.sum_e2 / self.n_e as f64).sqrt();
-        }
-        self.m.max_deflection_ratio = self.m.max_deflection * self.inv_zmax;
-        self.m.max_force_ratio = self.m.max_force * self.inv_force_limit;
-        self.m.final_tau_hat = final_tau_hat;
-        self.m.diverged_at = diverged_at;
-        self.m
+    pub fn finish(self, final_tau_hat: f64, diverged_at: f64) -> Metrics {
+        self.t.metrics(&self.scales, final_tau_hat, diverged_at)
     }
 }

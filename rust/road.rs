@@ -59,6 +59,26 @@ impl Road {
         Ok(())
     }
 
+    /// The road over step k as RK4 needs it: [xr, xr'] at the step start and xr'
+    /// at its midpoint and end, each exactly as `at` gives it; one dispatch, and
+    /// a bump is skipped with one test on the steps it does not touch.
+    #[inline(always)]
+    pub fn step(&self, k: usize, dt: f64) -> [f64; 4] {
+        if let Road::Bump { freq, t0, .. } = self {
+            // (k + frac) dt - t0 is monotone in frac, so every stage is outside
+            // [0, 1/f] when the first is past it or the last is before it.
+            let (first, last) = (k as f64 * dt - t0, (k as f64 + 1.0) * dt - t0);
+            if last < 0.0 || first * freq > 1.0 {
+                return [0.0; 4];
+            }
+        }
+        if let Road::Flat = self {
+            return [0.0; 4];
+        }
+        let (xr, v0) = self.at(k, 0.0, dt);
+        [xr, v0, self.at(k, 0.5, dt).1, self.at(k, 1.0, dt).1]
+    }
+
     /// (xr, xr') at time t = (k + frac) dt, frac in {0, 0.5, 1}.
     #[inline(always)]
     pub fn at(&self, k: usize, frac: f64, dt: f64) -> (f64, f64) {
@@ -107,6 +127,26 @@ mod tests {
         let (_, vm) = r.at(300, 0.5, dt);
         // Central difference error is h w^3 dt^2 / 24 ~ 2e-6 here.
         assert!(((b - a) / dt - vm).abs() < 1e-5 && vm.abs() > 1.0);
+    }
+
+    /// `step` is `at` at the three stage times, on and around a bump and for every road kind.
+    #[test]
+    fn step_is_at_at_the_stage_times() {
+        let dt = 1e-4;
+        let roads = [
+            Road::Flat,
+            Road::bump(0.06, 8.0, 0.0).unwrap(),
+            Road::bump(0.05, 7.0, 0.0123).unwrap(),
+            Road::sine(0.01, 2.0, 0.3).unwrap(),
+            Road::profile((0..3000).map(|i| (i as f64 * 0.01).sin()).collect()).unwrap(),
+        ];
+        for r in &roads {
+            for k in 0..2998 {
+                let (xr, v0) = r.at(k, 0.0, dt);
+                let want = [xr, v0, r.at(k, 0.5, dt).1, r.at(k, 1.0, dt).1];
+                assert_eq!(r.step(k, dt).map(f64::to_bits), want.map(f64::to_bits), "{r:?} k {k}");
+            }
+        }
     }
 
     #[test]

@@ -4,7 +4,7 @@
 
 use crate::delay::DelayLine;
 use crate::error::{positive, CoreError, CoreResult};
-use crate::metrics::{Metrics, MetricsAcc};
+use crate::metrics::{Metrics, MetricsAcc, Scales};
 use crate::params::{Actuator, Car};
 use crate::plant::State;
 use crate::road::Road;
@@ -170,7 +170,6 @@ pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg
     }
     let mut r = Run {
         c: Coef::new(car, act, slave.as_ref(), passive, cfg.dt),
-        car,
         act,
         ctrl,
         road,
@@ -180,7 +179,7 @@ pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg
         x,
         tau_hat: slave.map_or(f64::NAN, |p| p.tau_hat0),
         delay: DelayLine::new(if slave.is_some() { cfg.delay_steps } else { 0 }),
-        acc: MetricsAcc::new(cfg.dt, cfg.zmax, car.static_tire_load(), cfg.force_limit),
+        acc: MetricsAcc::new(cfg.dt, Scales::new(car, act, cfg.zmax, cfg.force_limit)),
         traj: if cfg.record { Some(Trajectory::with_capacity(cfg.n_steps / cfg.decimate + 1)) } else { None },
         diverged_at: f64::NAN,
     };
@@ -211,7 +210,6 @@ pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg
 /// A run's state between steps, and what it needs.
 struct Run<'a> {
     c: Coef<f64>,
-    car: &'a Car,
     act: &'a Actuator,
     ctrl: &'a Controller,
     road: &'a Road,
@@ -310,7 +308,7 @@ fn commit(r: &Run<'_>, x: &mut [f64; 6], tau_hat: &mut f64, diverged_at: &mut f6
 /// The state is held in locals inside the loop and written back on return.
 #[inline(always)]
 fn steps<const SPEC: bool>(r: &mut Run<'_>, k0: usize, k_end: usize) -> Stop {
-    let (c, car, act, ctrl, road, cfg) = (r.c, r.car, r.act, r.ctrl, r.road, r.cfg);
+    let (c, act, ctrl, road, cfg) = (r.c, r.act, r.ctrl, r.road, r.cfg);
     let (dt, n, passive) = (cfg.dt, cfg.n_steps, r.passive);
     let (mut x, mut tau_hat, mut diverged_at) = (r.x, r.tau_hat, r.diverged_at);
     macro_rules! ret {
@@ -323,8 +321,12 @@ fn steps<const SPEC: bool>(r: &mut Run<'_>, k0: usize, k_end: usize) -> Stop {
     for k in k0..k_end.min(n + 1) {
         // Road at the three stage times of step k; the last sample (k = n) is the
         // end of step n - 1 (a profile has no segment n).
-        let (ks, frac0) = if k < n { (k, 0.0) } else { (n - 1, 1.0) };
-        let (xr, xrd0) = road.at(ks, frac0, dt);
+        let [xr, xrd0, rd_mid, rd_end] = if k < n {
+            road.step(k, dt)
+        } else {
+            let (xr, v) = road.at(n - 1, 1.0, dt);
+            [xr, v, 0.0, 0.0]
+        };
         let st = unsafe { start::<f64, SPEC>(&c, &x, xrd0) };
         if SPEC && !unsafe { start_exact(&c, &st) } {
             ret!(Stop::Restart(k));
@@ -349,9 +351,9 @@ fn steps<const SPEC: bool>(r: &mut Run<'_>, k0: usize, k_end: usize) -> Stop {
             },
         };
 
-        let force = act.force(x[4]);
-        r.acc.sample(st.k1[2], x[0], car.kt * x[1], force, x[5], e);
+        r.acc.sample(st.k1[2], &x, e);
         if let Some(tr) = r.traj.as_mut() {
+            let force = act.force(x[4]);
             if k % cfg.decimate == 0 {
                 tr.t.push(k as f64 * dt);
                 tr.states.extend_from_slice(&x);
@@ -368,8 +370,6 @@ fn steps<const SPEC: bool>(r: &mut Run<'_>, k0: usize, k_end: usize) -> Stop {
             ret!(Stop::End);
         }
 
-        let rd_mid = road.at(k, 0.5, dt).1;
-        let rd_end = road.at(k, 1.0, dt).1;
         let (xn, ok) = unsafe { advance::<f64, SPEC>(&c, &x, &st, du, rd_mid, rd_end) };
         if SPEC && !ok {
             ret!(Stop::Pending(k, Pending { st, du, rd_mid, rd_end, tau_hat_dot }));
