@@ -43,6 +43,7 @@
 //! basic evaluation method; the filter starts at rest, so include a lead-in
 //! if the start-up transient matters).
 
+use crate::arith::Arith;
 use crate::error::{CoreError, CoreResult};
 use std::f64::consts::PI;
 
@@ -153,11 +154,17 @@ impl Biquad {
         }
     }
 
+    /// [b0, b1, b2, -a1, -a2], the form `biquad_step` takes.
+    pub fn coefficients(&self) -> [f64; 5] {
+        [self.b0, self.b1, self.b2, -self.a1, -self.a2]
+    }
+
     #[inline]
     fn push(&mut self, x: f64) -> f64 {
-        let y = self.b0 * x + self.s1;
-        self.s1 = self.b1 * x - self.a1 * y + self.s2;
-        self.s2 = self.b2 * x - self.a2 * y;
+        let mut st = [self.s1, self.s2];
+        // SAFETY: f64 arithmetic.
+        let y = unsafe { biquad_step(&self.coefficients(), &mut st, x) };
+        [self.s1, self.s2] = st;
         y
     }
 
@@ -186,6 +193,17 @@ fn check_dt(dt: f64) -> CoreResult<f64> {
         ));
     }
     Ok(dt)
+}
+
+/// One sample through a biquad in transposed direct form II, `c` = [b0, b1,
+/// b2, -a1, -a2], `st` its two states; written once over [`Arith`] so that the
+/// scalar path and the lane kernel filter identically (fused multiply-adds).
+#[inline(always)]
+pub unsafe fn biquad_step<S: Arith>(c: &[S; 5], st: &mut [S; 2], x: S) -> S {
+    let y = c[0].mul_add(x, st[0]);
+    st[0] = c[1].mul_add(x, c[3].mul_add(y, st[1]));
+    st[1] = c[2].mul_add(x, c[4].mul(y));
+    y
 }
 
 /// Online ISO 2631-1 Wk weighting filter at a fixed step `dt`.

@@ -33,7 +33,7 @@
 use crate::arith::{F4, F8};
 use crate::arith::{Arith, Pair};
 use crate::error::{CoreError, CoreResult};
-use crate::iso2631::WkFilter;
+use crate::iso2631::{biquad_step, WkFilter};
 use crate::metrics::{Metrics, Scales, Totals};
 use crate::params::{Actuator, Car};
 use crate::road::Road;
@@ -308,11 +308,9 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
         if let Ok(fl) = WkFilter::new(jobs[l].cfg.dt) {
             wk_ok[l] = true;
             for (s, b) in fl.sections().iter().enumerate() {
-                wk[s][0][l] = b.b0;
-                wk[s][1][l] = b.b1;
-                wk[s][2][l] = b.b2;
-                wk[s][3][l] = b.a1;
-                wk[s][4][l] = b.a2;
+                for (i, v) in b.coefficients().into_iter().enumerate() {
+                    wk[s][i][l] = v;
+                }
             }
         }
     }
@@ -484,11 +482,7 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
         sum_acc2 = sum_acc2.add(a.mul(a));
         let mut y = a;
         for s in 0..4 {
-            let c = &wk[s];
-            let yo = c[0].mul(y).add(wks[s][0]);
-            wks[s][0] = c[1].mul(y).sub(c[3].mul(yo)).add(wks[s][1]);
-            wks[s][1] = c[2].mul(y).sub(c[4].mul(yo));
-            y = yo;
+            y = biquad_step(&wk[s], &mut wks[s], y);
         }
         sum_wk2 = sum_wk2.add(y.mul(y));
         max_x1 = x[0].abs().max_onto(max_x1);

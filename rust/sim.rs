@@ -174,7 +174,6 @@ pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg
         ctrl,
         road,
         cfg,
-        passive,
         slave: slave.is_some(),
         x,
         tau_hat: slave.map_or(f64::NAN, |p| p.tau_hat0),
@@ -214,7 +213,6 @@ struct Run<'a> {
     ctrl: &'a Controller,
     road: &'a Road,
     cfg: &'a SimConfig,
-    passive: bool,
     slave: bool,
     x: [f64; 6],
     tau_hat: f64,
@@ -252,15 +250,34 @@ struct Isa {
     finish: unsafe fn(&mut Run<'_>, usize, Pending) -> bool,
 }
 
+/// `steps` monomorphised on the controller kind and on recording, so that the
+/// hot loop carries no per-step dispatch on either.
+macro_rules! by_kind {
+    ($r:expr, $spec:literal, $k0:expr, $k1:expr) => {
+        match ($r.ctrl, $r.traj.is_some()) {
+            (Controller::MasterSlave(_), false) => steps::<$spec, MS, false>($r, $k0, $k1),
+            (Controller::MasterSlave(_), true) => steps::<$spec, MS, true>($r, $k0, $k1),
+            (Controller::Valve(_), false) => steps::<$spec, VALVE, false>($r, $k0, $k1),
+            (Controller::Valve(_), true) => steps::<$spec, VALVE, true>($r, $k0, $k1),
+            (Controller::Passive, false) => steps::<$spec, PASSIVE, false>($r, $k0, $k1),
+            (Controller::Passive, true) => steps::<$spec, PASSIVE, true>($r, $k0, $k1),
+        }
+    };
+}
+
+const PASSIVE: u8 = 0;
+const VALVE: u8 = 1;
+const MS: u8 = 2;
+
 macro_rules! isa_copies {
     ($hot:ident, $exact:ident, $finish:ident $(, $feat:literal)?) => {
         $(#[cfg(target_arch = "x86_64")] #[target_feature(enable = $feat)])?
         unsafe fn $hot(r: &mut Run<'_>, k: usize) -> Stop {
-            steps::<true>(r, k, usize::MAX)
+            by_kind!(r, true, k, usize::MAX)
         }
         $(#[cfg(target_arch = "x86_64")] #[target_feature(enable = $feat)])?
         unsafe fn $exact(r: &mut Run<'_>, k: usize) -> Stop {
-            steps::<false>(r, k, k + 1)
+            by_kind!(r, false, k, k + 1)
         }
         $(#[cfg(target_arch = "x86_64")] #[target_feature(enable = $feat)])?
         unsafe fn $finish(r: &mut Run<'_>, k: usize, p: Pending) -> bool {
@@ -307,9 +324,9 @@ fn commit(r: &Run<'_>, x: &mut [f64; 6], tau_hat: &mut f64, diverged_at: &mut f6
 /// Steps k0.. until k_end (exclusive), the run's end, or (SPEC) a wrong guess.
 /// The state is held in locals inside the loop and written back on return.
 #[inline(always)]
-fn steps<const SPEC: bool>(r: &mut Run<'_>, k0: usize, k_end: usize) -> Stop {
+fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0: usize, k_end: usize) -> Stop {
     let (c, act, ctrl, road, cfg) = (r.c, r.act, r.ctrl, r.road, r.cfg);
-    let (dt, n, passive) = (cfg.dt, cfg.n_steps, r.passive);
+    let (dt, n) = (cfg.dt, cfg.n_steps);
     let (mut x, mut tau_hat, mut diverged_at) = (r.x, r.tau_hat, r.diverged_at);
     macro_rules! ret {
         ($s:expr) => {{
@@ -331,17 +348,17 @@ fn steps<const SPEC: bool>(r: &mut Run<'_>, k0: usize, k_end: usize) -> Stop {
         if SPEC && !unsafe { start_exact(&c, &st) } {
             ret!(Stop::Restart(k));
         }
-        if st.arg < c.floor2 && !passive {
+        if st.arg < c.floor2 && KIND != PASSIVE {
             r.acc.floor_step();
         }
 
-        let (u, du, ud, e, tau_hat_dot) = match ctrl {
-            Controller::Passive => (0.0, 0.0 - x[5], 0.0, f64::NAN, 0.0),
-            Controller::Valve(cmd) => {
+        let (u, du, ud, e, tau_hat_dot) = match (KIND, ctrl) {
+            (PASSIVE, _) => (0.0, 0.0 - x[5], 0.0, f64::NAN, 0.0),
+            (VALVE, Controller::Valve(cmd)) => {
                 let u = cmd[k.min(cmd.len() - 1)];
                 (u, u - x[5], 0.0, f64::NAN, 0.0)
             }
-            Controller::MasterSlave(_) => unsafe {
+            _ => unsafe {
                 // Master on x1..x5 and its exact derivative (x1'..x5' do not depend on u).
                 let uh = dot5(&c.k, &x);
                 let uh_dot = dot5(&c.k, &st.k1);
@@ -352,7 +369,7 @@ fn steps<const SPEC: bool>(r: &mut Run<'_>, k0: usize, k_end: usize) -> Stop {
         };
 
         r.acc.sample(st.k1[2], &x, e);
-        if let Some(tr) = r.traj.as_mut() {
+        if let (true, Some(tr)) = (REC, r.traj.as_mut()) {
             let force = act.force(x[4]);
             if k % cfg.decimate == 0 {
                 tr.t.push(k as f64 * dt);
