@@ -277,7 +277,13 @@ def main() -> int:
     t_core = best_of(run_core, rep)
     t_py = best_of(lambda: run_python(n_py), 1 if args.quick else 2) * n / n_py
     t_sp = best_of(lambda: run_scipy(n_sp), 1) * n / n_sp
-    rows = [("suspension core", t_core, "measured")]
+    rows = [("suspension core", t_core, "suspension.simulate: trajectory recorded (9 arrays, 3.4 MB)")]
+    core_batch = getattr(suspension._core, "simulate_batch", None)
+    t_metrics = None
+    if core_batch is not None:
+        kw1 = batch_args(1)
+        t_metrics = best_of(lambda: core_batch(**kw1, threads=None, lanes=1), 2 * rep)
+        rows.append(("core, metrics only", t_metrics, "simulate_batch of 1 run, lanes=1: sim::run, no recording"))
     rows.append(("python RK4 loop", t_py, f"{n_py} steps, scaled x{n / n_py:g}"))
     rows.append(("scipy solve_ivp", t_sp, f"{n_sp} steps, scaled x{n / n_sp:g}"))
     if numba is not None:
@@ -285,13 +291,16 @@ def main() -> int:
         t_nb = best_of(lambda: run_numba(n), rep)
         rows.append(("numba njit loop", t_nb, "measured (compile excluded)"))
     print("\none 3 s trajectory (best of several, this process):")
-    for name, t, how in rows:
-        print(f"  {name:18s} {t * 1e3:10.2f} ms  {t / n * 1e9:10.1f} ns/step   core is {t / t_core:8.1f}x faster   [{how}]")
+    for i, (name, t, how) in enumerate(rows):
+        ratio = f"core is {t / t_core:8.1f}x faster" if i >= (2 if t_metrics is not None else 1) else " " * 26
+        print(f"  {name:18s} {t * 1e3:10.2f} ms  {t / n * 1e9:10.1f} ns/step   {ratio}   [{how}]")
+    if t_metrics is not None and numba is not None:
+        print(f"  (numba's loop keeps 6 arrays and no metrics; against the core's metrics-only run it is "
+              f"{t_nb / t_metrics:.2f}x the core's time)")
 
     # ---- timing, a batch on both cores -----------------------------------
     nb_runs = args.batch
     workers = 2
-    core_batch = getattr(suspension._core, "simulate_batch", None)
     print(f"\nbatch of {nb_runs} trajectories on {workers} threads:")
     tb_core = None
     if core_batch is not None:
