@@ -9,6 +9,15 @@
 //! intrinsics and must only be called from functions compiled with the
 //! matching target feature (`lanes.rs` dispatches on `Kernel`). The `f64`
 //! implementation is safe to call anywhere.
+//!
+//! # Safety
+//!
+//! One contract for every `unsafe fn` here and in the code written over this
+//! trait (`step.rs`, `slave.rs`, `iso2631::biquad_step`): with `S` = `F4` the
+//! caller runs with AVX2 and FMA enabled, with `F8` with AVX-512F, and with
+//! `Pair<S>` as for `S`; `load`/`store` are given slices of at least `W`
+//! elements (checked). With `S` = f64 there is nothing to uphold.
+#![allow(clippy::missing_safety_doc)] // the contract above, once for the module
 
 /// W f64 lanes with the operations of one closed-loop step.
 pub trait Arith: Copy {

@@ -198,6 +198,10 @@ fn check_dt(dt: f64) -> CoreResult<f64> {
 /// One sample through a biquad in transposed direct form II, `c` = [b0, b1,
 /// b2, -a1, -a2], `st` its two states; written once over [`Arith`] so that the
 /// scalar path and the lane kernel filter identically (fused multiply-adds).
+///
+/// # Safety
+///
+/// The `Arith` contract (rust/arith.rs): S's target features are enabled.
 #[inline(always)]
 pub unsafe fn biquad_step<S: Arith>(c: &[S; 5], st: &mut [S; 2], x: S) -> S {
     let y = c[0].mul_add(x, st[0]);

@@ -1,6 +1,7 @@
 //! Adaptive backstepping slave law (docs/model.md sec. 6; seed eqs. 31-33,
 //! corrected: the seed's "gamma x6 w0" is the valve gain varsigma, and its
 //! "alpha S (x2 - x4)" is alpha S (x3 - x4)).
+#![allow(clippy::missing_safety_doc)] // the `Arith` contract (rust/arith.rs, "Safety")
 
 use crate::error::{finite, nonnegative, positive, CoreError, CoreResult};
 use crate::arith::Arith;

@@ -15,6 +15,7 @@
 //! w0 floor off that chain: it assumes sgn(x6) constant over the step and the
 //! floor inactive, and reports whether both held. When not, the caller re-runs
 //! the step with `SPEC = false`; when they hold, both give the same bits.
+#![allow(clippy::missing_safety_doc)] // the `Arith` contract (rust/arith.rs, "Safety")
 
 use crate::arith::{sgn, Arith};
 use crate::params::{Actuator, Car};
