@@ -70,6 +70,23 @@ fn rk4_step(c: &mut Criterion) {
     g.finish();
 }
 
+/// The step chain alone: 30,000 speculative steps (start, slave law, RK4) with
+/// the road from a table and no delay line, metrics or exact fallback. Its time
+/// is the latency bound of one trajectory (benches/README.md, "The limit").
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma")]
+unsafe fn chain(coef: &Coef<f64>, tab: &[f64], n: usize, tau_hat0: f64) -> [f64; 6] {
+    let mut x = [0.0; 6];
+    let mut tau_hat = tau_hat0;
+    for k in 0..n {
+        let st = start::<f64, true>(coef, &x, tab[2 * k]);
+        let o = law(coef, &x, &st, 0.0, 0.0, tau_hat);
+        x = advance::<f64, true>(coef, &x, &st, o.du, tab[2 * k + 1], tab[2 * k + 2]).0;
+        tau_hat = adapt(coef, tau_hat, o.tau_hat_dot);
+    }
+    x
+}
+
 fn trajectory(c: &mut Criterion) {
     let car = Car::default();
     let act = Actuator::default();
@@ -82,6 +99,17 @@ fn trajectory(c: &mut Criterion) {
     g.bench_function("bump_3s_dt1e-4_master_slave_scalar", |b| {
         b.iter(|| simulate(black_box(&car), &act, &ctrl, &road, &cfg).unwrap())
     });
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("fma") {
+        let p = slave_params(SEED_K);
+        let coef = Coef::new(&car, &act, Some(&p), false, 1e-4);
+        let n = cfg.n_steps;
+        let tab: Vec<f64> = (0..=2 * n + 2).map(|s| road.at(s / 2, if s % 2 == 1 { 0.5 } else { 0.0 }, 1e-4).1).collect();
+        g.bench_function("bump_3s_dt1e-4_step_chain_only_scalar", |b| {
+            // SAFETY: the CPU has FMA (checked above).
+            b.iter(|| unsafe { chain(black_box(&coef), &tab, n, p.tau_hat0) })
+        });
+    }
     // One trajectory through the lane kernel (one 4-lane AVX2 group, 3 lanes padding).
     let job = [LaneJob { car: &car, act: &act, ctrl: &ctrl, road: &road, cfg: &cfg }];
     let k = if Kernel::Avx2.available() { Kernel::Avx2 } else { Kernel::Portable };
