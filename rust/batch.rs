@@ -258,7 +258,7 @@ pub fn simulate_batch(
 }
 
 /// [`simulate_batch`] with an explicit stepping mode. Every mode gives
-/// bit-identical metrics (the lane kernel keeps the scalar loop's operation order).
+/// bit-identical metrics (the lane kernel and the scalar loop run one step, `step.rs`).
 pub fn simulate_batch_with(
     rows: &[BatchRow],
     cfg: &BatchConfig,
