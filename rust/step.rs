@@ -10,11 +10,15 @@
 //! multiply-add (arg' = A w0 + B, with A and B known before w0), so the chain
 //! is sqrt -> fma -> sqrt -> ..., about 20 cycles per stage instead of ~42 for
 //! the textbook order (x5 stage value, sgn, two products, floor, sqrt, sum).
+//! The linear car rows travel between stages as (rel, wv, t, g) (`Stage`), each
+//! one fma from the previous stage's force t, and the linear valve row in
+//! closed form (see `Coef`).
 //!
 //! `SPEC = true` (single trajectory only) also takes the sign selection and the
 //! w0 floor off that chain: it assumes sgn(x6) constant over the step and the
-//! floor inactive, and reports whether both held. When not, the caller re-runs
-//! the step with `SPEC = false`; when they hold, both give the same bits.
+//! floor inactive, and reports whether both held. When not, the caller
+//! (`sim.rs`) finishes that step with `SPEC = false`; when they hold, both give
+//! the same bits.
 #![allow(clippy::missing_safety_doc)] // the `Arith` contract (rust/arith.rs, "Safety")
 
 use crate::arith::{sgn, Arith};
