@@ -34,7 +34,7 @@ fn seed_cfg() -> SimConfig {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "fma")]
 unsafe fn one_step(coef: &Coef<f64>, delay: &mut DelayLine, road: &Road, x: [f64; 6], k: usize, tau_hat: f64) -> ([f64; 6], f64) {
-    let dt = coef.dt;
+    let dt = coef.h[1];
     let st = start::<f64, false>(coef, &x, road.at(k, 0.0, dt).1);
     let (ud, ud_dot) = delay.push((dot5(&coef.k, &x), dot5(&coef.k, &st.k1)));
     let o = law(coef, &x, &st, ud, ud_dot, tau_hat);

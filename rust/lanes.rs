@@ -37,7 +37,7 @@ use crate::iso2631::{biquad_step, WkFilter};
 use crate::metrics::{Metrics, Scales, Totals};
 use crate::params::{Actuator, Car};
 use crate::road::Road;
-use crate::sim::{validate, Controller, SimConfig};
+use crate::sim::{validate, Controller, SimConfig, DIVERGENCE_BOUND};
 use crate::slave::{adapt, law};
 use crate::step::{advance, dot5, start, Coef};
 
@@ -368,7 +368,7 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
     let z = S::splat(0.0);
     let one = S::splat(1.0);
     let nan = S::splat(f64::NAN);
-    let bound = S::splat(1e6);
+    let bound = S::splat(DIVERGENCE_BOUND);
     let (mut peak_acc, mut sum_acc2, mut sum_wk2, mut sum_e2, mut n_e, mut floor_steps) = (z, z, z, z, z, z);
     let (mut max_x1, mut max_x2, mut max_x5, mut max_x6) = (z, z, z, z);
     let mut wks = [[z; 2]; 4];

@@ -99,11 +99,6 @@ impl Plant {
         let c = &self.car;
         (-c.ks * x[0] - c.cs * (x[2] - x[3]) + self.s_over_eta * x[4]) * self.inv_ms
     }
-
-    #[inline(always)]
-    pub fn inv_eta(&self) -> f64 {
-        self.inv_eta
-    }
 }
 
 #[cfg(test)]

@@ -100,7 +100,7 @@ pub struct SimOutput {
 
 /// A state is out of bounds once it is non-finite or absurd (|x_i| > 1e6 in
 /// SI units, e.g. a 1 km deflection): the run is recorded as diverged.
-const DIVERGENCE_BOUND: f64 = 1e6;
+pub(crate) const DIVERGENCE_BOUND: f64 = 1e6;
 
 /// Most samples a recorded trajectory may keep (~5 GB); longer runs must decimate.
 /// Without it a huge request would abort the process in the allocator.
@@ -174,7 +174,6 @@ pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg
         ctrl,
         road,
         cfg,
-        slave: slave.is_some(),
         x,
         tau_hat: slave.map_or(f64::NAN, |p| p.tau_hat0),
         delay: DelayLine::new(if slave.is_some() { cfg.delay_steps } else { 0 }),
@@ -213,7 +212,6 @@ struct Run<'a> {
     ctrl: &'a Controller,
     road: &'a Road,
     cfg: &'a SimConfig,
-    slave: bool,
     x: [f64; 6],
     tau_hat: f64,
     delay: DelayLine,
@@ -310,7 +308,7 @@ impl Isa {
 #[inline(always)]
 fn commit(r: &Run<'_>, x: &mut [f64; 6], tau_hat: &mut f64, diverged_at: &mut f64, xn: [f64; 6], tau_hat_dot: f64, k: usize) -> bool {
     *x = xn;
-    if r.slave {
+    if matches!(r.ctrl, Controller::MasterSlave(_)) {
         // SAFETY: f64 arithmetic.
         *tau_hat = unsafe { adapt(&r.c, *tau_hat, tau_hat_dot) };
     }
@@ -370,8 +368,8 @@ fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0:
 
         r.acc.sample(st.k1[2], &x, e);
         if let (true, Some(tr)) = (REC, r.traj.as_mut()) {
-            let force = act.force(x[4]);
             if k % cfg.decimate == 0 {
+                let force = act.force(x[4]);
                 tr.t.push(k as f64 * dt);
                 tr.states.extend_from_slice(&x);
                 tr.u.push(u);

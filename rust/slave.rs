@@ -78,9 +78,9 @@ pub unsafe fn law<S: Arith>(c: &Coef<S>, x: &[S; 6], st: &Start<S>, ud: S, ud_do
     let iw = st.stage.w0.mul(st.ia);
     let v = x6.mul(st.stage.w0);
     let e = v.sub(ud);
-    let phi0 = c.neg_boe.mul_add(x[4], c.neg_alpha_s.mul(st.rel));
+    let phi0 = c.neg_boe.mul_add(x[4], c.neg_alpha_s.mul(st.stage.rel));
     let c0 = c.neg_h1.mul(x6);
-    let c1 = c.half_sigma.mul(x6.abs()).mul_add(x6, c.h1.mul_add(ud, ud_dot));
+    let c1 = c.sigma.mul(half_ax6).mul_add(x6, c.h1.mul_add(ud, ud_dot));
     let c2 = half_ax6.mul(phi0);
     // c1 / w0 = (c1 / w0^2) w0: one fma after w0.
     let du = tau_hat.mul(c1.mul(st.ia).mul_add(st.stage.w0, c2.mul_add(st.ia, c0)));
@@ -95,7 +95,7 @@ pub unsafe fn law<S: Arith>(c: &Coef<S>, x: &[S; 6], st: &Start<S>, ud: S, ud_do
 /// bound it pushes against), held over the step like the control.
 #[inline(always)]
 pub unsafe fn adapt<S: Arith>(c: &Coef<S>, tau_hat: S, tau_hat_dot: S) -> S {
-    let t = c.dt.mul_add(tau_hat_dot, tau_hat);
+    let t = c.h[1].mul_add(tau_hat_dot, tau_hat);
     let t = t.lt_sel(c.tau_min, c.tau_min, t);
     t.gt_sel(c.tau_max, c.tau_max, t)
 }

@@ -26,13 +26,12 @@ use crate::params::{Actuator, Car};
 use crate::slave::SlaveParams;
 
 macro_rules! coef {
-    ($($(#[$m:meta])* $name:ident),* $(,)?) => {
+    ($($(#[$m:meta])* $name:ident),* $(,)? ; $($(#[$am:meta])* $arr:ident: $n:literal),* $(,)?) => {
         /// Per-run constants of the step, one lane each.
         #[derive(Clone, Copy, Debug)]
         pub struct Coef<S> {
             $($(#[$m])* pub $name: S,)*
-            /// Master gain K on x1..x5 (seed eq. 30).
-            pub k: [S; 5],
+            $($(#[$am])* pub $arr: [S; $n],)*
         }
 
         impl<S: Arith> Coef<S> {
@@ -46,7 +45,10 @@ macro_rules! coef {
                     }
                     S::load(&a)
                 };
-                Coef { $($name: pick(&|c| c.$name),)* k: std::array::from_fn(|i| pick(&|c| c.k[i])) }
+                Coef {
+                    $($name: pick(&|c| c.$name),)*
+                    $($arr: std::array::from_fn(|i| pick(&|c| c.$arr[i])),)*
+                }
             }
         }
     };
@@ -57,10 +59,6 @@ coef! {
     neg_inv_ms, inv_mu,
     /// -S / eta: minus the actuator force per unit x5 (M6).
     neg_s_over_eta,
-    /// Stage recurrence constants (see `stage`) for h = dt/2 (`_h`) and h = dt (`_d`):
-    /// h / mu, -h / mu, -h (1/ms + 1/mu), cs and -eta alpha S times the latter, ct h / mu.
-    hm_h, neg_hm_h, c1h_h, csc1h_h, eac1h_h, cthm_h,
-    hm_d, neg_hm_d, c1h_d, csc1h_d, eac1h_d, cthm_d,
     /// -beta, -eta alpha S, eta varsigma: the x5 row (M5). All zero for a
     /// passive car, which then keeps x5 = x6 = 0 with the same arithmetic.
     neg_beta, neg_eta_alpha_s, eta_sigma,
@@ -72,13 +70,19 @@ coef! {
     a2, a3, a4, g6, es_a2, es_a3, es_a4,
     /// 1 if 0 <= a2, a3 <= a4 (always, unless dt / tau is absurd), else 0.
     mono,
-    /// dt / 2, dt, dt / 6.
-    h2, dt, dt6,
+    /// dt / 6.
+    dt6,
     /// Valve travel bounds (+-inf when unlimited).
     xv_lo, xv_hi,
-    /// Slave law (M10-M14): h1, -h1, varsigma, varsigma / 2, -beta / eta, -alpha S, -gamma_tau.
-    h1, neg_h1, sigma, half_sigma, neg_boe, neg_alpha_s, neg_gamma,
-    tau_min, tau_max,
+    /// Slave law (M10-M14): h1, -h1, varsigma, -beta / eta, -alpha S, -gamma_tau.
+    h1, neg_h1, sigma, neg_boe, neg_alpha_s, neg_gamma,
+    tau_min, tau_max;
+    /// Master gain K on x1..x5 (seed eq. 30).
+    k: 5,
+    /// The stage step h for stages 2-3 ([0], dt / 2) and 4 ([1], dt), and the
+    /// stage recurrence constants (see `stage`) for each: h / mu, -h / mu,
+    /// c1h = -h (1/ms + 1/mu), cs c1h, -eta alpha S c1h, ct h / mu.
+    h: 2, hm: 2, neg_hm: 2, c1h: 2, csc1h: 2, eac1h: 2, cthm: 2,
 }
 
 impl Coef<f64> {
@@ -89,7 +93,9 @@ impl Coef<f64> {
         let s = |f: &dyn Fn(&SlaveParams) -> f64, none: f64| slave.map_or(none, f);
         let eta_sigma = hyd(act.eta * act.sigma);
         let neg_eta_alpha_s = hyd(-(act.eta * act.alpha * act.area));
-        let rc = |h: f64| (h / car.mu, -h * (1.0 / car.ms + 1.0 / car.mu));
+        let h = [0.5 * dt, dt];
+        let hm = h.map(|h| h / car.mu);
+        let c1h = h.map(|h| -h * (1.0 / car.ms + 1.0 / car.mu));
         // RK4 on y' = (u - y) / tau: k1 = d / tau, k2 = (1 - z/2) k1, k3 = (1 - a3) k1, k4 = (1 - a4) k1
         // with d = u - x6; the update is the RK4 stability polynomial 1 - R(-z).
         let z = dt * hyd(1.0 / act.tau);
@@ -105,18 +111,6 @@ impl Coef<f64> {
             neg_inv_ms: -1.0 / car.ms,
             inv_mu: 1.0 / car.mu,
             neg_s_over_eta: -(act.area / act.eta),
-            hm_h: rc(0.5 * dt).0,
-            neg_hm_h: -rc(0.5 * dt).0,
-            c1h_h: rc(0.5 * dt).1,
-            csc1h_h: car.cs * rc(0.5 * dt).1,
-            eac1h_h: neg_eta_alpha_s * rc(0.5 * dt).1,
-            cthm_h: car.ct * rc(0.5 * dt).0,
-            hm_d: rc(dt).0,
-            neg_hm_d: -rc(dt).0,
-            c1h_d: rc(dt).1,
-            csc1h_d: car.cs * rc(dt).1,
-            eac1h_d: neg_eta_alpha_s * rc(dt).1,
-            cthm_d: car.ct * rc(dt).0,
             neg_beta: hyd(-act.beta),
             neg_eta_alpha_s,
             eta_sigma,
@@ -131,21 +125,25 @@ impl Coef<f64> {
             es_a4: eta_sigma * a4,
             floor2: act.w0_floor * act.w0_floor,
             ps: act.ps,
-            h2: 0.5 * dt,
-            dt,
             dt6: dt / 6.0,
             xv_lo: -act.xv_max,
             xv_hi: act.xv_max,
             h1: s(&|p| p.h1, 0.0),
             neg_h1: s(&|p| -p.h1, 0.0),
             sigma: act.sigma,
-            half_sigma: 0.5 * act.sigma,
             neg_boe: -(act.beta / act.eta),
             neg_alpha_s: -(act.alpha * act.area),
             neg_gamma: s(&|p| -p.gamma_tau, 0.0),
             tau_min: s(&|p| p.tau_min, 1.0),
             tau_max: s(&|p| p.tau_max, 1.0),
             k: std::array::from_fn(|i| slave.map_or(0.0, |p| p.k[i])),
+            h,
+            hm,
+            neg_hm: hm.map(|v| -v),
+            c1h,
+            csc1h: c1h.map(|v| car.cs * v),
+            eac1h: c1h.map(|v| neg_eta_alpha_s * v),
+            cthm: hm.map(|v| car.ct * v),
         }
     }
 }
@@ -188,8 +186,6 @@ pub struct Start<S> {
     pub arg: S,
     /// sgn(x6).
     pub s1: S,
-    /// x3 - x4.
-    pub rel: S,
 }
 
 /// K v on x1..x5, in one fixed order (the master, seed eq. 30).
@@ -217,7 +213,7 @@ pub unsafe fn start<S: Arith, const SPEC: bool>(c: &Coef<S>, x: &[S; 6], xrd: S)
     let r = c.neg_beta.mul_add(x[4], c.neg_eta_alpha_s.mul(rel));
     let q = c.eta_sigma.mul(x[5]);
     let stage = Stage { rel, wv, t, g, q, r, w0 };
-    Start { stage, k1: stage.deriv(c), ia, arg, s1, rel }
+    Start { stage, k1: stage.deriv(c), ia, arg, s1 }
 }
 
 /// Whether `start::<_, true>` was exact: the floor inactive (NaN counts as active).
@@ -231,43 +227,42 @@ fn full<S: Arith>() -> u32 {
     if S::W >= 32 { u32::MAX } else { (1u32 << S::W) - 1 }
 }
 
-/// The stage-recurrence constants of one step size h.
-#[derive(Clone, Copy)]
-struct Hk<S> {
-    h: S,
-    hm: S,
-    neg_hm: S,
-    c1h: S,
-    csc1h: S,
-    eac1h: S,
-    cthm: S,
-}
-
 /// One RK4 stage: the next stage's state is y = x + h k(prev), so with
 /// e = h (x3' - x4')(prev) = -h (1/ms + 1/mu) t' + (h/mu) g':
 ///   rel = (x3 - x4) + e,   wv = (x4 - xr') + (h/mu)(t' - g'),
 ///   y1 = x1 + h rel',   y2 = x2 + h wv',   y5 = x5 + h (q' w0' + r'),
 /// and t, g, r of the new stage follow with t' and w0' each entering through
-/// one last fma. Also returns the new stage's sqrt argument Ps - s y5 / eta
-/// (s = sgn of its x6), one fma from w0'. `xrel` = x3 - x4, `x4r` = x4 - xr'.
+/// one last fma; its w0 = sqrt(Ps - s y5 / eta) (s = sgn of its x6) has its
+/// argument one fma from w0' (`root` applies the floor). J picks the step size
+/// (`Coef::h`), `xrel` = x3 - x4, `x4r` = x4 - xr', q the new stage's valve gain.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-unsafe fn stage<S: Arith>(c: &Coef<S>, x: &[S; 6], xrel: S, x4r: S, prev: &Stage<S>, k: &Hk<S>, s: S, q: S) -> (Stage<S>, S) {
-    let y0 = k.h.mul_add(prev.rel, x[0]);
-    let y1 = k.h.mul_add(prev.wv, x[1]);
-    let p = prev.r.mul_add(k.h, x[4]);
-    let hq = k.h.mul(prev.q);
+unsafe fn stage<S: Arith, const J: usize, const SPEC: bool>(
+    c: &Coef<S>,
+    x: &[S; 6],
+    xrel: S,
+    x4r: S,
+    prev: &Stage<S>,
+    s: S,
+    q: S,
+    ok: &mut u32,
+) -> Stage<S> {
+    let h = c.h[J];
+    let y0 = h.mul_add(prev.rel, x[0]);
+    let y1 = h.mul_add(prev.wv, x[1]);
+    let p = prev.r.mul_add(h, x[4]);
+    let hq = h.mul(prev.q);
     let y4 = hq.mul_add(prev.w0, p);
     let nse = s.mul(c.neg_inv_eta);
     let arg = nse.mul(hq).mul_add(prev.w0, nse.mul_add(p, c.ps));
-    let relb = k.hm.mul_add(prev.g, xrel);
-    let wvb = k.neg_hm.mul_add(prev.g, x4r);
-    let rel = k.c1h.mul_add(prev.t, relb);
-    let wv = k.hm.mul_add(prev.t, wvb);
-    let t = c.neg_s_over_eta.mul_add(y4, k.csc1h.mul_add(prev.t, c.ks.mul_add(y0, c.cs.mul(relb))));
-    let g = k.cthm.mul_add(prev.t, c.kt.mul_add(y1, c.ct.mul(wvb)));
-    let r = c.neg_beta.mul_add(y4, k.eac1h.mul_add(prev.t, c.neg_eta_alpha_s.mul(relb)));
-    (Stage { rel, wv, t, g, q, r, w0: S::splat(0.0) }, arg)
+    let relb = c.hm[J].mul_add(prev.g, xrel);
+    let wvb = c.neg_hm[J].mul_add(prev.g, x4r);
+    let rel = c.c1h[J].mul_add(prev.t, relb);
+    let wv = c.hm[J].mul_add(prev.t, wvb);
+    let t = c.neg_s_over_eta.mul_add(y4, c.csc1h[J].mul_add(prev.t, c.ks.mul_add(y0, c.cs.mul(relb))));
+    let g = c.cthm[J].mul_add(prev.t, c.kt.mul_add(y1, c.ct.mul(wvb)));
+    let r = c.neg_beta.mul_add(y4, c.eac1h[J].mul_add(prev.t, c.neg_eta_alpha_s.mul(relb)));
+    Stage { rel, wv, t, g, q, r, w0: root::<S, SPEC>(c, arg, ok) }
 }
 
 // No closures in the step: a closure does not inherit the `#[target_feature]`
@@ -321,15 +316,11 @@ pub unsafe fn advance<S: Arith, const SPEC: bool>(
     } else {
         [sgn(y6[0]), sgn(y6[1]), sgn(y6[2])]
     };
-    let half = Hk { h: c.h2, hm: c.hm_h, neg_hm: c.neg_hm_h, c1h: c.c1h_h, csc1h: c.csc1h_h, eac1h: c.eac1h_h, cthm: c.cthm_h };
-    let full_step = Hk { h: c.dt, hm: c.hm_d, neg_hm: c.neg_hm_d, c1h: c.c1h_d, csc1h: c.csc1h_d, eac1h: c.eac1h_d, cthm: c.cthm_d };
     let (x4m, x4e) = (x[3].sub(xrd_mid), x[3].sub(xrd_end));
-    let (mut s2, arg2) = stage(c, x, st.rel, x4m, &st.stage, &half, sign[0], q[0]);
-    s2.w0 = root::<S, SPEC>(c, arg2, &mut ok);
-    let (mut s3, arg3) = stage(c, x, st.rel, x4m, &s2, &half, sign[1], q[1]);
-    s3.w0 = root::<S, SPEC>(c, arg3, &mut ok);
-    let (mut s4, arg4) = stage(c, x, st.rel, x4e, &s3, &full_step, sign[2], q[2]);
-    s4.w0 = root::<S, SPEC>(c, arg4, &mut ok);
+    let xrel = st.stage.rel;
+    let s2 = stage::<S, 0, SPEC>(c, x, xrel, x4m, &st.stage, sign[0], q[0], &mut ok);
+    let s3 = stage::<S, 0, SPEC>(c, x, xrel, x4m, &s2, sign[1], q[1], &mut ok);
+    let s4 = stage::<S, 1, SPEC>(c, x, xrel, x4e, &s3, sign[2], q[2], &mut ok);
     let (k1, k2, k3) = (&st.k1, s2.deriv(c), s3.deriv(c));
     let k4 = s4.deriv(c);
     let mut xn = *x;
@@ -380,7 +371,7 @@ mod tests {
                 let mut reference = rk4_finish(|s, y: &State| plant.derivative(y, u, xrd[s]), &x, k1, dt);
                 reference[5] = reference[5].clamp(-act.xv_max, act.xv_max);
                 let xa: [f64; 6] = std::array::from_fn(|j| x[j]);
-                let (got, exact) = unsafe {
+                let got = unsafe {
                     let st = start::<f64, false>(&c, &xa, xrd[0]);
                     let (a, _) = advance::<f64, false>(&c, &xa, &st, u - x[5], xrd[1], xrd[2]);
                     let st_s = start::<f64, true>(&c, &xa, xrd[0]);
@@ -390,9 +381,8 @@ mod tests {
                     } else {
                         n_spec_fail += 1;
                     }
-                    (a, ok)
+                    a
                 };
-                let _ = exact;
                 for j in 0..6 {
                     let scale = reference[j].abs().max(x[j].abs()).max(1e-12);
                     assert!(
