@@ -9,8 +9,8 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
 use std::time::Duration;
 use suspension::batch::{simulate_batch_with, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};
-use suspension::plant::Gain;
-use suspension::slave::SlaveParams;
+use suspension::params::Gain;
+use suspension::params::SlaveParams;
 
 /// Row i of a 10,000-run mass / time-constant / delay sweep on the seed's bump.
 fn row(i: usize, n: usize) -> BatchRow {

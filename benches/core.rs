@@ -11,18 +11,26 @@ use std::hint::black_box;
 use std::time::Duration;
 use suspension::delay::DelayLine;
 use suspension::lanes::{simulate_lanes_using, Kernel, LaneJob};
+use suspension::params::Gain;
+use suspension::params::SlaveParams;
 use suspension::params::{Actuator, Car};
-use suspension::plant::Gain;
 use suspension::road::Road;
 use suspension::sim::{simulate, Controller, SimConfig};
-use suspension::slave::{adapt, law, SlaveParams};
+use suspension::slave::{adapt, law};
 use suspension::step::{advance, dot5, start, Coef};
 
 use suspension::params::SEED_K;
 
 fn slave_params(k: [f64; 5]) -> SlaveParams {
     // The Python defaults: MasterSlave(SEED_K, h1=200, gamma_tau=0.05).
-    SlaveParams { k: Gain::from_column_slice(&k), h1: 200.0, gamma_tau: 0.05, tau_hat0: 1.0 / 30.0, tau_min: 0.01, tau_max: 0.1 }
+    SlaveParams {
+        k: Gain::from_column_slice(&k),
+        h1: 200.0,
+        gamma_tau: 0.05,
+        tau_hat0: 1.0 / 30.0,
+        tau_min: 0.01,
+        tau_max: 0.1,
+    }
 }
 
 /// The seed's 60 mm, 8 Hz bump, 3 s at dt = 1e-4, delay 2 ms (20 steps), metrics only.
@@ -33,7 +41,14 @@ fn seed_cfg() -> SimConfig {
 /// The step of `sim::run`, compiled with FMA as `sim::run` is on this CPU.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "fma")]
-unsafe fn one_step(coef: &Coef<f64>, delay: &mut DelayLine, road: &Road, x: [f64; 6], k: usize, tau_hat: f64) -> ([f64; 6], f64) {
+unsafe fn one_step(
+    coef: &Coef<f64>,
+    delay: &mut DelayLine,
+    road: &Road,
+    x: [f64; 6],
+    k: usize,
+    tau_hat: f64,
+) -> ([f64; 6], f64) {
     let dt = coef.h[1];
     let st = start::<f64, false>(coef, &x, road.at(k, 0.0, dt).1);
     let (ud, ud_dot) = delay.push((dot5(&coef.k, &x), dot5(&coef.k, &st.k1)));
@@ -104,7 +119,8 @@ fn trajectory(c: &mut Criterion) {
         let p = slave_params(SEED_K);
         let coef = Coef::new(&car, &act, Some(&p), false, 1e-4);
         let n = cfg.n_steps;
-        let tab: Vec<f64> = (0..=2 * n + 2).map(|s| road.at(s / 2, if s % 2 == 1 { 0.5 } else { 0.0 }, 1e-4).1).collect();
+        let tab: Vec<f64> =
+            (0..=2 * n + 2).map(|s| road.at(s / 2, if s % 2 == 1 { 0.5 } else { 0.0 }, 1e-4).1).collect();
         g.bench_function("bump_3s_dt1e-4_step_chain_only_scalar", |b| {
             // SAFETY: the CPU has FMA (checked above).
             b.iter(|| unsafe { chain(black_box(&coef), &tab, n, p.tau_hat0) })
@@ -126,11 +142,19 @@ fn batch(c: &mut Criterion) {
     let cars: Vec<Car> = (0..N)
         .map(|i| {
             let u = (i as f64 + 0.5) / N as f64;
-            Car { ms: 973.0 * (0.9 + 0.2 * u), mu: 114.0 * (1.1 - 0.2 * ((i * 7919) % N) as f64 / N as f64), ..Car::default() }
+            Car {
+                ms: 973.0 * (0.9 + 0.2 * u),
+                mu: 114.0 * (1.1 - 0.2 * ((i * 7919) % N) as f64 / N as f64),
+                ..Car::default()
+            }
         })
         .collect();
-    let acts: Vec<Actuator> =
-        (0..N).map(|i| Actuator { tau: (1.0 / 30.0) * (0.8 + 0.4 * ((i * 104729) % N) as f64 / N as f64), ..Actuator::default() }).collect();
+    let acts: Vec<Actuator> = (0..N)
+        .map(|i| Actuator {
+            tau: (1.0 / 30.0) * (0.8 + 0.4 * ((i * 104729) % N) as f64 / N as f64),
+            ..Actuator::default()
+        })
+        .collect();
     let ctrls: Vec<Controller> = (0..N)
         .map(|i| {
             let mut k = SEED_K;

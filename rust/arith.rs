@@ -59,37 +59,89 @@ pub unsafe fn sgn<S: Arith>(x: S) -> S {
 impl Arith for f64 {
     const W: usize = 1;
     #[inline(always)]
-    unsafe fn splat(v: f64) -> Self { v }
+    unsafe fn splat(v: f64) -> Self {
+        v
+    }
     #[inline(always)]
-    unsafe fn load(a: &[f64]) -> Self { a[0] }
+    unsafe fn load(a: &[f64]) -> Self {
+        a[0]
+    }
     #[inline(always)]
-    unsafe fn store(self, a: &mut [f64]) { a[0] = self }
+    unsafe fn store(self, a: &mut [f64]) {
+        a[0] = self
+    }
     #[inline(always)]
-    unsafe fn add(self, o: Self) -> Self { self + o }
+    unsafe fn add(self, o: Self) -> Self {
+        self + o
+    }
     #[inline(always)]
-    unsafe fn sub(self, o: Self) -> Self { self - o }
+    unsafe fn sub(self, o: Self) -> Self {
+        self - o
+    }
     #[inline(always)]
-    unsafe fn mul(self, o: Self) -> Self { self * o }
+    unsafe fn mul(self, o: Self) -> Self {
+        self * o
+    }
     #[inline(always)]
-    unsafe fn mul_add(self, a: Self, b: Self) -> Self { f64::mul_add(self, a, b) }
+    unsafe fn mul_add(self, a: Self, b: Self) -> Self {
+        f64::mul_add(self, a, b)
+    }
     #[inline(always)]
-    unsafe fn div(self, o: Self) -> Self { self / o }
+    unsafe fn div(self, o: Self) -> Self {
+        self / o
+    }
     #[inline(always)]
-    unsafe fn sqrt(self) -> Self { f64::sqrt(self) }
+    unsafe fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
     #[inline(always)]
-    unsafe fn abs(self) -> Self { f64::abs(self) }
+    unsafe fn abs(self) -> Self {
+        f64::abs(self)
+    }
     #[inline(always)]
-    unsafe fn max_onto(self, o: Self) -> Self { if self > o { self } else { o } }
+    unsafe fn max_onto(self, o: Self) -> Self {
+        if self > o {
+            self
+        } else {
+            o
+        }
+    }
     #[inline(always)]
-    unsafe fn lt_sel(self, o: Self, x: Self, y: Self) -> Self { if self < o { x } else { y } }
+    unsafe fn lt_sel(self, o: Self, x: Self, y: Self) -> Self {
+        if self < o {
+            x
+        } else {
+            y
+        }
+    }
     #[inline(always)]
-    unsafe fn gt_sel(self, o: Self, x: Self, y: Self) -> Self { if self > o { x } else { y } }
+    unsafe fn gt_sel(self, o: Self, x: Self, y: Self) -> Self {
+        if self > o {
+            x
+        } else {
+            y
+        }
+    }
     #[inline(always)]
-    unsafe fn nz_sel(self, x: Self, y: Self) -> Self { if self != 0.0 { x } else { y } }
+    unsafe fn nz_sel(self, x: Self, y: Self) -> Self {
+        if self != 0.0 {
+            x
+        } else {
+            y
+        }
+    }
     #[inline(always)]
-    unsafe fn ord_sel(self, x: Self, y: Self) -> Self { if self.is_nan() { y } else { x } }
+    unsafe fn ord_sel(self, x: Self, y: Self) -> Self {
+        if self.is_nan() {
+            y
+        } else {
+            x
+        }
+    }
     #[inline(always)]
-    unsafe fn lt_bits(self, o: Self) -> u32 { (self < o) as u32 }
+    unsafe fn lt_bits(self, o: Self) -> u32 {
+        (self < o) as u32
+    }
 }
 
 /// Two registers side by side (W = 2 S::W): independent dependency chains
@@ -100,27 +152,50 @@ pub struct Pair<S>(pub S, pub S);
 impl<S: Arith> Arith for Pair<S> {
     const W: usize = 2 * S::W;
     #[inline(always)]
-    unsafe fn splat(v: f64) -> Self { Pair(S::splat(v), S::splat(v)) }
+    unsafe fn splat(v: f64) -> Self {
+        Pair(S::splat(v), S::splat(v))
+    }
     #[inline(always)]
-    unsafe fn load(a: &[f64]) -> Self { Pair(S::load(a), S::load(&a[S::W..])) }
+    unsafe fn load(a: &[f64]) -> Self {
+        Pair(S::load(a), S::load(&a[S::W..]))
+    }
     #[inline(always)]
-    unsafe fn store(self, a: &mut [f64]) { self.0.store(a); self.1.store(&mut a[S::W..]) }
+    unsafe fn store(self, a: &mut [f64]) {
+        self.0.store(a);
+        self.1.store(&mut a[S::W..])
+    }
     #[inline(always)]
-    unsafe fn add(self, o: Self) -> Self { Pair(self.0.add(o.0), self.1.add(o.1)) }
+    unsafe fn add(self, o: Self) -> Self {
+        Pair(self.0.add(o.0), self.1.add(o.1))
+    }
     #[inline(always)]
-    unsafe fn sub(self, o: Self) -> Self { Pair(self.0.sub(o.0), self.1.sub(o.1)) }
+    unsafe fn sub(self, o: Self) -> Self {
+        Pair(self.0.sub(o.0), self.1.sub(o.1))
+    }
     #[inline(always)]
-    unsafe fn mul(self, o: Self) -> Self { Pair(self.0.mul(o.0), self.1.mul(o.1)) }
+    unsafe fn mul(self, o: Self) -> Self {
+        Pair(self.0.mul(o.0), self.1.mul(o.1))
+    }
     #[inline(always)]
-    unsafe fn mul_add(self, a: Self, b: Self) -> Self { Pair(self.0.mul_add(a.0, b.0), self.1.mul_add(a.1, b.1)) }
+    unsafe fn mul_add(self, a: Self, b: Self) -> Self {
+        Pair(self.0.mul_add(a.0, b.0), self.1.mul_add(a.1, b.1))
+    }
     #[inline(always)]
-    unsafe fn div(self, o: Self) -> Self { Pair(self.0.div(o.0), self.1.div(o.1)) }
+    unsafe fn div(self, o: Self) -> Self {
+        Pair(self.0.div(o.0), self.1.div(o.1))
+    }
     #[inline(always)]
-    unsafe fn sqrt(self) -> Self { Pair(self.0.sqrt(), self.1.sqrt()) }
+    unsafe fn sqrt(self) -> Self {
+        Pair(self.0.sqrt(), self.1.sqrt())
+    }
     #[inline(always)]
-    unsafe fn abs(self) -> Self { Pair(self.0.abs(), self.1.abs()) }
+    unsafe fn abs(self) -> Self {
+        Pair(self.0.abs(), self.1.abs())
+    }
     #[inline(always)]
-    unsafe fn max_onto(self, o: Self) -> Self { Pair(self.0.max_onto(o.0), self.1.max_onto(o.1)) }
+    unsafe fn max_onto(self, o: Self) -> Self {
+        Pair(self.0.max_onto(o.0), self.1.max_onto(o.1))
+    }
     #[inline(always)]
     unsafe fn lt_sel(self, o: Self, x: Self, y: Self) -> Self {
         Pair(self.0.lt_sel(o.0, x.0, y.0), self.1.lt_sel(o.1, x.1, y.1))
@@ -130,11 +205,17 @@ impl<S: Arith> Arith for Pair<S> {
         Pair(self.0.gt_sel(o.0, x.0, y.0), self.1.gt_sel(o.1, x.1, y.1))
     }
     #[inline(always)]
-    unsafe fn nz_sel(self, x: Self, y: Self) -> Self { Pair(self.0.nz_sel(x.0, y.0), self.1.nz_sel(x.1, y.1)) }
+    unsafe fn nz_sel(self, x: Self, y: Self) -> Self {
+        Pair(self.0.nz_sel(x.0, y.0), self.1.nz_sel(x.1, y.1))
+    }
     #[inline(always)]
-    unsafe fn ord_sel(self, x: Self, y: Self) -> Self { Pair(self.0.ord_sel(x.0, y.0), self.1.ord_sel(x.1, y.1)) }
+    unsafe fn ord_sel(self, x: Self, y: Self) -> Self {
+        Pair(self.0.ord_sel(x.0, y.0), self.1.ord_sel(x.1, y.1))
+    }
     #[inline(always)]
-    unsafe fn lt_bits(self, o: Self) -> u32 { self.0.lt_bits(o.0) | (self.1.lt_bits(o.1) << S::W) }
+    unsafe fn lt_bits(self, o: Self) -> u32 {
+        self.0.lt_bits(o.0) | (self.1.lt_bits(o.1) << S::W)
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -155,27 +236,51 @@ mod x86 {
     impl Arith for F4 {
         const W: usize = 4;
         #[inline(always)]
-        unsafe fn splat(v: f64) -> Self { F4(_mm256_set1_pd(v)) }
+        unsafe fn splat(v: f64) -> Self {
+            F4(_mm256_set1_pd(v))
+        }
         #[inline(always)]
-        unsafe fn load(a: &[f64]) -> Self { assert!(a.len() >= 4); F4(_mm256_loadu_pd(a.as_ptr())) }
+        unsafe fn load(a: &[f64]) -> Self {
+            assert!(a.len() >= 4);
+            F4(_mm256_loadu_pd(a.as_ptr()))
+        }
         #[inline(always)]
-        unsafe fn store(self, a: &mut [f64]) { assert!(a.len() >= 4); _mm256_storeu_pd(a.as_mut_ptr(), self.0) }
+        unsafe fn store(self, a: &mut [f64]) {
+            assert!(a.len() >= 4);
+            _mm256_storeu_pd(a.as_mut_ptr(), self.0)
+        }
         #[inline(always)]
-        unsafe fn add(self, o: Self) -> Self { F4(_mm256_add_pd(self.0, o.0)) }
+        unsafe fn add(self, o: Self) -> Self {
+            F4(_mm256_add_pd(self.0, o.0))
+        }
         #[inline(always)]
-        unsafe fn sub(self, o: Self) -> Self { F4(_mm256_sub_pd(self.0, o.0)) }
+        unsafe fn sub(self, o: Self) -> Self {
+            F4(_mm256_sub_pd(self.0, o.0))
+        }
         #[inline(always)]
-        unsafe fn mul(self, o: Self) -> Self { F4(_mm256_mul_pd(self.0, o.0)) }
+        unsafe fn mul(self, o: Self) -> Self {
+            F4(_mm256_mul_pd(self.0, o.0))
+        }
         #[inline(always)]
-        unsafe fn mul_add(self, a: Self, b: Self) -> Self { F4(_mm256_fmadd_pd(self.0, a.0, b.0)) }
+        unsafe fn mul_add(self, a: Self, b: Self) -> Self {
+            F4(_mm256_fmadd_pd(self.0, a.0, b.0))
+        }
         #[inline(always)]
-        unsafe fn div(self, o: Self) -> Self { F4(_mm256_div_pd(self.0, o.0)) }
+        unsafe fn div(self, o: Self) -> Self {
+            F4(_mm256_div_pd(self.0, o.0))
+        }
         #[inline(always)]
-        unsafe fn sqrt(self) -> Self { F4(_mm256_sqrt_pd(self.0)) }
+        unsafe fn sqrt(self) -> Self {
+            F4(_mm256_sqrt_pd(self.0))
+        }
         #[inline(always)]
-        unsafe fn abs(self) -> Self { F4(_mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0)) }
+        unsafe fn abs(self) -> Self {
+            F4(_mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0))
+        }
         #[inline(always)]
-        unsafe fn max_onto(self, o: Self) -> Self { F4(_mm256_max_pd(self.0, o.0)) }
+        unsafe fn max_onto(self, o: Self) -> Self {
+            F4(_mm256_max_pd(self.0, o.0))
+        }
         #[inline(always)]
         unsafe fn lt_sel(self, o: Self, x: Self, y: Self) -> Self {
             F4(_mm256_blendv_pd(y.0, x.0, _mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0)))
@@ -193,33 +298,59 @@ mod x86 {
             F4(_mm256_blendv_pd(y.0, x.0, _mm256_cmp_pd::<_CMP_ORD_Q>(self.0, self.0)))
         }
         #[inline(always)]
-        unsafe fn lt_bits(self, o: Self) -> u32 { _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0)) as u32 }
+        unsafe fn lt_bits(self, o: Self) -> u32 {
+            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0)) as u32
+        }
     }
 
     impl Arith for F8 {
         const W: usize = 8;
         #[inline(always)]
-        unsafe fn splat(v: f64) -> Self { F8(_mm512_set1_pd(v)) }
+        unsafe fn splat(v: f64) -> Self {
+            F8(_mm512_set1_pd(v))
+        }
         #[inline(always)]
-        unsafe fn load(a: &[f64]) -> Self { assert!(a.len() >= 8); F8(_mm512_loadu_pd(a.as_ptr())) }
+        unsafe fn load(a: &[f64]) -> Self {
+            assert!(a.len() >= 8);
+            F8(_mm512_loadu_pd(a.as_ptr()))
+        }
         #[inline(always)]
-        unsafe fn store(self, a: &mut [f64]) { assert!(a.len() >= 8); _mm512_storeu_pd(a.as_mut_ptr(), self.0) }
+        unsafe fn store(self, a: &mut [f64]) {
+            assert!(a.len() >= 8);
+            _mm512_storeu_pd(a.as_mut_ptr(), self.0)
+        }
         #[inline(always)]
-        unsafe fn add(self, o: Self) -> Self { F8(_mm512_add_pd(self.0, o.0)) }
+        unsafe fn add(self, o: Self) -> Self {
+            F8(_mm512_add_pd(self.0, o.0))
+        }
         #[inline(always)]
-        unsafe fn sub(self, o: Self) -> Self { F8(_mm512_sub_pd(self.0, o.0)) }
+        unsafe fn sub(self, o: Self) -> Self {
+            F8(_mm512_sub_pd(self.0, o.0))
+        }
         #[inline(always)]
-        unsafe fn mul(self, o: Self) -> Self { F8(_mm512_mul_pd(self.0, o.0)) }
+        unsafe fn mul(self, o: Self) -> Self {
+            F8(_mm512_mul_pd(self.0, o.0))
+        }
         #[inline(always)]
-        unsafe fn mul_add(self, a: Self, b: Self) -> Self { F8(_mm512_fmadd_pd(self.0, a.0, b.0)) }
+        unsafe fn mul_add(self, a: Self, b: Self) -> Self {
+            F8(_mm512_fmadd_pd(self.0, a.0, b.0))
+        }
         #[inline(always)]
-        unsafe fn div(self, o: Self) -> Self { F8(_mm512_div_pd(self.0, o.0)) }
+        unsafe fn div(self, o: Self) -> Self {
+            F8(_mm512_div_pd(self.0, o.0))
+        }
         #[inline(always)]
-        unsafe fn sqrt(self) -> Self { F8(_mm512_sqrt_pd(self.0)) }
+        unsafe fn sqrt(self) -> Self {
+            F8(_mm512_sqrt_pd(self.0))
+        }
         #[inline(always)]
-        unsafe fn abs(self) -> Self { F8(_mm512_abs_pd(self.0)) }
+        unsafe fn abs(self) -> Self {
+            F8(_mm512_abs_pd(self.0))
+        }
         #[inline(always)]
-        unsafe fn max_onto(self, o: Self) -> Self { F8(_mm512_max_pd(self.0, o.0)) }
+        unsafe fn max_onto(self, o: Self) -> Self {
+            F8(_mm512_max_pd(self.0, o.0))
+        }
         #[inline(always)]
         unsafe fn lt_sel(self, o: Self, x: Self, y: Self) -> Self {
             F8(_mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, o.0), y.0, x.0))
@@ -237,7 +368,9 @@ mod x86 {
             F8(_mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_ORD_Q>(self.0, self.0), y.0, x.0))
         }
         #[inline(always)]
-        unsafe fn lt_bits(self, o: Self) -> u32 { _mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, o.0) as u32 }
+        unsafe fn lt_bits(self, o: Self) -> u32 {
+            _mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, o.0) as u32
+        }
     }
 }
 

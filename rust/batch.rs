@@ -25,24 +25,38 @@ use crate::delay::delay_steps;
 use crate::error::{CoreError, CoreResult};
 use crate::iso8608::{Iso8608, RoadClass};
 use crate::lanes::{simulate_lanes_using, Kernel, LaneJob, SUPPORTED_LANES};
+use crate::limits::MAX_BATCH_STEPS;
 use crate::metrics::Metrics;
+use crate::params::SlaveParams;
+use crate::params::State;
 use crate::params::{Actuator, Car};
-use crate::plant::State;
 use crate::road::Road;
 use crate::sim::{run, validate, Controller, SimConfig};
-use crate::slave::SlaveParams;
 
 /// The road of one row.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RoadSpec {
     Flat,
-    Bump { height: f64, freq: f64, t0: f64 },
-    Sine { amplitude: f64, freq: f64, phase: f64 },
+    Bump {
+        height: f64,
+        freq: f64,
+        t0: f64,
+    },
+    Sine {
+        amplitude: f64,
+        freq: f64,
+        phase: f64,
+    },
     /// Index into the batch's shared list of sampled profiles.
     Profile(usize),
     /// ISO 8608 random road of `class` at `speed` [m/s], low cut-off `cutoff`
     /// [cycles/m], generated from `run_seed(seed, run_index)` of the row.
-    Iso8608 { class: RoadClass, speed: f64, cutoff: f64, seed: u64 },
+    Iso8608 {
+        class: RoadClass,
+        speed: f64,
+        cutoff: f64,
+        seed: u64,
+    },
 }
 
 /// What drives the valve in one row.
@@ -169,10 +183,6 @@ pub fn validate_batch(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -
     prepare_all(rows, cfg, profiles).map(|_| ())
 }
 
-/// Most steps one batch run may take (2e7: 2000 s at dt = 1e-4, ~160 MB of road
-/// table per run in flight).
-pub const MAX_BATCH_STEPS: usize = 20_000_000;
-
 fn prepare_all(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<Vec<Prepared>> {
     crate::error::positive("dt", cfg.dt)?;
     if cfg.n_steps == 0 {
@@ -222,7 +232,8 @@ fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road], c
         RoadSpec::Iso8608 { class, speed, cutoff, seed } => {
             // Validated in `prepare`, so neither call can fail.
             let gen = Iso8608::new(*class, *speed, *cutoff).expect("validated ISO 8608 road");
-            let heights = gen.generate_run(cfg.dt, cfg.n_steps + 1, *seed, row.run_index).expect("validated ISO 8608 road");
+            let heights =
+                gen.generate_run(cfg.dt, cfg.n_steps + 1, *seed, row.run_index).expect("validated ISO 8608 road");
             owned = Road::Profile { heights };
             &owned
         }
@@ -369,7 +380,7 @@ fn run_lanes(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::Gain;
+    use crate::params::Gain;
     use crate::sim::simulate;
 
     fn slave() -> SlaveParams {
@@ -484,7 +495,10 @@ mod tests {
                 RoadSpec::Sine { amplitude, freq, phase } => Road::sine(*amplitude, *freq, *phase).unwrap(),
                 RoadSpec::Profile(j) => p[*j].clone(),
                 RoadSpec::Iso8608 { class, speed, cutoff, seed } => Road::profile(
-                    Iso8608::new(*class, *speed, *cutoff).unwrap().generate_run(c.dt, c.n_steps + 1, *seed, row.run_index).unwrap(),
+                    Iso8608::new(*class, *speed, *cutoff)
+                        .unwrap()
+                        .generate_run(c.dt, c.n_steps + 1, *seed, row.run_index)
+                        .unwrap(),
                 )
                 .unwrap(),
                 RoadSpec::Flat => Road::Flat,

@@ -4,6 +4,7 @@
 //! (seed eq. 11) with no finite differences.
 
 use crate::error::{CoreError, CoreResult};
+use crate::limits::MAX_DELAY_STEPS;
 
 /// Number of steps in `delay`, which must be a whole multiple of `dt`.
 pub fn delay_steps(delay: f64, dt: f64) -> CoreResult<usize> {
@@ -13,14 +14,10 @@ pub fn delay_steps(delay: f64, dt: f64) -> CoreResult<usize> {
     let n = (delay / dt).round();
     // Relative tolerance: 0.005 / 1e-4 is 49.99999... in binary.
     if (delay / dt - n).abs() > 1e-9 * n.max(1.0) {
-        return Err(CoreError::invalid(
-            "delay",
-            delay,
-            format!("must be a whole multiple of dt = {dt}"),
-        ));
+        return Err(CoreError::invalid("delay", delay, format!("must be a whole multiple of dt = {dt}")));
     }
-    if n > 1e8 {
-        return Err(CoreError::invalid("delay", delay, "is more than 1e8 steps of dt"));
+    if n > MAX_DELAY_STEPS as f64 {
+        return Err(CoreError::invalid("delay", delay, format!("is more than {MAX_DELAY_STEPS} steps of dt")));
     }
     Ok(n as usize)
 }

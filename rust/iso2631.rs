@@ -100,19 +100,11 @@ fn wk_sections() -> [AnalogSection; 4] {
         // low-pass  ω2² / (s² + ω2/Q2 s + ω2²)  ≡ 1 / (1 + s/(Q2 ω2) + s²/ω2²)
         AnalogSection { n: [1.0, 0.0, 0.0], d: [1.0, 1.0 / (Q2 * w2), 1.0 / (w2 * w2)], warp: w2 },
         // high-pass s² / (s² + ω1/Q1 s + ω1²) ≡ (s²/ω1²) / (1 + s/(Q1 ω1) + s²/ω1²)
-        AnalogSection {
-            n: [0.0, 0.0, 1.0 / (w1 * w1)],
-            d: [1.0, 1.0 / (Q1 * w1), 1.0 / (w1 * w1)],
-            warp: w1,
-        },
+        AnalogSection { n: [0.0, 0.0, 1.0 / (w1 * w1)], d: [1.0, 1.0 / (Q1 * w1), 1.0 / (w1 * w1)], warp: w1 },
         // a–v transition
         AnalogSection { n: [1.0, 1.0 / w3, 0.0], d: [1.0, 1.0 / (Q4 * w4), 1.0 / (w4 * w4)], warp: w4 },
         // upward step
-        AnalogSection {
-            n: [g, g / (Q5 * w5), g / (w5 * w5)],
-            d: [1.0, 1.0 / (Q6 * w6), 1.0 / (w6 * w6)],
-            warp: w6,
-        },
+        AnalogSection { n: [g, g / (Q5 * w5), g / (w5 * w5)], d: [1.0, 1.0 / (Q6 * w6), 1.0 / (w6 * w6)], warp: w6 },
     ]
 }
 
@@ -415,7 +407,10 @@ mod tests {
                 }
             }
         }
-        eprintln!("digital vs analog: worst |rel| {:.2e} at dt = 1e-4 (0.1–100 Hz), {:.2e} at dt = 1e-3", worst[0], worst[1]);
+        eprintln!(
+            "digital vs analog: worst |rel| {:.2e} at dt = 1e-4 (0.1–100 Hz), {:.2e} at dt = 1e-3",
+            worst[0], worst[1]
+        );
         // pre-warping: each section is exact at its own pole frequency
         let filt = WkFilter::new(1e-3).unwrap();
         let an = wk_sections();
@@ -448,7 +443,7 @@ mod tests {
         let sig = |k: usize| amp * (w(f) * k as f64 * dt).sin();
         let lead = 100_000; // 10 s lead-in
         let n_meas = 250_000; // 100 periods at 4 Hz
-        // the accumulator over the whole record includes the start-up transient
+                              // the accumulator over the whole record includes the start-up transient
         let mut rms = WeightedRms::new(dt).unwrap();
         assert_eq!(rms.rms(), 0.0);
         let mut steady_sum = 0.0;

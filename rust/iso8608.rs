@@ -208,11 +208,7 @@ impl Iso8608 {
         let road = Iso8608 { class, speed, cutoff };
         let var = road.variance();
         if !var.is_finite() {
-            return Err(CoreError::invalid(
-                "road cutoff",
-                cutoff,
-                "is so small that the road variance overflows",
-            ));
+            return Err(CoreError::invalid("road cutoff", cutoff, "is so small that the road variance overflows"));
         }
         Ok(road)
     }
@@ -295,13 +291,7 @@ impl Iso8608 {
     /// The profile of run `run_index` of a batch seeded `seed`
     /// (`self.generate(dt, n_samples, run_seed(seed, run_index))`); this is
     /// what the Python `iso8608_profile(..., seed, run_index)` returns.
-    pub fn generate_run(
-        &self,
-        dt: f64,
-        n_samples: usize,
-        seed: u64,
-        run_index: u64,
-    ) -> CoreResult<Vec<f64>> {
+    pub fn generate_run(&self, dt: f64, n_samples: usize, seed: u64, run_index: u64) -> CoreResult<Vec<f64>> {
         self.generate(dt, n_samples, run_seed(seed, run_index))
     }
 }
@@ -444,11 +434,8 @@ mod tests {
     #[test]
     fn iso8608_variance_and_lag1_match_ar1() {
         // (class, speed, cutoff, dt): a = exp(−2π n_c v dt) from 0.94 to 0.992
-        let cases = [
-            (RoadClass::C, 20.0, 0.01, 0.05),
-            (RoadClass::A, 10.0, 0.01, 0.02),
-            (RoadClass::H, 30.0, 0.05, 0.001),
-        ];
+        let cases =
+            [(RoadClass::C, 20.0, 0.01, 0.05), (RoadClass::A, 10.0, 0.01, 0.02), (RoadClass::H, 30.0, 0.05, 0.001)];
         for (k, &(class, v, nc, dt)) in cases.iter().enumerate() {
             let r = Iso8608::new(class, v, nc).unwrap();
             let (a, _) = r.ar_coefficients(dt).unwrap();

@@ -29,15 +29,16 @@
 //! Only metrics are produced (`cfg.record` / `decimate` are ignored).
 #![allow(clippy::needless_range_loop)] // per-lane / per-component index loops are the clearest form here
 
+use crate::arith::{Arith, Pair};
 #[cfg(target_arch = "x86_64")]
 use crate::arith::{F4, F8};
-use crate::arith::{Arith, Pair};
 use crate::error::{CoreError, CoreResult};
 use crate::iso2631::{biquad_step, WkFilter};
+use crate::limits::DIVERGENCE_BOUND;
 use crate::metrics::{Metrics, Scales, Totals};
 use crate::params::{Actuator, Car};
 use crate::road::Road;
-use crate::sim::{validate, Controller, SimConfig, DIVERGENCE_BOUND};
+use crate::sim::{validate, Controller, SimConfig};
 use crate::slave::{adapt, law};
 use crate::step::{advance, dot5, start, Coef};
 
@@ -84,7 +85,9 @@ impl Kernel {
             Kernel::Avx2 => std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma"),
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx512 => {
-                std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+                std::is_x86_feature_detected!("avx512f")
+                    && std::is_x86_feature_detected!("avx2")
+                    && std::is_x86_feature_detected!("fma")
             }
             #[cfg(not(target_arch = "x86_64"))]
             _ => false,
@@ -118,7 +121,11 @@ pub fn simulate_lanes(jobs: &[LaneJob<'_>]) -> Vec<CoreResult<Metrics>> {
 /// As [`simulate_lanes`] with an explicit kernel and group width (one of
 /// [`SUPPORTED_LANES`]); Err if the kernel is not available on this CPU or the
 /// width is not compiled in.
-pub fn simulate_lanes_using(jobs: &[LaneJob<'_>], kernel: Kernel, lanes: usize) -> CoreResult<Vec<CoreResult<Metrics>>> {
+pub fn simulate_lanes_using(
+    jobs: &[LaneJob<'_>],
+    kernel: Kernel,
+    lanes: usize,
+) -> CoreResult<Vec<CoreResult<Metrics>>> {
     if !kernel.available() {
         return Err(CoreError::invalid("kernel", format!("{kernel:?}"), "is not supported by this CPU"));
     }
@@ -182,9 +189,8 @@ impl RoadTables {
             let t = match found {
                 Some(t) => t,
                 None => {
-                    let v: Vec<f64> = (0..=2 * n + 2)
-                        .map(|s| j.road.at(s / 2, if s % 2 == 1 { 0.5 } else { 0.0 }, dt).1)
-                        .collect();
+                    let v: Vec<f64> =
+                        (0..=2 * n + 2).map(|s| j.road.at(s / 2, if s % 2 == 1 { 0.5 } else { 0.0 }, dt).1).collect();
                     keys.push((i, dt.to_bits(), n));
                     tables.push(v);
                     tables.len() - 1
@@ -278,7 +284,6 @@ enum LaneRoad<'a> {
     Profile(&'a [f64]),
 }
 
-
 /// The kernel; MIXED = the group has passive or valve lanes (else every
 /// lane is master-slave and the per-lane controller selects are skipped).
 #[inline(always)]
@@ -344,13 +349,17 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
     let shared_road: Option<LaneRoad<'_>> = match roads[0] {
         LaneRoad::Zero if roads[..w].iter().all(|r| matches!(r, LaneRoad::Zero)) => Some(LaneRoad::Zero),
         LaneRoad::Table(t0)
-            if same_n && roads[..w].iter().all(|r| matches!(r, LaneRoad::Table(t) if std::ptr::eq(t.as_ptr(), t0.as_ptr()))) =>
+            if same_n
+                && roads[..w]
+                    .iter()
+                    .all(|r| matches!(r, LaneRoad::Table(t) if std::ptr::eq(t.as_ptr(), t0.as_ptr()))) =>
         {
             Some(LaneRoad::Table(t0))
         }
         _ => None,
     };
-    let scales: Vec<Scales> = (0..w).map(|l| Scales::new(jobs[l].car, jobs[l].act, jobs[l].cfg.zmax, jobs[l].cfg.force_limit)).collect();
+    let scales: Vec<Scales> =
+        (0..w).map(|l| Scales::new(jobs[l].car, jobs[l].act, jobs[l].cfg.zmax, jobs[l].cfg.force_limit)).collect();
 
     let mut x: [S; 6] = std::array::from_fn(|i| {
         v(std::array::from_fn(|l| if is_passive[l] && i >= 4 { 0.0 } else { jobs[l].cfg.x0[i] }))
@@ -381,8 +390,19 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
             let l = $l;
             if l < live {
                 let mut a = [[0.0; MAXW]; 11];
-                for (d, s) in a.iter_mut().zip([peak_acc, sum_acc2, sum_wk2, sum_e2, n_e, floor_steps,
-                                                max_x1, max_x2, max_x5, max_x6, tau_hat]) {
+                for (d, s) in a.iter_mut().zip([
+                    peak_acc,
+                    sum_acc2,
+                    sum_wk2,
+                    sum_e2,
+                    n_e,
+                    floor_steps,
+                    max_x1,
+                    max_x2,
+                    max_x5,
+                    max_x6,
+                    tau_hat,
+                ]) {
                     s.store(d);
                 }
                 let t = Totals {
@@ -539,9 +559,9 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::{Gain, State};
+    use crate::params::SlaveParams;
+    use crate::params::{Gain, State};
     use crate::sim::simulate;
-    use crate::slave::SlaveParams;
 
     fn ms(k: [f64; 5], h1: f64, g: f64) -> Controller {
         Controller::MasterSlave(SlaveParams {
@@ -573,7 +593,11 @@ mod tests {
             let act = Actuator { tau: (1.0 / 30.0) * (0.7 + 0.07 * fi), ..Actuator::default() };
             let mut k = SEED_K;
             k[i % 5] *= 1.0 + 0.03 * fi;
-            let road = if i % 3 == 2 { Road::bump(0.04 + 0.002 * fi, 6.0 + fi * 0.5, 0.01 * fi).unwrap() } else { bump.clone() };
+            let road = if i % 3 == 2 {
+                Road::bump(0.04 + 0.002 * fi, 6.0 + fi * 0.5, 0.01 * fi).unwrap()
+            } else {
+                bump.clone()
+            };
             let cfg = SimConfig { n_steps: 6000, delay_steps: 5 * i, record: false, ..Default::default() };
             v.push(Case { car, act, ctrl: ms(k, 150.0 + 10.0 * fi, 0.05 * (1.0 + fi)), road, cfg });
         }
@@ -587,7 +611,8 @@ mod tests {
             cfg: SimConfig { n_steps: 5000, delay_steps: 20, record: false, ..Default::default() },
         });
         // Passive and valve lanes, a profile road, a sine road, a different n_steps and dt, x0.
-        let prof: Vec<f64> = (0..=7001).map(|k| 0.01 * ((k as f64) * 0.003).sin() + 0.002 * ((k as f64) * 0.07).cos()).collect();
+        let prof: Vec<f64> =
+            (0..=7001).map(|k| 0.01 * ((k as f64) * 0.003).sin() + 0.002 * ((k as f64) * 0.07).cos()).collect();
         v.push(Case {
             car: Car::default(),
             act: Actuator::default(),
@@ -650,8 +675,10 @@ mod tests {
     #[test]
     fn lanes_equal_scalar_bitwise() {
         let cs = cases();
-        let jobs: Vec<LaneJob<'_>> =
-            cs.iter().map(|c| LaneJob { car: &c.car, act: &c.act, ctrl: &c.ctrl, road: &c.road, cfg: &c.cfg }).collect();
+        let jobs: Vec<LaneJob<'_>> = cs
+            .iter()
+            .map(|c| LaneJob { car: &c.car, act: &c.act, ctrl: &c.ctrl, road: &c.road, cfg: &c.cfg })
+            .collect();
         let scalar: Vec<Metrics> =
             cs.iter().map(|c| simulate(&c.car, &c.act, &c.ctrl, &c.road, &c.cfg).unwrap().metrics).collect();
         assert!(scalar.last().unwrap().diverged(), "the divergence case must diverge");
@@ -690,8 +717,10 @@ mod tests {
         let cars: Vec<Car> = (0..20).map(|i| Car { ms: 800.0 + 20.0 * i as f64, ..Car::default() }).collect();
         let act = Actuator::default();
         let ctrl = ms(SEED_K, 200.0, 0.05);
-        let jobs: Vec<LaneJob<'_>> = cars.iter().map(|c| LaneJob { car: c, act: &act, ctrl: &ctrl, road: &road, cfg: &cfg }).collect();
-        let scalar: Vec<Metrics> = cars.iter().map(|c| simulate(c, &act, &ctrl, &road, &cfg).unwrap().metrics).collect();
+        let jobs: Vec<LaneJob<'_>> =
+            cars.iter().map(|c| LaneJob { car: c, act: &act, ctrl: &ctrl, road: &road, cfg: &cfg }).collect();
+        let scalar: Vec<Metrics> =
+            cars.iter().map(|c| simulate(c, &act, &ctrl, &road, &cfg).unwrap().metrics).collect();
         for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::Avx512] {
             if !kernel.available() {
                 continue;
@@ -709,8 +738,11 @@ mod tests {
     fn invalid_job_is_reported_and_others_run() {
         let cs = cases();
         let bad_cfg = SimConfig { n_steps: 0, ..cs[0].cfg.clone() };
-        let mut jobs: Vec<LaneJob<'_>> =
-            cs.iter().take(3).map(|c| LaneJob { car: &c.car, act: &c.act, ctrl: &c.ctrl, road: &c.road, cfg: &c.cfg }).collect();
+        let mut jobs: Vec<LaneJob<'_>> = cs
+            .iter()
+            .take(3)
+            .map(|c| LaneJob { car: &c.car, act: &c.act, ctrl: &c.ctrl, road: &c.road, cfg: &c.cfg })
+            .collect();
         jobs.insert(1, LaneJob { cfg: &bad_cfg, ..jobs[0] });
         let got = simulate_lanes(&jobs);
         assert!(got[1].is_err());

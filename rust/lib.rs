@@ -4,27 +4,37 @@
 //! fixed-step RK4, roads, online metrics and parallel batches.
 //!
 //! Pure Rust: nothing here knows Python except `python.rs`, compiled only with
-//! the cargo feature `python`. Equations are numbered as in `docs/model.md`.
+//! the cargo feature `python`. Equations are numbered as in `docs/model.md`;
+//! `docs/architecture.md` has the module map.
+//!
+//! * `params` — car, actuator and slave parameters, the state and gain types;
+//! * `road`, `iso8608` — bump, sine, sampled profiles; ISO 8608 random roads;
+//! * `delay`, `slave` — the master's input-delay line; the adaptive backstepping law;
+//! * `arith`, `step` — the closed-loop RK4 step, written once over f64 and SIMD lanes;
+//! * `metrics`, `iso2631` — online metrics of a run; the ISO 2631-1 Wk filter;
+//! * `sim`, `lanes`, `batch` — one run; many runs in SIMD lanes; batches on rayon;
+//! * `error` — the one error type; `limits` — the bounds every entry point enforces.
 
-pub mod error;
-pub mod params;
-pub mod plant;
-pub mod delay;
-pub mod slave;
-pub mod rk4;
 pub mod arith;
-pub mod step;
-pub mod road;
-pub mod iso8608;
-pub mod iso2631;
-pub mod metrics;
-pub mod sim;
 pub mod batch;
+pub mod delay;
+pub mod error;
+pub mod iso2631;
+pub mod iso8608;
 pub mod lanes;
+pub mod limits;
+pub mod metrics;
+pub mod params;
+pub mod road;
+pub mod sim;
+pub mod slave;
+pub mod step;
+
+#[cfg(test)]
+mod reference;
 
 #[cfg(feature = "python")]
 mod python;
 
 pub use error::CoreError;
-pub use params::{Actuator, Car};
-pub use plant::{State, Gain};
+pub use params::{Actuator, Car, Gain, SlaveParams, State};

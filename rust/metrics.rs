@@ -111,7 +111,11 @@ impl Scales {
 /// (the lane kernel's `max_onto`, so both paths agree bit for bit).
 #[inline(always)]
 pub fn max_onto(v: f64, m: f64) -> f64 {
-    if v > m { v } else { m }
+    if v > m {
+        v
+    } else {
+        m
+    }
 }
 
 impl Totals {

@@ -2,7 +2,14 @@
 //! Defaults are the seed's (section IV) and, for the actuator constants the
 //! seed does not print, those of its actuator data source (docs/model.md, Table 1).
 
-use crate::error::{nonnegative, positive, CoreError, CoreResult};
+use nalgebra::SVector;
+
+use crate::error::{finite, nonnegative, positive, CoreError, CoreResult};
+
+/// x = [xs - xw, xw - xr, xs', xw', eta P_L, x_v]   (seed eq. 5, docs/model.md sec. 1).
+pub type State = SVector<f64, 6>;
+/// State-feedback gain of the master on x1..x5 (seed eq. 30), in m sqrt(Pa) per state unit.
+pub type Gain = SVector<f64, 5>;
 
 /// The seed's published master gain (section IV) on x1..x5, in m sqrt(Pa) per state
 /// unit. Unstable under the seed's own 5 ms delay (docs/model.md erratum 11).
@@ -104,5 +111,49 @@ impl Actuator {
     #[inline]
     pub fn force(&self, x5: f64) -> f64 {
         self.area * x5 / self.eta
+    }
+}
+
+/// Parameters of the master-slave law.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SlaveParams {
+    /// Master gain: u_hat = K x1..x5 (seed eq. 30), in m sqrt(Pa) per state unit.
+    pub k: Gain,
+    /// Error decay rate h1 [1/s] (seed eq. 32).
+    pub h1: f64,
+    /// Adaptation gain gamma_tau (seed eq. 33).
+    pub gamma_tau: f64,
+    /// Initial estimate of the valve time constant [s].
+    pub tau_hat0: f64,
+    /// Projection bounds for tau_hat [s].
+    pub tau_min: f64,
+    pub tau_max: f64,
+}
+
+impl SlaveParams {
+    pub fn validated(self) -> CoreResult<Self> {
+        for i in 0..5 {
+            finite(&format!("K[{i}]"), self.k[i])?;
+        }
+        positive("h1", self.h1)?;
+        nonnegative("gamma_tau", self.gamma_tau)?;
+        positive("tau_min", self.tau_min)?;
+        positive("tau_max", self.tau_max)?;
+        if self.tau_min > self.tau_max {
+            return Err(CoreError::invalid(
+                "tau_bounds",
+                format!("({}, {})", self.tau_min, self.tau_max),
+                "must satisfy min <= max",
+            ));
+        }
+        positive("tau_hat0", self.tau_hat0)?;
+        if self.tau_hat0 < self.tau_min || self.tau_hat0 > self.tau_max {
+            return Err(CoreError::invalid(
+                "tau_hat0",
+                self.tau_hat0,
+                format!("must lie in tau_bounds ({}, {})", self.tau_min, self.tau_max),
+            ));
+        }
+        Ok(self)
     }
 }

@@ -1,24 +1,183 @@
-//! The only file that knows Python: argument conversion, GIL release, and the
-//! mapping of core errors (ValueError) and of any panic (RuntimeError, a bug)
-//! to Python exceptions. No physics here.
+//! The only file that knows Python. It converts the Python parameter objects
+//! (the frozen dataclasses `QuarterCar`, `HydraulicActuator`, `MasterSlave`,
+//! read by attribute name) into the core's structs, releases the GIL around
+//! the work, and maps core errors to `ValueError` and any panic to
+//! `RuntimeError` (a bug). No physics here.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use crate::batch::{simulate_batch_with, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};
 use crate::delay::delay_steps;
 use crate::error::CoreError;
 use crate::iso2631::WkFilter;
 use crate::iso8608::{Iso8608, RoadClass};
+use crate::limits;
 use crate::metrics::Metrics;
-use crate::params::{Actuator, Car};
-use crate::plant::{Gain, State};
+use crate::params::{Actuator, Car, Gain, SlaveParams, State};
 use crate::road::Road;
 use crate::sim::{simulate as core_simulate, Controller, SimConfig, Trajectory};
-use crate::slave::SlaveParams;
+
+// ------------------------------------------------------------ parameter structs
+
+/// `suspension.QuarterCar`, by attribute.
+#[derive(FromPyObject)]
+struct CarArg {
+    ms: f64,
+    mu: f64,
+    ks: f64,
+    kt: f64,
+    cs: f64,
+    ct: f64,
+    g: f64,
+}
+
+impl From<CarArg> for Car {
+    fn from(c: CarArg) -> Car {
+        Car { ms: c.ms, mu: c.mu, ks: c.ks, kt: c.kt, cs: c.cs, ct: c.ct, g: c.g }
+    }
+}
+
+/// `suspension.HydraulicActuator`, by attribute (`xv_max = None`: no travel limit).
+#[derive(FromPyObject)]
+struct ActuatorArg {
+    ps: f64,
+    area: f64,
+    eta: f64,
+    alpha: f64,
+    beta: f64,
+    sigma: f64,
+    tau: f64,
+    xv_max: Option<f64>,
+    w0_floor: f64,
+}
+
+impl From<ActuatorArg> for Actuator {
+    fn from(a: ActuatorArg) -> Actuator {
+        Actuator {
+            ps: a.ps,
+            area: a.area,
+            eta: a.eta,
+            alpha: a.alpha,
+            beta: a.beta,
+            sigma: a.sigma,
+            tau: a.tau,
+            xv_max: a.xv_max.unwrap_or(f64::INFINITY),
+            w0_floor: a.w0_floor,
+        }
+    }
+}
+
+/// `suspension.MasterSlave`, by attribute: the gain K and the slave's constants.
+#[derive(FromPyObject)]
+struct SlaveArg {
+    #[pyo3(attribute("K"))]
+    k: Vec<f64>,
+    h1: f64,
+    gamma_tau: f64,
+    tau_hat0: f64,
+    tau_bounds: (f64, f64),
+}
+
+impl SlaveArg {
+    fn params(&self) -> Result<SlaveParams, CoreError> {
+        Ok(SlaveParams {
+            k: gain_from(&self.k)?,
+            h1: self.h1,
+            gamma_tau: self.gamma_tau,
+            tau_hat0: self.tau_hat0,
+            tau_min: self.tau_bounds.0,
+            tau_max: self.tau_bounds.1,
+        })
+    }
+}
+
+fn gain_from(g: &[f64]) -> Result<Gain, CoreError> {
+    if g.len() != 5 {
+        return Err(CoreError::invalid("K", format!("array of length {}", g.len()), "must have 5 entries (x1..x5)"));
+    }
+    Ok(Gain::from_column_slice(g))
+}
+
+/// What drives the valve: one enum for `simulate` and `simulate_batch`.
+#[pyclass(eq, eq_int, frozen, from_py_object, module = "suspension._core", rename_all = "SCREAMING_SNAKE_CASE")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ControllerKind {
+    /// A conventional suspension: no actuator at all.
+    Passive = 0,
+    /// u = 0 throughout (the seed's "open-loop" case).
+    ClosedValve = 1,
+    /// The master-slave law (needs `slave`).
+    MasterSlave = 2,
+    /// A prescribed valve input, one sample per step (`simulate` only; needs `valve`).
+    ValveCommand = 3,
+}
+
+impl ControllerKind {
+    fn from_code(code: i64) -> Result<ControllerKind, CoreError> {
+        Ok(match code {
+            0 => ControllerKind::Passive,
+            1 => ControllerKind::ClosedValve,
+            2 => ControllerKind::MasterSlave,
+            3 => ControllerKind::ValveCommand,
+            k => return Err(CoreError::invalid("controller kind", k, "must be a ControllerKind value (0..=3)")),
+        })
+    }
+}
+
+/// The road: one enum for `simulate` and `simulate_batch`. Its parameters
+/// (`road_params`, three per road) are, by kind: BUMP (height [m], frequency
+/// [Hz], start [s]); SINE (amplitude [m], frequency [Hz], phase [rad]);
+/// PROFILE (index into `profiles` for a batch row; unused by `simulate`,
+/// which takes `profile`); ISO8608 (class 0..7 = A..H, speed [m/s], cut-off
+/// [cycles/m]); FLAT (none).
+#[pyclass(eq, eq_int, frozen, from_py_object, module = "suspension._core", rename_all = "SCREAMING_SNAKE_CASE")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum RoadKind {
+    Flat = 0,
+    Bump = 1,
+    Sine = 2,
+    Profile = 3,
+    Iso8608 = 4,
+}
+
+impl RoadKind {
+    fn from_code(code: i64) -> Result<RoadKind, CoreError> {
+        Ok(match code {
+            0 => RoadKind::Flat,
+            1 => RoadKind::Bump,
+            2 => RoadKind::Sine,
+            3 => RoadKind::Profile,
+            4 => RoadKind::Iso8608,
+            k => return Err(CoreError::invalid("road kind", k, "must be a RoadKind value (0..=4)")),
+        })
+    }
+}
+
+fn road_class(c: f64) -> Result<RoadClass, CoreError> {
+    if !((0.0..=7.0).contains(&c) && c.fract() == 0.0) {
+        return Err(CoreError::invalid("road class", c, "must be 0..7 (ISO 8608 A..H)"));
+    }
+    Ok(RoadClass::ALL[c as usize])
+}
+
+fn need(params: &[f64], n: usize, kind: RoadKind) -> Result<(), CoreError> {
+    if params.len() == n {
+        Ok(())
+    } else {
+        Err(CoreError::invalid(
+            "road_params",
+            format!("{params:?}"),
+            format!("must have {n} values for a {kind:?} road"),
+        ))
+    }
+}
+
+// -------------------------------------------------------------------- plumbing
 
 fn value_error(e: CoreError) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -47,54 +206,6 @@ fn to_vec(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vec<f64>> {
         return Err(PyValueError::new_err(format!("{name}[{i}] must be finite, got {}", v[i])));
     }
     Ok(v)
-}
-
-fn car_from(c: [f64; 7]) -> Car {
-    Car { ms: c[0], mu: c[1], ks: c[2], kt: c[3], cs: c[4], ct: c[5], g: c[6] }
-}
-
-fn actuator_from(a: [f64; 9]) -> Actuator {
-    Actuator {
-        ps: a[0],
-        area: a[1],
-        eta: a[2],
-        alpha: a[3],
-        beta: a[4],
-        sigma: a[5],
-        tau: a[6],
-        xv_max: a[7],
-        w0_floor: a[8],
-    }
-}
-
-fn road_from(kind: &str, params: &[f64], profile: Option<Vec<f64>>) -> Result<Road, CoreError> {
-    let need = |n: usize| {
-        if params.len() == n {
-            Ok(())
-        } else {
-            Err(CoreError::invalid("road_params", format!("{params:?}"), format!("must have {n} values for a {kind} road")))
-        }
-    };
-    match kind {
-        "flat" => Ok(Road::Flat),
-        "bump" => {
-            need(3)?;
-            Road::bump(params[0], params[1], params[2])
-        }
-        "sine" => {
-            need(3)?;
-            Road::sine(params[0], params[1], params[2])
-        }
-        "profile" => Road::profile(profile.ok_or_else(|| CoreError::invalid("profile", "None", "is required for a profile road"))?),
-        other => Err(CoreError::invalid("road kind", other, "must be one of flat, bump, sine, profile")),
-    }
-}
-
-fn gain_from(g: &[f64]) -> Result<Gain, CoreError> {
-    if g.len() != 5 {
-        return Err(CoreError::invalid("K", format!("array of length {}", g.len()), "must have 5 entries (x1..x5)"));
-    }
-    Ok(Gain::from_column_slice(g))
 }
 
 fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
@@ -130,22 +241,26 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory, d: &Bound<'py, PyDict>)
     Ok(())
 }
 
+// ------------------------------------------------------------------- functions
+
 /// One closed-loop run; see `suspension.simulate` for the documented API.
 #[pyfunction]
-#[pyo3(signature = (car, actuator, controller, *, road_kind, road_params, profile=None, valve=None, gain=None,
-                    slave=None, dt, n_steps, delay, decimate=1, zmax=0.08, force_limit=1500.0, x0=None, record=true))]
+#[pyo3(signature = (car, actuator, controller, *, road, road_params, profile=None, seed=0, run_index=0,
+                    slave=None, valve=None, dt, n_steps, delay, decimate=1, zmax=0.08, force_limit=1500.0,
+                    x0=None, record=true))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
     py: Python<'py>,
-    car: [f64; 7],
-    actuator: [f64; 9],
-    controller: &str,
-    road_kind: &str,
+    car: CarArg,
+    actuator: ActuatorArg,
+    controller: ControllerKind,
+    road: RoadKind,
     road_params: Vec<f64>,
     profile: Option<PyReadonlyArray1<'py, f64>>,
+    seed: u64,
+    run_index: u64,
+    slave: Option<SlaveArg>,
     valve: Option<PyReadonlyArray1<'py, f64>>,
-    gain: Option<PyReadonlyArray1<'py, f64>>,
-    slave: Option<[f64; 5]>,
     dt: f64,
     n_steps: usize,
     delay: f64,
@@ -158,21 +273,37 @@ fn simulate<'py>(
     // Copy everything out of Python objects before the GIL is released.
     let profile = profile.map(|a| to_vec("profile", &a)).transpose()?;
     let valve = valve.map(|a| to_vec("valve command", &a)).transpose()?;
-    let gain = gain.map(|a| to_vec("K", &a)).transpose()?;
-    let controller = controller.to_owned();
-    let road_kind = road_kind.to_owned();
+    let (car, act) = (Car::from(car), Actuator::from(actuator));
     let out = detached(py, move || {
         crate::error::positive("dt", dt)?;
-        let road = road_from(&road_kind, &road_params, profile)?;
-        let ctrl = match controller.as_str() {
-            "passive" => Controller::Passive,
-            "valve" => Controller::Valve(valve.ok_or_else(|| CoreError::invalid("valve", "None", "is required"))?),
-            "master_slave" => {
-                let k = gain_from(&gain.ok_or_else(|| CoreError::invalid("K", "None", "is required"))?)?;
-                let s = slave.ok_or_else(|| CoreError::invalid("slave", "None", "is required"))?;
-                Controller::MasterSlave(SlaveParams { k, h1: s[0], gamma_tau: s[1], tau_hat0: s[2], tau_min: s[3], tau_max: s[4] })
+        let road = match road {
+            RoadKind::Flat => Road::Flat,
+            RoadKind::Bump => {
+                need(&road_params, 3, road)?;
+                Road::bump(road_params[0], road_params[1], road_params[2])?
             }
-            other => return Err(CoreError::invalid("controller", other, "must be passive, valve or master_slave")),
+            RoadKind::Sine => {
+                need(&road_params, 3, road)?;
+                Road::sine(road_params[0], road_params[1], road_params[2])?
+            }
+            RoadKind::Profile => Road::profile(
+                profile.ok_or_else(|| CoreError::invalid("profile", "None", "is required for a profile road"))?,
+            )?,
+            RoadKind::Iso8608 => {
+                need(&road_params, 3, road)?;
+                let g = Iso8608::new(road_class(road_params[0])?, road_params[1], road_params[2])?;
+                Road::profile(g.generate_run(dt, n_steps.saturating_add(1), seed, run_index)?)?
+            }
+        };
+        let ctrl = match controller {
+            ControllerKind::Passive => Controller::Passive,
+            ControllerKind::ClosedValve => Controller::Valve(vec![0.0; n_steps.max(1)]),
+            ControllerKind::ValveCommand => {
+                Controller::Valve(valve.ok_or_else(|| CoreError::invalid("valve", "None", "is required"))?)
+            }
+            ControllerKind::MasterSlave => Controller::MasterSlave(
+                slave.ok_or_else(|| CoreError::invalid("slave", "None", "is required"))?.params()?,
+            ),
         };
         let cfg = SimConfig {
             dt,
@@ -184,11 +315,10 @@ fn simulate<'py>(
             force_limit,
             x0: State::from_column_slice(&x0.unwrap_or([0.0; 6])),
         };
-        core_simulate(&car_from(car), &actuator_from(actuator), &ctrl, &road, &cfg)
+        core_simulate(&car, &act, &ctrl, &road, &cfg)
     })?;
-    let d = metrics_dict(py, &out.metrics)?;
     let res = PyDict::new(py);
-    res.set_item("metrics", d)?;
+    res.set_item("metrics", metrics_dict(py, &out.metrics)?)?;
     if let Some(tr) = out.trajectory {
         trajectory_dict(py, tr, &res)?;
     }
@@ -198,6 +328,7 @@ fn simulate<'py>(
 /// ISO 8608 profile heights [m] at t_k = k dt (rust/iso8608.rs).
 #[pyfunction]
 #[pyo3(signature = (road_class, speed, dt, n, seed, run_index=0, cutoff=0.01))]
+#[allow(clippy::too_many_arguments)]
 fn iso8608_profile<'py>(
     py: Python<'py>,
     road_class: &str,
@@ -235,7 +366,7 @@ fn column<T: numpy::Element + Copy>(name: &str, a: &PyReadonlyArray1<'_, T>, n: 
     Ok(v)
 }
 
-fn table(name: &str, a: &numpy::PyReadonlyArray2<'_, f64>, n: usize, m: usize) -> PyResult<Vec<f64>> {
+fn table(name: &str, a: &PyReadonlyArray2<'_, f64>, n: usize, m: usize) -> PyResult<Vec<f64>> {
     let arr = a.as_array();
     let shape = arr.shape();
     if shape != [n, m] {
@@ -244,31 +375,113 @@ fn table(name: &str, a: &numpy::PyReadonlyArray2<'_, f64>, n: usize, m: usize) -
     Ok(arr.iter().copied().collect())
 }
 
-/// Many runs in parallel (rust/batch.rs): one row per run, per-run metrics only.
-/// controller: 0 passive, 1 closed valve, 2 master-slave; road_kind: 0 flat,
-/// 1 bump (height, freq, t0), 2 sine (amplitude, freq, phase), 3 profile
-/// (index into `profiles`), 4 ISO 8608 (class 0..7 = A..H, speed, cutoff),
-/// parameters in the columns of road_params; slave columns are
-/// (h1, gamma_tau, tau_hat0, tau_min, tau_max). lanes: None = the SIMD lane
-/// kernel at its default width, 1 = one run at a time, else the group width.
+/// The named per-row columns of a batch (one entry per run).
+struct Columns {
+    ms: Vec<f64>,
+    mu: Vec<f64>,
+    tau: Vec<f64>,
+    delay: Vec<f64>,
+    controller: Vec<i64>,
+    h1: Vec<f64>,
+    gamma_tau: Vec<f64>,
+    tau_hat0: Vec<f64>,
+    road: Vec<i64>,
+    road_params: Vec<f64>,
+    road_seed: Vec<u64>,
+    run_index: Vec<u64>,
+}
+
+fn row_err(i: usize) -> impl Fn(CoreError) -> CoreError {
+    move |e| match e {
+        CoreError::InvalidParameter { name, value, reason } => {
+            CoreError::InvalidParameter { name: format!("row {i}: {name}"), value, reason }
+        }
+    }
+}
+
+fn batch_rows(c: &Columns, base: Option<&SlaveParams>) -> Result<Vec<BatchRow>, CoreError> {
+    let n = c.ms.len();
+    let mut rows = Vec::with_capacity(n);
+    for i in 0..n {
+        let err = row_err(i);
+        let rp = &c.road_params[3 * i..3 * i + 3];
+        let kind = RoadKind::from_code(c.road[i]).map_err(&err)?;
+        let road = match kind {
+            RoadKind::Flat => RoadSpec::Flat,
+            RoadKind::Bump => RoadSpec::Bump { height: rp[0], freq: rp[1], t0: rp[2] },
+            RoadKind::Sine => RoadSpec::Sine { amplitude: rp[0], freq: rp[1], phase: rp[2] },
+            RoadKind::Profile => {
+                if !(rp[0] >= 0.0 && rp[0].fract() == 0.0) {
+                    return Err(err(CoreError::invalid("profile index", rp[0], "must be a whole number >= 0")));
+                }
+                RoadSpec::Profile(rp[0] as usize)
+            }
+            RoadKind::Iso8608 => RoadSpec::Iso8608 {
+                class: road_class(rp[0]).map_err(&err)?,
+                speed: rp[1],
+                cutoff: rp[2],
+                seed: c.road_seed[i],
+            },
+        };
+        let ctrl = match ControllerKind::from_code(c.controller[i]).map_err(&err)? {
+            ControllerKind::Passive => CtrlKind::Passive,
+            ControllerKind::ClosedValve => CtrlKind::ClosedValve,
+            ControllerKind::MasterSlave => CtrlKind::MasterSlave,
+            ControllerKind::ValveCommand => {
+                return Err(err(CoreError::invalid("controller kind", "VALVE_COMMAND", "is not supported in a batch")))
+            }
+        };
+        let slave = match (ctrl, base) {
+            (CtrlKind::MasterSlave, None) => {
+                return Err(err(CoreError::invalid("slave", "None", "is required for a master-slave row")))
+            }
+            (_, Some(p)) => SlaveParams { h1: c.h1[i], gamma_tau: c.gamma_tau[i], tau_hat0: c.tau_hat0[i], ..*p },
+            (_, None) => {
+                SlaveParams { k: Gain::zeros(), h1: 1.0, gamma_tau: 0.0, tau_hat0: 1.0, tau_min: 1.0, tau_max: 1.0 }
+            }
+        };
+        rows.push(BatchRow {
+            ms: c.ms[i],
+            mu: c.mu[i],
+            tau: c.tau[i],
+            delay: c.delay[i],
+            road,
+            ctrl,
+            slave,
+            run_index: c.run_index[i],
+        });
+    }
+    Ok(rows)
+}
+
+/// Many runs in parallel (rust/batch.rs): one row per run, per-run metrics
+/// only. Per-row columns: ms, mu [kg], tau (true valve time constant) [s],
+/// delay [s], controller (ControllerKind values), h1, gamma_tau, tau_hat0
+/// (the slave's, used on master-slave rows; K and tau_bounds come from
+/// `slave`), road (RoadKind values) with `road_params` (n, 3) as documented
+/// on RoadKind, road_seed and run_index (the ISO 8608 generator of the row).
+/// lanes: None = the SIMD lane kernel at its default width, 1 = one run at a
+/// time, else the group width.
 #[pyfunction]
-#[pyo3(signature = (car, actuator, *, ms, mu, tau, delay, controller, gain, slave, road_kind, road_params,
-                    road_seed, run_index, profiles=None, dt, n_steps, zmax=0.08, force_limit=1500.0, x0=None,
-                    threads=None, lanes=None))]
+#[pyo3(signature = (car, actuator, slave=None, *, ms, mu, tau, delay, controller, h1, gamma_tau, tau_hat0, road,
+                    road_params, road_seed, run_index, profiles=None, dt, n_steps, zmax=0.08, force_limit=1500.0,
+                    x0=None, threads=None, lanes=None))]
 #[allow(clippy::too_many_arguments)]
 fn simulate_batch<'py>(
     py: Python<'py>,
-    car: [f64; 7],
-    actuator: [f64; 9],
+    car: CarArg,
+    actuator: ActuatorArg,
+    slave: Option<SlaveArg>,
     ms: PyReadonlyArray1<'py, f64>,
     mu: PyReadonlyArray1<'py, f64>,
     tau: PyReadonlyArray1<'py, f64>,
     delay: PyReadonlyArray1<'py, f64>,
     controller: PyReadonlyArray1<'py, i64>,
-    gain: numpy::PyReadonlyArray2<'py, f64>,
-    slave: numpy::PyReadonlyArray2<'py, f64>,
-    road_kind: PyReadonlyArray1<'py, i64>,
-    road_params: numpy::PyReadonlyArray2<'py, f64>,
+    h1: PyReadonlyArray1<'py, f64>,
+    gamma_tau: PyReadonlyArray1<'py, f64>,
+    tau_hat0: PyReadonlyArray1<'py, f64>,
+    road: PyReadonlyArray1<'py, i64>,
+    road_params: PyReadonlyArray2<'py, f64>,
     road_seed: PyReadonlyArray1<'py, u64>,
     run_index: PyReadonlyArray1<'py, u64>,
     profiles: Option<Vec<PyReadonlyArray1<'py, f64>>>,
@@ -280,76 +493,35 @@ fn simulate_batch<'py>(
     threads: Option<usize>,
     lanes: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use crate::batch::{simulate_batch_with as core_batch, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};
     let n = ms.len()?;
-    let ms = column("ms", &ms, n)?;
-    let mu = column("mu", &mu, n)?;
-    let tau = column("tau", &tau, n)?;
-    let delay = column("delay", &delay, n)?;
-    let controller = column("controller", &controller, n)?;
-    let road_kind = column("road_kind", &road_kind, n)?;
-    let road_seed = column("road_seed", &road_seed, n)?;
-    let run_index = column("run_index", &run_index, n)?;
-    let gain = table("gain", &gain, n, 5)?;
-    let slave = table("slave", &slave, n, 5)?;
-    let road_params = table("road_params", &road_params, n, 3)?;
+    let cols = Columns {
+        ms: column("ms", &ms, n)?,
+        mu: column("mu", &mu, n)?,
+        tau: column("tau", &tau, n)?,
+        delay: column("delay", &delay, n)?,
+        controller: column("controller", &controller, n)?,
+        h1: column("h1", &h1, n)?,
+        gamma_tau: column("gamma_tau", &gamma_tau, n)?,
+        tau_hat0: column("tau_hat0", &tau_hat0, n)?,
+        road: column("road", &road, n)?,
+        road_params: table("road_params", &road_params, n, 3)?,
+        road_seed: column("road_seed", &road_seed, n)?,
+        run_index: column("run_index", &run_index, n)?,
+    };
     let profiles = profiles
         .unwrap_or_default()
         .iter()
         .enumerate()
         .map(|(j, a)| to_vec(&format!("profiles[{j}]"), a))
         .collect::<PyResult<Vec<_>>>()?;
+    let base = slave.map(|s| s.params()).transpose().map_err(value_error)?;
+    let (car, act) = (Car::from(car), Actuator::from(actuator));
     let out = detached(py, move || {
         let profiles = profiles.into_iter().map(Road::profile).collect::<Result<Vec<_>, _>>()?;
-        let mut rows = Vec::with_capacity(n);
-        for i in 0..n {
-            let rp = &road_params[3 * i..3 * i + 3];
-            let row_err = |e: CoreError| match e {
-                CoreError::InvalidParameter { name, value, reason } => {
-                    CoreError::InvalidParameter { name: format!("row {i}: {name}"), value, reason }
-                }
-            };
-            let road = match road_kind[i] {
-                0 => RoadSpec::Flat,
-                1 => RoadSpec::Bump { height: rp[0], freq: rp[1], t0: rp[2] },
-                2 => RoadSpec::Sine { amplitude: rp[0], freq: rp[1], phase: rp[2] },
-                3 => {
-                    if !(rp[0] >= 0.0 && rp[0].fract() == 0.0) {
-                        return Err(row_err(CoreError::invalid("profile index", rp[0], "must be a whole number >= 0")));
-                    }
-                    RoadSpec::Profile(rp[0] as usize)
-                }
-                4 => {
-                    let c = rp[0];
-                    if !(c >= 0.0 && c <= 7.0 && c.fract() == 0.0) {
-                        return Err(row_err(CoreError::invalid("road class", c, "must be 0..7 (ISO 8608 A..H)")));
-                    }
-                    RoadSpec::Iso8608 { class: RoadClass::ALL[c as usize], speed: rp[1], cutoff: rp[2], seed: road_seed[i] }
-                }
-                k => return Err(row_err(CoreError::invalid("road_kind", k, "must be 0 flat, 1 bump, 2 sine, 3 profile or 4 iso8608"))),
-            };
-            let ctrl = match controller[i] {
-                0 => CtrlKind::Passive,
-                1 => CtrlKind::ClosedValve,
-                2 => CtrlKind::MasterSlave,
-                k => return Err(row_err(CoreError::invalid("controller", k, "must be 0 passive, 1 closed valve or 2 master-slave"))),
-            };
-            let s = &slave[5 * i..5 * i + 5];
-            let k = gain_from(&gain[5 * i..5 * i + 5]).map_err(row_err)?;
-            rows.push(BatchRow {
-                ms: ms[i],
-                mu: mu[i],
-                tau: tau[i],
-                delay: delay[i],
-                road,
-                ctrl,
-                slave: SlaveParams { k, h1: s[0], gamma_tau: s[1], tau_hat0: s[2], tau_min: s[3], tau_max: s[4] },
-                run_index: run_index[i],
-            });
-        }
+        let rows = batch_rows(&cols, base.as_ref())?;
         let cfg = BatchConfig {
-            car: car_from(car),
-            actuator: actuator_from(actuator),
+            car,
+            actuator: act,
             dt,
             n_steps,
             zmax,
@@ -361,7 +533,7 @@ fn simulate_batch<'py>(
             Some(1) => Lanes::Scalar,
             Some(w) => Lanes::Width(w),
         };
-        core_batch(&rows, &cfg, &profiles, threads, lanes)
+        simulate_batch_with(&rows, &cfg, &profiles, threads, lanes)
     })?;
     let d = PyDict::new(py);
     macro_rules! col {
@@ -369,8 +541,22 @@ fn simulate_batch<'py>(
             d.set_item(stringify!($f), PyArray1::from_vec(py, out.iter().map(|m| m.$f).collect::<Vec<_>>()))?;
         )*};
     }
-    col!(peak_acc, rms_acc, wk_rms, max_deflection, max_deflection_ratio, max_tire_ratio, max_force,
-         max_force_ratio, max_valve, rms_tracking, final_tau_hat, w0_floor_steps, diverged_at, samples);
+    col!(
+        peak_acc,
+        rms_acc,
+        wk_rms,
+        max_deflection,
+        max_deflection_ratio,
+        max_tire_ratio,
+        max_force,
+        max_force_ratio,
+        max_valve,
+        rms_tracking,
+        final_tau_hat,
+        w0_floor_steps,
+        diverged_at,
+        samples
+    );
     Ok(d)
 }
 
@@ -383,10 +569,17 @@ fn _panic_probe(py: Python<'_>) -> PyResult<()> {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
-    m.add_function(wrap_pyfunction!(_panic_probe, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_batch, m)?)?;
     m.add_function(wrap_pyfunction!(iso8608_profile, m)?)?;
     m.add_function(wrap_pyfunction!(wk_filter, m)?)?;
-    m.add_function(wrap_pyfunction!(simulate_batch, m)?)?;
+    m.add_function(wrap_pyfunction!(_panic_probe, m)?)?;
+    m.add_class::<ControllerKind>()?;
+    m.add_class::<RoadKind>()?;
+    m.add("MAX_STEPS", limits::MAX_STEPS)?;
+    m.add("MAX_RECORDED", limits::MAX_RECORDED)?;
+    m.add("MAX_BATCH_STEPS", limits::MAX_BATCH_STEPS)?;
+    m.add("MAX_DELAY_STEPS", limits::MAX_DELAY_STEPS)?;
+    m.add("DIVERGENCE_BOUND", limits::DIVERGENCE_BOUND)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -4,11 +4,13 @@
 
 use crate::delay::DelayLine;
 use crate::error::{positive, CoreError, CoreResult};
+use crate::limits::{DIVERGENCE_BOUND, MAX_RECORDED, MAX_STEPS};
 use crate::metrics::{Metrics, MetricsAcc, Scales};
+use crate::params::SlaveParams;
+use crate::params::State;
 use crate::params::{Actuator, Car};
-use crate::plant::State;
 use crate::road::Road;
-use crate::slave::{adapt, law, SlaveParams};
+use crate::slave::{adapt, law};
 use crate::step::{advance, dot5, start, start_exact, Coef, Start};
 
 /// What drives the valve.
@@ -98,20 +100,12 @@ pub struct SimOutput {
     pub metrics: Metrics,
 }
 
-/// A state is out of bounds once it is non-finite or absurd (|x_i| > 1e6 in
-/// SI units, e.g. a 1 km deflection): the run is recorded as diverged.
-pub(crate) const DIVERGENCE_BOUND: f64 = 1e6;
-
-/// Most samples a recorded trajectory may keep (~5 GB); longer runs must decimate.
-/// Without it a huge request would abort the process in the allocator.
-pub const MAX_RECORDED: usize = 50_000_000;
-
 pub fn validate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> CoreResult<()> {
     car.validated()?;
     act.validated()?;
     positive("dt", cfg.dt)?;
-    if cfg.n_steps == 0 {
-        return Err(CoreError::invalid("n_steps", cfg.n_steps, "must be >= 1"));
+    if cfg.n_steps == 0 || cfg.n_steps > MAX_STEPS {
+        return Err(CoreError::invalid("n_steps", cfg.n_steps, format!("must be in 1..={MAX_STEPS}")));
     }
     if cfg.decimate == 0 {
         return Err(CoreError::invalid("decimate", cfg.decimate, "must be >= 1"));
@@ -306,7 +300,15 @@ impl Isa {
 /// x <- xn, the adaptation step and the divergence check at the end of step k;
 /// true when the run is over.
 #[inline(always)]
-fn commit(r: &Run<'_>, x: &mut [f64; 6], tau_hat: &mut f64, diverged_at: &mut f64, xn: [f64; 6], tau_hat_dot: f64, k: usize) -> bool {
+fn commit(
+    r: &Run<'_>,
+    x: &mut [f64; 6],
+    tau_hat: &mut f64,
+    diverged_at: &mut f64,
+    xn: [f64; 6],
+    tau_hat_dot: f64,
+    k: usize,
+) -> bool {
     *x = xn;
     if matches!(r.ctrl, Controller::MasterSlave(_)) {
         // SAFETY: f64 arithmetic.
@@ -399,7 +401,7 @@ fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0:
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::Gain;
+    use crate::params::Gain;
 
     #[test]
     fn rest_stays_at_rest() {
@@ -412,7 +414,8 @@ mod tests {
             tau_max: 0.1,
         };
         let cfg = SimConfig { n_steps: 1000, delay_steps: 50, ..Default::default() };
-        let out = simulate(&Car::default(), &Actuator::default(), &Controller::MasterSlave(p), &Road::Flat, &cfg).unwrap();
+        let out =
+            simulate(&Car::default(), &Actuator::default(), &Controller::MasterSlave(p), &Road::Flat, &cfg).unwrap();
         let tr = out.trajectory.unwrap();
         assert!(tr.states.iter().all(|v| *v == 0.0));
         assert_eq!(out.metrics.samples, 1001);

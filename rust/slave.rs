@@ -3,50 +3,8 @@
 //! "alpha S (x2 - x4)" is alpha S (x3 - x4)).
 #![allow(clippy::missing_safety_doc)] // the `Arith` contract (rust/arith.rs, "Safety")
 
-use crate::error::{finite, nonnegative, positive, CoreError, CoreResult};
 use crate::arith::Arith;
-use crate::plant::Gain;
 use crate::step::{Coef, Start};
-
-/// Parameters of the master-slave law.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SlaveParams {
-    /// Master gain: u_hat = K x1..x5 (seed eq. 30), in m sqrt(Pa) per state unit.
-    pub k: Gain,
-    /// Error decay rate h1 [1/s] (seed eq. 32).
-    pub h1: f64,
-    /// Adaptation gain gamma_tau (seed eq. 33).
-    pub gamma_tau: f64,
-    /// Initial estimate of the valve time constant [s].
-    pub tau_hat0: f64,
-    /// Projection bounds for tau_hat [s].
-    pub tau_min: f64,
-    pub tau_max: f64,
-}
-
-impl SlaveParams {
-    pub fn validated(self) -> CoreResult<Self> {
-        for i in 0..5 {
-            finite(&format!("K[{i}]"), self.k[i])?;
-        }
-        positive("h1", self.h1)?;
-        nonnegative("gamma_tau", self.gamma_tau)?;
-        positive("tau_min", self.tau_min)?;
-        positive("tau_max", self.tau_max)?;
-        if self.tau_min > self.tau_max {
-            return Err(CoreError::invalid("tau_bounds", format!("({}, {})", self.tau_min, self.tau_max), "must satisfy min <= max"));
-        }
-        positive("tau_hat0", self.tau_hat0)?;
-        if self.tau_hat0 < self.tau_min || self.tau_hat0 > self.tau_max {
-            return Err(CoreError::invalid(
-                "tau_hat0",
-                self.tau_hat0,
-                format!("must lie in tau_bounds ({}, {})", self.tau_min, self.tau_max),
-            ));
-        }
-        Ok(self)
-    }
-}
 
 /// What the slave law computes at one instant.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -103,7 +61,7 @@ pub unsafe fn adapt<S: Arith>(c: &Coef<S>, tau_hat: S, tau_hat_dot: S) -> S {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::{Actuator, Car};
+    use crate::params::{Actuator, Car, Gain, SlaveParams};
     use crate::step::start;
 
     fn params() -> SlaveParams {
@@ -115,10 +73,17 @@ mod tests {
     #[test]
     fn error_dynamics_are_minus_h1_e() {
         let act = Actuator {
-            ps: 1.0e7, eta: 1e-7, alpha: 4.5e13, area: 3.35e-4, beta: 1.0, sigma: 1.5e9, tau: 1.0 / 30.0,
+            ps: 1.0e7,
+            eta: 1e-7,
+            alpha: 4.5e13,
+            area: 3.35e-4,
+            beta: 1.0,
+            sigma: 1.5e9,
+            tau: 1.0 / 30.0,
             ..Actuator::default()
         };
-        let (ps, eta, alpha, s, beta, sigma, tau) = (act.ps, act.eta, act.alpha, act.area, act.beta, act.sigma, act.tau);
+        let (ps, eta, alpha, s, beta, sigma, tau) =
+            (act.ps, act.eta, act.alpha, act.area, act.beta, act.sigma, act.tau);
         let p = params();
         let c = Coef::new(&Car::default(), &act, Some(&p), false, 1e-4);
         for x in [[0.01, 0.0, 0.2, -0.3, 0.02, 2e-4f64], [0.01, 0.0, 0.2, -0.3, -0.3, -5e-4]] {

@@ -2,8 +2,8 @@
 //! trajectory (`sim.rs`, S = f64) and the lane kernel (`lanes.rs`, S = SIMD
 //! registers), so that both round identically (docs/model.md sec. 7).
 //!
-//! It is classical RK4 of the plant M1-M6 (the same stages as `rk4.rs` applied
-//! to `Plant::derivative`, to which a test compares it), evaluated in an order
+//! It is classical RK4 of the plant M1-M6 (the same stages as the test-only
+//! `reference::rk4_finish` applied to `reference::Plant::derivative`, to which a test compares it), evaluated in an order
 //! chosen for latency. One step is a serial chain through the four
 //! w0 = sqrt(Ps - sgn(x6) P_L) evaluations (M5): P_L of stage s+1 needs w0 of
 //! stage s. Here the next stage's sqrt argument is formed from w0 in one fused
@@ -22,8 +22,8 @@
 #![allow(clippy::missing_safety_doc)] // the `Arith` contract (rust/arith.rs, "Safety")
 
 use crate::arith::{sgn, Arith};
+use crate::params::SlaveParams;
 use crate::params::{Actuator, Car};
-use crate::slave::SlaveParams;
 
 macro_rules! coef {
     ($($(#[$m:meta])* $name:ident),* $(,)? ; $($(#[$am:meta])* $arr:ident: $n:literal),* $(,)?) => {
@@ -224,7 +224,11 @@ pub unsafe fn start_exact<S: Arith>(c: &Coef<S>, st: &Start<S>) -> bool {
 
 #[inline(always)]
 fn full<S: Arith>() -> u32 {
-    if S::W >= 32 { u32::MAX } else { (1u32 << S::W) - 1 }
+    if S::W >= 32 {
+        u32::MAX
+    } else {
+        (1u32 << S::W) - 1
+    }
 }
 
 /// One RK4 stage: the next stage's state is y = x + h k(prev), so with
@@ -340,8 +344,8 @@ pub unsafe fn advance<S: Arith, const SPEC: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::{Plant, State};
-    use crate::rk4::rk4_finish;
+    use crate::params::State;
+    use crate::reference::{rk4_finish, Plant};
 
     /// The fused step is classical RK4 of `Plant::derivative` (the readable
     /// M1-M6), to rounding, across the sign changes of x6 and with the floor

@@ -6,11 +6,11 @@
 //! Run: CARGO_TARGET_DIR=/tmp/target_tests cargo test --test sim_reference
 
 use nalgebra::{SMatrix, SVector};
+use suspension::params::SlaveParams;
 use suspension::params::{Actuator, Car};
-use suspension::plant::{Gain, State};
+use suspension::params::{Gain, State};
 use suspension::road::Road;
 use suspension::sim::{simulate, Controller, SimConfig, Trajectory};
-use suspension::slave::SlaveParams;
 
 const SEED_K: [f64; 5] = [19.2347, 66.7809, 2.2915, -4.8484, -2.3538];
 
@@ -85,10 +85,10 @@ fn passive_matches_matrix_exponential() {
             eprintln!("passive dt {dt} state {i}: normalised error {:e} (bound {tol:e})", err / range);
             assert!(err <= tol * range, "dt {dt} state {i}: err {err:e} range {range:e}");
         }
-        for k in 0..=n {
+        for (k, h) in heights.iter().enumerate().take(n + 1) {
             let x = state(&tr, k);
             assert_eq!((x[4], x[5]), (0.0, 0.0));
-            assert!((tr.road[k] - heights[k]).abs() <= 1e-15);
+            assert!((tr.road[k] - h).abs() <= 1e-15);
         }
     }
 }
@@ -126,11 +126,7 @@ fn delay_buffer_is_k_x_tau_earlier() {
 
 #[test]
 fn rest_is_exact_for_every_controller() {
-    let ctrls = [
-        Controller::Passive,
-        Controller::Valve(vec![0.0; 2001]),
-        Controller::MasterSlave(seed_slave()),
-    ];
+    let ctrls = [Controller::Passive, Controller::Valve(vec![0.0; 2001]), Controller::MasterSlave(seed_slave())];
     let roads = [
         Road::Flat,
         Road::bump(0.0, 8.0, 0.0).unwrap(),
@@ -157,7 +153,8 @@ fn decimated_run_is_a_subsample() {
     let base = SimConfig { n_steps: 2000, delay_steps: 10, ..Default::default() };
     let ctrl = Controller::MasterSlave(seed_slave());
     let full = simulate(&Car::default(), &Actuator::default(), &ctrl, &road, &base).unwrap();
-    let dec = simulate(&Car::default(), &Actuator::default(), &ctrl, &road, &SimConfig { decimate: 7, ..base }).unwrap();
+    let dec =
+        simulate(&Car::default(), &Actuator::default(), &ctrl, &road, &SimConfig { decimate: 7, ..base }).unwrap();
     let (f, d) = (full.trajectory.unwrap(), dec.trajectory.unwrap());
     assert_eq!(d.t.len(), 2000 / 7 + 1);
     for (j, k) in (0..=2000).step_by(7).enumerate() {
@@ -174,13 +171,23 @@ fn bad_inputs_are_errors_not_panics() {
     let ok = SimConfig { n_steps: 10, ..Default::default() };
     let car = Car::default();
     let act = Actuator::default();
-    let e = |c: &Car, a: &Actuator, ctl: &Controller, r: &Road, cfg: &SimConfig| simulate(c, a, ctl, r, cfg).unwrap_err().to_string();
+    let e = |c: &Car, a: &Actuator, ctl: &Controller, r: &Road, cfg: &SimConfig| {
+        simulate(c, a, ctl, r, cfg).unwrap_err().to_string()
+    };
     assert!(e(&Car { ms: 0.0, ..car }, &act, &Controller::Passive, &Road::Flat, &ok).contains("ms"));
     assert!(e(&car, &Actuator { ps: f64::NAN, ..act }, &Controller::Passive, &Road::Flat, &ok).contains("ps"));
     assert!(e(&car, &act, &Controller::Passive, &Road::Flat, &SimConfig { dt: -1.0, ..ok.clone() }).contains("dt"));
-    assert!(e(&car, &act, &Controller::Passive, &Road::Flat, &SimConfig { decimate: 0, ..ok.clone() }).contains("decimate"));
-    assert!(e(&car, &act, &Controller::Valve(vec![0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]), &Road::Flat, &ok)
-        .contains("valve command[1]"));
+    assert!(
+        e(&car, &act, &Controller::Passive, &Road::Flat, &SimConfig { decimate: 0, ..ok.clone() }).contains("decimate")
+    );
+    assert!(e(
+        &car,
+        &act,
+        &Controller::Valve(vec![0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        &Road::Flat,
+        &ok
+    )
+    .contains("valve command[1]"));
     let short = Road::profile(vec![0.0; 5]).unwrap();
     assert!(e(&car, &act, &Controller::Passive, &short, &ok).contains("profile length"));
     let mut p = seed_slave();

@@ -245,38 +245,76 @@ def test_panic_probe_is_runtime_error_not_panic_exception():
     assert "panic" in str(e)
 
 
+_CAR = dict(ms=973.0, mu=114.0, ks=42720.0, kt=101115.0, cs=1095.0, ct=14.6, g=9.81)
+_ACT = dict(ps=10342500.0, area=3.35e-4, eta=1e-7, alpha=4.515e13, beta=1.0, sigma=1.545e9, tau=1 / 30,
+            xv_max=None, w0_floor=1.0)
+_SLAVE = dict(K=np.zeros(5), h1=200.0, gamma_tau=0.05, tau_hat0=1 / 30, tau_bounds=(0.01, 0.1))
+
+
+def _ns(base, **over):
+    """A parameter object read by attribute, as the binding reads the dataclasses, without their checks."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(**dict(base, **over))
+
+
 def _core_call(**over):
-    kw = dict(road_kind="flat", road_params=[], dt=1e-4, n_steps=10, delay=0.0)
+    kw = dict(road=_core.RoadKind.FLAT, road_params=[], dt=1e-4, n_steps=10, delay=0.0)
+    car = _ns(_CAR, **over.pop("car", {}))
+    act = _ns(_ACT, **over.pop("act", {}))
+    ctrl = over.pop("ctrl", _core.ControllerKind.PASSIVE)
     kw.update(over)
-    car = over.pop("car", [973.0, 114.0, 42720.0, 101115.0, 1095.0, 14.6, 9.81])
-    act = over.pop("act", [10342500.0, 3.35e-4, 1e-7, 4.515e13, 1.0, 1.545e9, 1 / 30, INF, 1.0])
-    ctrl = over.pop("ctrl", "passive")
-    for k in ("car", "act", "ctrl"):
-        kw.pop(k, None)
     return _core.simulate(car, act, ctrl, **kw)
+
+
+def _batch_call(**over):
+    n = 3
+    cols = dict(ms=np.full(n, 973.0), mu=np.full(n, 114.0), tau=np.full(n, 1 / 30), delay=np.zeros(n),
+                controller=np.full(n, int(_core.ControllerKind.PASSIVE)), h1=np.ones(n), gamma_tau=np.zeros(n),
+                tau_hat0=np.ones(n), road=np.full(n, int(_core.RoadKind.FLAT)), road_params=np.zeros((n, 3)),
+                road_seed=np.zeros(n, np.uint64), run_index=np.arange(n, dtype=np.uint64), dt=1e-4, n_steps=10)
+    slave = over.pop("slave", None)
+    cols.update(over)
+    return _core.simulate_batch(_ns(_CAR), _ns(_ACT), slave, **cols)
+
+
+MS = _core.ControllerKind.MASTER_SLAVE
+VC = _core.ControllerKind.VALVE_COMMAND
 
 
 @pytest.mark.parametrize("over,name", [
     (dict(n_steps=0), "n_steps"),
     (dict(decimate=0), "decimate"),
     (dict(dt=NAN), "dt"),
-    (dict(road_kind="bump", road_params=[0.06]), "road_params"),
-    (dict(road_kind="moon"), "road kind"),
-    (dict(road_kind="profile"), "profile"),
-    (dict(road_kind="profile", profile=np.zeros(5)), "profile length"),
-    (dict(ctrl="valve"), "valve"),
-    (dict(ctrl="valve", valve=np.zeros(3)), "valve command length"),
-    (dict(ctrl="master_slave"), "K"),
-    (dict(ctrl="master_slave", gain=np.zeros(4), slave=[200, 0.05, 1 / 30, 0.01, 0.1]), "K"),
-    (dict(ctrl="master_slave", gain=np.zeros(5), slave=[200, 0.05, 0.5, 0.01, 0.1]), "tau_hat0"),
-    (dict(ctrl="nope"), "controller"),
-    (dict(car=[0.0, 114.0, 42720.0, 101115.0, 1095.0, 14.6, 9.81]), "ms"),
-    (dict(act=[-1.0, 3.35e-4, 1e-7, 4.515e13, 1.0, 1.545e9, 1 / 30, INF, 1.0]), "ps"),
+    (dict(road=_core.RoadKind.BUMP, road_params=[0.06]), "road_params"),
+    (dict(road=_core.RoadKind.ISO8608, road_params=[9.0, 20.0, 0.01]), "road class"),
+    (dict(road=_core.RoadKind.PROFILE), "profile"),
+    (dict(road=_core.RoadKind.PROFILE, profile=np.zeros(5)), "profile length"),
+    (dict(ctrl=VC), "valve"),
+    (dict(ctrl=VC, valve=np.zeros(3)), "valve command length"),
+    (dict(ctrl=MS), "slave"),
+    (dict(ctrl=MS, slave=_ns(_SLAVE, K=np.zeros(4))), "K"),
+    (dict(ctrl=MS, slave=_ns(_SLAVE, tau_hat0=0.5)), "tau_hat0"),
+    (dict(car=dict(ms=0.0)), "ms"),
+    (dict(act=dict(ps=-1.0)), "ps"),
     (dict(x0=[0, 0, NAN, 0, 0, 0]), "x0[2]"),
 ])
 def test_core_validates_without_the_python_layer(over, name):
     """The compiled core validates on its own (a second line of defence): ValueError naming the input."""
     raises_named(lambda: _core_call(**over), name)
+
+
+@pytest.mark.parametrize("over,name", [
+    (dict(controller=np.full(3, 7)), "controller kind"),
+    (dict(controller=np.full(3, int(VC))), "controller kind"),
+    (dict(controller=np.full(3, int(MS))), "slave"),
+    (dict(road=np.full(3, 9)), "road kind"),
+    (dict(ms=np.array([973.0, -1.0, 973.0])), "row 1: ms"),
+    (dict(road=np.array([0, 4, 0]), road_params=np.array([[0, 0, 0], [9.0, 20.0, 0.01], [0, 0, 0]])),
+     "row 1: road class"),
+])
+def test_core_batch_validates_without_the_python_layer(over, name):
+    raises_named(lambda: _batch_call(**over), name)
 
 
 # ----------------------------------------------------------------------------

@@ -354,25 +354,6 @@ def test_bad_scalars():
         mc.mass_box(4, sp.Uncertainty(ms=2000.0))
 
 
-def test_core_batch_errors_name_row():
-    from suspension import _core
-
-    n = 2
-    kw = dict(ms=np.array([900.0, -1.0]), mu=np.full(n, 100.0), tau=np.full(n, 0.03), delay=np.zeros(n),
-              controller=np.full(n, 0, np.int64), gain=np.zeros((n, 5)), slave=np.tile([1.0, 0, 1, 1, 1], (n, 1)),
-              road_kind=np.full(n, 0, np.int64), road_params=np.zeros((n, 3)), road_seed=np.zeros(n, np.uint64),
-              run_index=np.arange(n, dtype=np.uint64), dt=1e-4, n_steps=10)
-    from suspension.simulate import actuator_tuple, car_tuple
-
-    with pytest.raises(ValueError, match="row 1: ms"):
-        _core.simulate_batch(car_tuple(sp.QuarterCar()), actuator_tuple(sp.HydraulicActuator()), **kw)
-    kw["ms"] = np.full(n, 900.0)
-    kw["road_kind"] = np.array([0, 4], np.int64)
-    kw["road_params"] = np.array([[0, 0, 0], [9.0, 20.0, 0.01]])
-    with pytest.raises(ValueError, match="row 1: road class"):
-        _core.simulate_batch(car_tuple(sp.QuarterCar()), actuator_tuple(sp.HydraulicActuator()), **kw)
-
-
 # ------------------------------------------------------------------------- CLI
 
 def test_cli_montecarlo(tmp_path, capsys):

@@ -400,20 +400,23 @@ def run_chunk(task: dict) -> dict[str, np.ndarray]:
         rp[:, 0] = [_CLASSES.index(c) for c in task["road_class"]]
         rp[:, 1], rp[:, 2] = task["speed"], spec["cutoff"]
     ctrl = task["controller"]
+    slave = None
     if ctrl is not None:
-        K, lo, hi = np.asarray(ctrl["K"], float), ctrl["tau_bounds"][0], ctrl["tau_bounds"][1]
-        slave = np.column_stack([task["h1"], task["gamma_tau"], task["tau_hat0"], np.full(n, lo), np.full(n, hi)])
-        gain = np.tile(K, (n, 1))
+        slave = MasterSlave(np.asarray(ctrl["K"], float), tau_hat0=ctrl["tau_bounds"][0], tau_bounds=tuple(ctrl["tau_bounds"]))
+        h1, gt, th0 = task["h1"], task["gamma_tau"], task["tau_hat0"]
     else:
-        slave = np.tile([1.0, 0.0, 1.0, 1.0, 1.0], (n, 1))
-        gain = np.zeros((n, 5))
+        h1, gt, th0 = np.ones(n), np.zeros(n), np.ones(n)
+    car = QuarterCar(*task["car"])
+    act_t = list(task["actuator"])
+    act = HydraulicActuator(*act_t[:7], xv_max=None if math.isinf(act_t[7]) else act_t[7], w0_floor=act_t[8])
     raw = _core.simulate_batch(
-        task["car"], task["actuator"],
+        car, act, slave,
         ms=np.ascontiguousarray(task["ms"], float), mu=np.ascontiguousarray(task["mu"], float),
         tau=np.ascontiguousarray(task["tau"], float), delay=np.ascontiguousarray(task["delay"], float),
         controller=np.full(n, _CTRL_CODE[task["kind"]], dtype=np.int64),
-        gain=np.ascontiguousarray(gain), slave=np.ascontiguousarray(slave),
-        road_kind=np.full(n, _ROAD_CODE[kind], dtype=np.int64), road_params=rp,
+        h1=np.ascontiguousarray(h1, float), gamma_tau=np.ascontiguousarray(gt, float),
+        tau_hat0=np.ascontiguousarray(th0, float),
+        road=np.full(n, _ROAD_CODE[kind], dtype=np.int64), road_params=rp,
         road_seed=np.full(n, task["seed"], dtype=np.uint64),
         run_index=np.arange(task["start"], task["start"] + n, dtype=np.uint64),
         profiles=profiles, dt=task["dt"], n_steps=task["n_steps"], zmax=task["zmax"],

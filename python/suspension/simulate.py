@@ -199,19 +199,20 @@ def simulate(
     kind, params, prof = road.core_args(n, dt)
     kw: dict[str, Any] = {}
     if isinstance(controller, Passive):
-        name = "passive"
+        code = _core.ControllerKind.PASSIVE
     elif isinstance(controller, ValveCommand):
-        name = "valve"
+        code = _core.ControllerKind.VALVE_COMMAND
         kw["valve"] = controller.samples(n, dt)
     elif isinstance(controller, MasterSlave):
-        name = "master_slave"
-        kw["gain"] = np.ascontiguousarray(controller.K, dtype=float)
-        kw["slave"] = controller.slave_params()
+        code = _core.ControllerKind.MASTER_SLAVE
+        kw["slave"] = controller
     else:
         raise ValueError(f"controller must be Passive, ValveCommand or MasterSlave, got {type(controller).__name__}")
+    road_kind = {"flat": _core.RoadKind.FLAT, "bump": _core.RoadKind.BUMP, "sine": _core.RoadKind.SINE,
+                 "profile": _core.RoadKind.PROFILE}[kind]
     raw = _core.simulate(
-        car_tuple(car), actuator_tuple(actuator), name,
-        road_kind=kind, road_params=params, profile=prof, dt=dt, n_steps=n, delay=delay,
+        car, actuator, code,
+        road=road_kind, road_params=params, profile=prof, dt=dt, n_steps=n, delay=delay,
         decimate=int(decimate), zmax=zmax, force_limit=force_limit, x0=x0, **kw,
     )
     m = Metrics(**raw["metrics"])

@@ -1,23 +1,16 @@
-//! The 6-state hydraulic quarter car (docs/model.md eqs. M1-M6; seed eq. 6
-//! with the sign errors of its row 3 corrected, as its matrix A in eq. 7 has it).
+//! The readable reference model: the derivative of the 6-state hydraulic
+//! quarter car written out as in docs/model.md (M1-M6; seed eq. 6 with the
+//! sign errors of its row 3 corrected, as its matrix A in eq. 7 has it) and
+//! textbook classical RK4. Test-only: the hot path is `step.rs`, which a test
+//! there compares with `rk4_finish(Plant::derivative)`; nothing here is
+//! optimised or used by a run.
 
 use nalgebra::SVector;
 
-use crate::params::{Actuator, Car};
+use crate::arith::sgn;
+use crate::params::{Actuator, Car, State};
 
-/// x = [xs - xw, xw - xr, xs', xw', eta P_L, x_v]   (seed eq. 5).
-pub type State = SVector<f64, 6>;
-/// State-feedback gain of the master on x1..x5 (seed eq. 30).
-pub type Gain = SVector<f64, 5>;
-
-/// Signum with sgn(0) = 0, as in the seed's w0 (eq. 3).
-#[inline(always)]
-pub fn sgn(x: f64) -> f64 {
-    // Branch-free: (x > 0) - (x < 0).
-    ((x > 0.0) as i32 - (x < 0.0) as i32) as f64
-}
-
-/// Precomputed coefficients of the derivative (one division-free hot path).
+/// The car and actuator with the constants of the derivative.
 #[derive(Clone, Copy, Debug)]
 pub struct Plant {
     pub car: Car,
@@ -32,15 +25,6 @@ pub struct Plant {
     inv_eta: f64,
     inv_tau: f64,
     floor2: f64,
-}
-
-/// Pressure-flow term of the valve: w0 = sqrt(Ps - sgn(x6) x5/eta) (M5),
-/// floored where the argument drops below floor^2 (no flow; docs/model.md sec. 3).
-#[inline(always)]
-pub fn w0_of(ps: f64, inv_eta: f64, floor2: f64, x5: f64, x6: f64) -> (f64, bool) {
-    let arg = ps - sgn(x6) * x5 * inv_eta;
-    let floored = arg < floor2;
-    (arg.max(floor2).sqrt(), floored)
 }
 
 impl Plant {
@@ -60,15 +44,17 @@ impl Plant {
         }
     }
 
-    #[inline(always)]
+    /// w0 = sqrt(Ps - sgn(x6) x5 / eta) (M5), floored where the argument drops
+    /// below floor^2 (no flow; docs/model.md sec. 3), and whether it was floored.
     pub fn w0(&self, x: &State) -> (f64, bool) {
-        w0_of(self.act.ps, self.inv_eta, self.floor2, x[4], x[5])
+        // SAFETY: f64 arithmetic.
+        let arg = self.act.ps - unsafe { sgn(x[5]) } * x[4] * self.inv_eta;
+        (arg.max(self.floor2).sqrt(), arg < self.floor2)
     }
 
     /// Derivative of x1..x4 and x5 (M1-M5). These do not depend on the valve
     /// input u, which is why the delayed derivative K x'(t - tau) is available
     /// before u is chosen (docs/model.md sec. 5).
-    #[inline(always)]
     pub fn derivative(&self, x: &State, u: f64, xr_dot: f64) -> State {
         let c = &self.car;
         let rel_v = x[2] - x[3];
@@ -78,10 +64,7 @@ impl Plant {
             (0.0, 0.0)
         } else {
             let (w0, _) = self.w0(x);
-            (
-                -self.act.beta * x[4] - self.eta_alpha_s * rel_v + self.eta_sigma * x[5] * w0,
-                (u - x[5]) * self.inv_tau,
-            )
+            (-self.act.beta * x[4] - self.eta_alpha_s * rel_v + self.eta_sigma * x[5] * w0, (u - x[5]) * self.inv_tau)
         };
         State::new(
             rel_v,
@@ -94,11 +77,34 @@ impl Plant {
     }
 
     /// Body acceleration xs'' (row 3 of seed eq. 7's A: z1 of eq. 8 with D1 = 0).
-    #[inline(always)]
     pub fn body_acc(&self, x: &State) -> f64 {
         let c = &self.car;
         (-c.ks * x[0] - c.cs * (x[2] - x[3]) + self.s_over_eta * x[4]) * self.inv_ms
     }
+}
+
+/// One RK4 step of x' = f(stage, x), where `stage` is the fraction of the step
+/// (0, 0.5 or 1) at which f is evaluated.
+pub fn rk4_step<const N: usize, F>(f: F, x: &SVector<f64, N>, dt: f64) -> SVector<f64, N>
+where
+    F: Fn(usize, &SVector<f64, N>) -> SVector<f64, N>,
+{
+    let k1 = f(0, x);
+    rk4_finish(f, x, k1, dt)
+}
+
+/// The rest of an RK4 step when the first stage k1 = f(0, x) is already known
+/// (the closed loop computes it anyway for the delayed derivative).
+/// Stage index: 0 = start, 1 = midpoint, 2 = end.
+pub fn rk4_finish<const N: usize, F>(f: F, x: &SVector<f64, N>, k1: SVector<f64, N>, dt: f64) -> SVector<f64, N>
+where
+    F: Fn(usize, &SVector<f64, N>) -> SVector<f64, N>,
+{
+    let h2 = 0.5 * dt;
+    let k2 = f(1, &(x + k1 * h2));
+    let k3 = f(1, &(x + k2 * h2));
+    let k4 = f(2, &(x + k3 * dt));
+    x + (k1 + (k2 + k3) * 2.0 + k4) * (dt / 6.0)
 }
 
 #[cfg(test)]
@@ -162,5 +168,29 @@ mod tests {
         let p = Plant::new(Car::default(), Actuator::default(), false);
         let d = p.derivative(&State::zeros(), 0.0, 0.0);
         assert_eq!(d, State::zeros());
+    }
+
+    use nalgebra::SMatrix;
+
+    /// RK4 on x' = A x against the matrix exponential, and its 4th order.
+    #[test]
+    fn linear_system_vs_matrix_exponential() {
+        let a = SMatrix::<f64, 3, 3>::new(-0.5, 2.0, 0.0, -2.0, -0.5, 0.3, 0.1, 0.0, -1.0);
+        let x0 = SVector::<f64, 3>::new(1.0, -0.5, 0.25);
+        let t_end = 2.0;
+        let exact = (a * t_end).exp() * x0;
+        let run = |n: usize| {
+            let dt = t_end / n as f64;
+            let mut x = x0;
+            for _ in 0..n {
+                x = rk4_step(|_, y| a * y, &x, dt);
+            }
+            (x - exact).norm()
+        };
+        let e1 = run(50);
+        let e2 = run(100);
+        assert!(e2 < 1e-7, "error {e2}");
+        let ratio = e1 / e2;
+        assert!((ratio - 16.0).abs() < 1.0, "order ratio {ratio}");
     }
 }
