@@ -59,7 +59,7 @@ ROAD = Bump()  # 60 mm, 8 Hz, from t = 0
 
 def params_array() -> np.ndarray:
     c, a = CAR, ACT
-    h1, gam, tau0, tmin, tmax = CTRL.slave_params()
+    h1, gam, tau0, (tmin, tmax) = CTRL.h1, CTRL.gamma_tau, CTRL.tau_hat0, CTRL.tau_bounds
     return np.array([
         c.ms, c.mu, c.ks, c.kt, c.cs, c.ct,
         a.ps, a.area, a.eta, a.alpha, a.beta, a.sigma, a.tau, a.w0_floor,
@@ -203,17 +203,15 @@ def run_scipy(n_steps: int) -> np.ndarray:
 
 def batch_args(n_runs: int) -> dict:
     """Arguments of suspension._core.simulate_batch for n_runs copies of the closed loop."""
-    from suspension.simulate import actuator_tuple, car_tuple
+    from suspension import _core
 
-    h1, gam, tau0, tmin, tmax = CTRL.slave_params()
     one = np.ones(n_runs)
     return dict(
-        car=car_tuple(CAR), actuator=actuator_tuple(ACT),
+        car=CAR, actuator=ACT, slave=CTRL,
         ms=CAR.ms * one, mu=CAR.mu * one, tau=ACT.tau * one, delay=DELAY * one,
-        controller=np.full(n_runs, 2, dtype=np.int64),
-        gain=np.tile(np.asarray(SEED_K, dtype=float), (n_runs, 1)),
-        slave=np.tile([h1, gam, tau0, tmin, tmax], (n_runs, 1)).astype(float),
-        road_kind=np.full(n_runs, 1, dtype=np.int64),
+        controller=np.full(n_runs, int(_core.ControllerKind.MASTER_SLAVE), dtype=np.int64),
+        h1=CTRL.h1 * one, gamma_tau=CTRL.gamma_tau * one, tau_hat0=CTRL.tau_hat0 * one,
+        road=np.full(n_runs, int(_core.RoadKind.BUMP), dtype=np.int64),
         road_params=np.tile([ROAD.height, ROAD.frequency, ROAD.start], (n_runs, 1)).astype(float),
         road_seed=np.zeros(n_runs, dtype=np.uint64), run_index=np.arange(n_runs, dtype=np.uint64),
         dt=DT, n_steps=round(T_END / DT),

@@ -9,6 +9,7 @@ import scipy.signal as ss
 from scipy.special import lambertw
 
 from suspension import analysis as an
+from suspension.controllers import SEED_K
 from suspension.errors import DesignVerificationError
 from suspension.params import HydraulicActuator, QuarterCar, Uncertainty
 
@@ -54,7 +55,7 @@ def test_open_loop_poles():
 
 @pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
 def test_hinf_norm_zero_delay_matches_scipy_freqresp():
-    K = an.SEED_K
+    K = SEED_K
     m = an.linear_model(CAR, ACT)
     Acl = m.A + m.B @ K.reshape(1, -1)
     w = np.logspace(-3, 5, 200000)
@@ -66,7 +67,7 @@ def test_hinf_norm_zero_delay_matches_scipy_freqresp():
 
 
 def test_hinf_norm_unstable_is_inf():
-    val, wpk = an.hinf_norm(CAR, ACT, an.SEED_K, 0.005)
+    val, wpk = an.hinf_norm(CAR, ACT, SEED_K, 0.005)
     assert math.isinf(val) and math.isnan(wpk)
 
 
@@ -80,7 +81,7 @@ def test_delay_margin_scalar_exact():
 
 
 def test_delay_margin_consistent_with_rightmost_root():
-    K = an.SEED_K
+    K = SEED_K
     tm = an.delay_margin(CAR, ACT, K, UNC)
     roots_before = [an.rightmost_root(CAR, ACT, K, tm * 0.99, ms, mu).real for ms, mu in UNC.vertices(CAR)]
     roots_after = [an.rightmost_root(CAR, ACT, K, tm * 1.01, ms, mu).real for ms, mu in UNC.vertices(CAR)]
@@ -94,18 +95,18 @@ def test_delay_margin_consistent_with_rightmost_root():
 
 
 def test_published_K_unstable_at_5ms():
-    roots = [an.rightmost_root(CAR, ACT, an.SEED_K, 0.005, ms, mu) for ms, mu in UNC.vertices(CAR)]
+    roots = [an.rightmost_root(CAR, ACT, SEED_K, 0.005, ms, mu) for ms, mu in UNC.vertices(CAR)]
     assert all(r.real > 0 for r in roots)
     with pytest.raises(DesignVerificationError, match="unstable"):
-        an.verify(an.SEED_K, CAR, ACT, UNC, delay=0.005, gamma=7.6986, grid=0)
+        an.verify(SEED_K, CAR, ACT, UNC, delay=0.005, gamma=7.6986, grid=0)
 
 
 def test_verify_rejects_unstable_K_and_accepts_stable():
     with pytest.raises(DesignVerificationError):
-        an.verify(-an.SEED_K, CAR, ACT, UNC, delay=0.0, grid=0)
-    rep = an.verify(an.SEED_K, CAR, ACT, UNC, delay=0.002, gamma=10.0, grid=2)
+        an.verify(-SEED_K, CAR, ACT, UNC, delay=0.0, grid=0)
+    rep = an.verify(SEED_K, CAR, ACT, UNC, delay=0.002, gamma=10.0, grid=2)
     assert rep.passed and rep.worst_root < 0 and rep.max_hinf < 10 and rep.delay_margin > 0.002
-    rep = an.verify(an.SEED_K, CAR, ACT, UNC, delay=0.002, gamma=1.0, grid=0, raise_on_fail=False)
+    rep = an.verify(SEED_K, CAR, ACT, UNC, delay=0.002, gamma=1.0, grid=0, raise_on_fail=False)
     assert not rep.passed and not rep.checks["hinf"]
 
 

@@ -87,7 +87,7 @@ def test_config_errors(tmp_path):
 def test_help_explains_every_option_with_a_unit(tmp_path):
     rc, out, _ = run(["--help"], tmp_path)
     assert rc == 0 and all(c in out for c in ("reproduce", "design", "simulate"))
-    from suspension.reproduce import DEFAULTS
+    from suspension.reproduction import DEFAULTS
 
     rc, out, _ = run(["reproduce", "--help"], tmp_path)
     assert rc == 0

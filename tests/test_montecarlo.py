@@ -146,7 +146,7 @@ def test_resume_after_interruption_equals_uninterrupted(tmp_path, iso_samples, r
         calls.append(task["start"])
         return real(task)
 
-    monkeypatch.setattr(mc, "run_chunk", flaky)
+    monkeypatch.setattr(mc.engine, "run_chunk", flaky)
     with pytest.raises(KeyboardInterrupt):
         mc.monte_carlo(SEED_K, iso_samples, out=out, **kw)
     kept = sorted(p.name for p in out.glob("chunk_*.npz"))
@@ -159,7 +159,7 @@ def test_resume_after_interruption_equals_uninterrupted(tmp_path, iso_samples, r
         calls2.append(task["start"])
         return real(task)
 
-    monkeypatch.setattr(mc, "run_chunk", counting)
+    monkeypatch.setattr(mc.engine, "run_chunk", counting)
     r = mc.monte_carlo(SEED_K, iso_samples, out=out, resume=True, **kw)
     assert calls2 == [10, 15, 20]  # only the missing chunks
     _assert_same(reference, r)

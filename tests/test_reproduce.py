@@ -13,8 +13,8 @@ PIL = pytest.importorskip("PIL.Image")
 
 from suspension import SEED_K, HydraulicActuator, MasterSlave, QuarterCar, Uncertainty, roads, simulate
 from suspension import analysis
-from suspension.figures import FIGURES
-from suspension.reproduce import DEFAULTS, SEED_CLAIMS, check_config, run_reproduction
+from suspension.reproduction.figures import FIGURES
+from suspension.reproduction import DEFAULTS, SEED_CLAIMS, check_config, run_reproduction
 
 # spec delay 5 ms (so the seed method fails and the published K diverges), short runs, coarse grids
 SMALL = dict(t_end=0.3, delay_sweep_points=3, gamma_curve_points=2, freq_points=30, verify_grid=0, seed_check_delay=0.0,

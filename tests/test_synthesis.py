@@ -9,6 +9,7 @@ import pytest
 import scipy.linalg as sla
 
 from suspension import analysis as an
+from suspension.controllers import SEED_K
 from suspension import synthesis as sy
 from suspension.errors import DesignVerificationError, InfeasibleDesignError
 from suspension.params import HydraulicActuator, QuarterCar, Uncertainty
@@ -95,7 +96,7 @@ def test_seed_method_2ms_reproduces_published_gain():
     assert d.certificate and d.verification.passed and d.status == "optimal"
     assert d.verification.lmi_margin < 0
     # the published K (seed sec. IV) is what the corrected Theorem 2 gives near 2 ms, not at 5 ms
-    assert np.allclose(d.K[1:], an.SEED_K[1:], rtol=0.05)
+    assert np.allclose(d.K[1:], SEED_K[1:], rtol=0.05)
     assert 7.0 < d.gamma < 8.0
 
 
@@ -130,7 +131,7 @@ def test_verification_rejects_unstable_gain():
         sy.verify_design(bad)
     # the published K claimed at 5 ms: unstable there
     with pytest.raises(DesignVerificationError, match="unstable"):
-        an.verify(an.SEED_K, CAR, ACT, UNC, delay=0.005, gamma=7.6986, grid=0)
+        an.verify(SEED_K, CAR, ACT, UNC, delay=0.005, gamma=7.6986, grid=0)
 
 
 @pytest.mark.parametrize(

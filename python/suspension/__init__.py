@@ -1,17 +1,31 @@
 """suspension: design, verify and stress-test master-slave controllers of
 hydraulic active suspensions (a Rust core with a Python API).
 
-Equations and the seed paper's errata: docs/model.md.
+Equations and the seed paper's errata: docs/model.md; the module map:
+docs/architecture.md. Every name below loads its module when first used, so
+``import suspension`` is fast and imports neither numpy nor the solvers.
 """
-from . import roads
-from .controllers import SEED_K, MasterSlave, Passive, ValveCommand
-from .params import HydraulicActuator, QuarterCar, Uncertainty
-from .simulate import Metrics, SimResult, simulate
-from .montecarlo import ISO8608, MonteCarloResult, monte_carlo
-from .errors import DesignVerificationError, InfeasibleDesignError, SolverError
-from .synthesis import MasterDesign, design_master
-from .reproduce import reproduce
-from . import analysis
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+__version__ = "0.1.0"
+
+#: Public name -> the module that defines it.
+_NAMES = {
+    "QuarterCar": ".params", "HydraulicActuator": ".params", "Uncertainty": ".params",
+    "Passive": ".controllers", "ValveCommand": ".controllers", "MasterSlave": ".controllers", "SEED_K": ".controllers",
+    "simulate": ".simulation", "SimResult": ".simulation", "Metrics": ".simulation",
+    "monte_carlo": ".montecarlo", "MonteCarloResult": ".montecarlo", "ISO8608": ".montecarlo",
+    "design_master": ".synthesis", "MasterDesign": ".synthesis",
+    "InfeasibleDesignError": ".errors", "DesignVerificationError": ".errors", "SolverError": ".errors",
+    "reproduce": ".reproduction",
+}
+#: Subpackages and modules reachable as attributes (``suspension.analysis``).
+_MODULES = ("roads", "analysis", "synthesis", "montecarlo", "reproduction", "params", "controllers", "simulation",
+            "errors", "defaults")
 
 __all__ = [
     "QuarterCar", "HydraulicActuator", "Uncertainty",
@@ -22,4 +36,27 @@ __all__ = [
     "reproduce", "analysis",
 ]
 
-__version__ = "0.1.0"
+
+def __getattr__(name: str) -> Any:
+    if name in _NAMES:
+        value = getattr(importlib.import_module(_NAMES[name], __name__), name)
+        globals()[name] = value  # later look-ups are plain attribute reads
+        return value
+    if name in _MODULES:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__) | set(_MODULES))
+
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from . import analysis, roads
+    from .controllers import SEED_K, MasterSlave, Passive, ValveCommand
+    from .errors import DesignVerificationError, InfeasibleDesignError, SolverError
+    from .montecarlo import ISO8608, MonteCarloResult, monte_carlo
+    from .params import HydraulicActuator, QuarterCar, Uncertainty
+    from .reproduction import reproduce
+    from .simulation import Metrics, SimResult, simulate
+    from .synthesis import MasterDesign, design_master

@@ -1,74 +1,26 @@
 """Physical parameters: frozen dataclasses in SI units with the seed's defaults.
 
-Every number here is cited in ``docs/model.md`` (Table 1).  The seed is
+Every number here is cited in ``docs/model.md`` (Table 1). The seed is
 X. Su, "Master-Slave Control for Active Suspension Systems With Hydraulic
 Actuator Dynamics" (shared/seed), section IV.
 """
+
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
-from typing import Optional
+from typing import Any, ClassVar, Optional
 
-__all__ = ["QuarterCar", "HydraulicActuator", "Uncertainty", "GRAVITY", "check_positive", "check_finite",
-           "check_nonnegative", "real_array", "SEED_K"]
+from . import defaults
+from .validation import check_nonnegative, check_positive
 
-#: The seed's published master gain (section IV), on x1..x5, in m*sqrt(Pa) per state
-#: unit (v = K x, seed eq. 30). Unstable under the seed's own 5 ms delay (docs/model.md erratum 11).
-SEED_K = (19.2347, 66.7809, 2.2915, -4.8484, -2.3538)
-
-#: Standard gravity [m/s^2]; used in the tire-load ratio kt*x2/((ms+mu) g) (seed eq. 8).
-GRAVITY = 9.81
-
-
-def check_finite(name: str, value: float) -> float:
-    if isinstance(value, bool):  # True would pass as 1.0: almost always a mistake
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return v
-
-
-def check_positive(name: str, value: float) -> float:
-    v = check_finite(name, value)
-    if v <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return v
-
-
-def check_nonnegative(name: str, value: float) -> float:
-    v = check_finite(name, value)
-    if v < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return v
-
-
-def real_array(name: str, value, ndim: int = 1):
-    """``value`` as a float array of at most ``ndim`` dimensions; a ValueError naming
-    ``name`` for anything that is not real numbers (strings, None, complex, ragged)."""
-    import numpy as np
-
-    try:
-        a = np.asarray(value)
-        if a.dtype.kind not in "biuf":
-            raise TypeError
-        a = a.astype(float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be real numbers, got {value!r:.80}") from None
-    if a.ndim > ndim:
-        raise ValueError(f"{name} must have at most {ndim} dimension(s), got shape {a.shape}")
-    return a
+__all__ = ["QuarterCar", "HydraulicActuator", "Uncertainty"]
 
 
 class _Validated:
     """Mixin: every field is a finite positive float unless listed in ``_nonneg`` / ``_optional``."""
 
-    _nonneg: tuple = ()
-    _optional: tuple = ()
+    _nonneg: ClassVar[tuple[str, ...]] = ()
+    _optional: ClassVar[tuple[str, ...]] = ()
 
     def __post_init__(self) -> None:
         for f in fields(self):  # type: ignore[arg-type]
@@ -82,19 +34,41 @@ class _Validated:
                 v = check_positive(label, v)
             object.__setattr__(self, f.name, v)
 
-    def replace(self, **changes):
-        """A copy with some fields changed (validated again)."""
-        return replace(self, **changes)
+    def replace(self, **changes: Any) -> Any:
+        """A copy with some fields changed (validated again).
+
+        Parameters
+        ----------
+        **changes
+            Field names and their new values, in the field's unit.
+
+        Returns
+        -------
+        Same type as ``self``.
+        """
+        return replace(self, **changes)  # type: ignore[type-var]
 
 
 @dataclass(frozen=True)
 class QuarterCar(_Validated):
     """Quarter-car mechanics (seed section IV; docs/model.md Table 1).
 
-    ms: sprung (1/4 body) mass [kg]; mu: unsprung mass [kg];
-    ks: suspension stiffness [N/m]; kt: tire stiffness [N/m];
-    cs: suspension damping [N s/m]; ct: tire damping [N s/m];
-    g: gravity [m/s^2], used only in the tire-load ratio.
+    Parameters
+    ----------
+    ms : float
+        Sprung (1/4 body) mass [kg].
+    mu : float
+        Unsprung mass [kg].
+    ks : float
+        Suspension stiffness [N/m].
+    kt : float
+        Tire stiffness [N/m].
+    cs : float
+        Suspension damping [N s/m] (>= 0).
+    ct : float
+        Tire damping [N s/m] (>= 0).
+    g : float
+        Gravity [m/s^2], used only in the tire-load ratio.
     """
 
     ms: float = 973.0
@@ -103,7 +77,7 @@ class QuarterCar(_Validated):
     kt: float = 101115.0
     cs: float = 1095.0
     ct: float = 14.6
-    g: float = GRAVITY
+    g: float = defaults.GRAVITY
 
     _nonneg = ("cs", "ct")
 
@@ -117,14 +91,27 @@ class QuarterCar(_Validated):
 class HydraulicActuator(_Validated):
     """Electro-hydraulic actuator (seed eqs. 2-4; docs/model.md Table 1).
 
-    ps: supply pressure [Pa] (seed IV); area: piston area S [m^2] (seed IV);
-    eta: the seed's pressure scaling, x5 = eta*P_L (seed after eq. 6);
-    alpha: 4 beta_e / V_t [N/m^5] (4.515e13, which the seed rounds to 4.5e13);
-    beta: alpha*C_tp, leakage [1/s]; sigma: valve gain alpha*Cd*w*sqrt(1/rho),
-    the seed's varsigma; tau: valve time constant tau-bar [s] (seed Fig. 8: 0.0333 s);
-    xv_max: optional valve travel limit [m] (None = off);
-    w0_floor: floor of w0 = sqrt(Ps - sgn(x6) P_L) [sqrt(Pa)] where the
-    square root's argument is <= 0 (no flow, docs/model.md sec. 3).
+    Parameters
+    ----------
+    ps : float
+        Supply pressure Ps [Pa] (seed IV).
+    area : float
+        Piston area S [m^2] (seed IV).
+    eta : float
+        The seed's pressure scaling, x5 = eta * P_L [-] (seed, after eq. 6).
+    alpha : float
+        4 beta_e / V_t [N/m^5] (4.515e13, which the seed rounds to 4.5e13).
+    beta : float
+        alpha * C_tp, leakage [1/s] (>= 0).
+    sigma : float
+        Valve gain alpha * Cd * w * sqrt(1/rho), the seed's varsigma.
+    tau : float
+        Valve time constant tau-bar [s] (seed Fig. 8: 0.0333 s).
+    xv_max : float or None
+        Valve travel limit [m]; None = off.
+    w0_floor : float
+        Floor of w0 = sqrt(Ps - sgn(x6) P_L) [sqrt(Pa)] where the square
+        root's argument is <= 0 (no flow, docs/model.md sec. 3).
     """
 
     ps: float = 10342500.0
@@ -133,34 +120,100 @@ class HydraulicActuator(_Validated):
     alpha: float = 4.515e13
     beta: float = 1.0
     sigma: float = 1.545e9
-    tau: float = 1.0 / 30.0
+    tau: float = defaults.VALVE_TAU
     xv_max: Optional[float] = None
     w0_floor: float = 1.0
 
     _nonneg = ("beta",)
     _optional = ("xv_max",)
 
+    @property
+    def max_force(self) -> float:
+        """Ps * S [N], the largest force the actuator can hold against the supply."""
+        return self.ps * self.area
+
 
 @dataclass(frozen=True)
 class Uncertainty(_Validated):
-    """Box of mass deviations |dms| <= ms, |dmu| <= mu [kg] (seed sec. IV: 195 and 25).
+    """Box of mass deviations |d ms| <= ms, |d mu| <= mu (seed sec. IV: 195 and 25 kg).
 
     Its four corners are the vertices of the polytope of seed eq. (12).
+
+    Parameters
+    ----------
+    ms : float
+        Half-width of the sprung-mass box [kg] (>= 0).
+    mu : float
+        Half-width of the unsprung-mass box [kg] (>= 0).
     """
 
-    ms: float = 195.0
-    mu: float = 25.0
+    ms: float = defaults.MS_UNCERTAINTY
+    mu: float = defaults.MU_UNCERTAINTY
 
     _nonneg = ("ms", "mu")
 
     def vertices(self, car: QuarterCar) -> list[tuple[float, float]]:
-        """The four (ms, mu) corners, in the order (-,-), (-,+), (+,-), (+,+)."""
+        """The four (ms, mu) corners [kg], in the order (-,-), (-,+), (+,-), (+,+).
+
+        Parameters
+        ----------
+        car : QuarterCar
+            The nominal car (the centre of the box).
+
+        Returns
+        -------
+        list of (float, float)
+
+        Raises
+        ------
+        ValueError
+            If the box reaches a zero or negative mass.
+        """
         if self.ms >= car.ms:
             raise ValueError(f"Uncertainty.ms={self.ms!r} must be smaller than QuarterCar.ms={car.ms!r}")
         if self.mu >= car.mu:
             raise ValueError(f"Uncertainty.mu={self.mu!r} must be smaller than QuarterCar.mu={car.mu!r}")
-        return [
-            (car.ms + sm * self.ms, car.mu + su * self.mu)
-            for sm in (-1.0, 1.0)
-            for su in (-1.0, 1.0)
-        ]
+        return [(car.ms + sm * self.ms, car.mu + su * self.mu) for sm in (-1.0, 1.0) for su in (-1.0, 1.0)]
+
+    def grid(self, car: QuarterCar, n: int) -> list[tuple[float, float]]:
+        """An n x n mesh of (ms, mu) [kg] over the box, row-major in ms (n >= 2).
+
+        Parameters
+        ----------
+        car : QuarterCar
+            The nominal car (the centre of the box).
+        n : int
+            Points per axis.
+
+        Returns
+        -------
+        list of (float, float)
+        """
+        import numpy as np
+
+        self.vertices(car)  # validates the box
+        ms_v = np.linspace(car.ms - self.ms, car.ms + self.ms, n)
+        mu_v = np.linspace(car.mu - self.mu, car.mu + self.mu, n)
+        return [(float(a), float(b)) for a in ms_v for b in mu_v]
+
+    def points(self, car: QuarterCar, grid: int = 0) -> list[tuple[float, float]]:
+        """The four vertices, then the points of a ``grid`` x ``grid`` mesh that are not vertices.
+
+        Parameters
+        ----------
+        car : QuarterCar
+            The nominal car (the centre of the box).
+        grid : int
+            Mesh size; below 2 the vertices alone.
+
+        Returns
+        -------
+        list of (float, float)
+            (ms, mu) pairs [kg].
+        """
+        pts = list(self.vertices(car))
+        if grid and grid >= 2:
+            for a, b in self.grid(car, grid):
+                if not any(abs(a - p[0]) < 1e-9 and abs(b - p[1]) < 1e-9 for p in pts):
+                    pts.append((a, b))
+        return pts

@@ -1,32 +1,44 @@
-"""Road inputs (docs/model.md sec. 4).
+"""Road inputs (docs/model.md sec. 4, docs/roads_and_comfort.md).
 
-All roads are functions of time as the wheel sees them; speeds only set the
+All roads are functions of time as the wheel sees them; speeds set the
 length of a bump (L = v / f) or the spatial-to-temporal map of a random road.
+One ISO 8608 type, :class:`Iso8608`, serves single runs and Monte-Carlo batches.
 """
+
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, ClassVar, Optional
 
-import numpy as np
-
-from .params import check_finite, check_nonnegative, check_positive, real_array
+from . import _core, defaults
+from .validation import check_finite, check_nonnegative, check_positive, real_array
 
 __all__ = ["Road", "Flat", "Bump", "Sine", "Profile", "Iso8608", "flat", "bump", "sine", "profile", "iso8608",
-           "ISO8608_CLASSES"]
+           "from_string", "ISO8608_CLASSES", "KMH"]
 
 #: ISO 8608 road classes; Gd(n0) = 16e-6 * 4**k m^3 for k = 0 (A) ... 7 (H).
 ISO8608_CLASSES = "ABCDEFGH"
 
-KMH = 1.0 / 3.6
+KMH = defaults.KMH
+
+#: What the compiled core needs of a road: its kind, three parameters and, for a profile, the heights.
+CoreRoad = tuple[Any, list[float], Optional[Any]]
 
 
 class Road:
-    """Base class: ``core_args(n_steps, dt)`` gives the compiled core's road spec."""
+    """Base class of the roads.
 
-    kind = "flat"
+    ``core_road(n_steps, dt)`` gives the compiled core's road of a single run,
+    ``spec()`` a JSON-safe description (the Monte-Carlo manifest hashes it).
+    """
 
-    def core_args(self, n_steps: int, dt: float) -> tuple[str, list[float], Optional[np.ndarray]]:
+    kind: ClassVar[str] = "flat"
+
+    def core_road(self, n_steps: int, dt: float) -> CoreRoad:  # pragma: no cover - every road overrides it
+        raise NotImplementedError
+
+    def spec(self) -> dict[str, Any]:  # pragma: no cover - every road overrides it
         raise NotImplementedError
 
 
@@ -34,25 +46,41 @@ class Road:
 class Flat(Road):
     """A flat road: x_r = 0."""
 
-    def core_args(self, n_steps, dt):
-        return "flat", [], None
+    kind: ClassVar[str] = "flat"
+
+    def core_road(self, n_steps: int, dt: float) -> CoreRoad:
+        return _core.RoadKind.FLAT, [], None
+
+    def spec(self) -> dict[str, Any]:
+        return {"kind": "flat"}
 
 
 @dataclass(frozen=True)
 class Bump(Road):
-    """Isolated bump, docs/model.md eq. M15 (seed sec. IV):
+    """Isolated bump, docs/model.md eq. M15 (seed sec. IV).
+
     x_r = (h/2)(1 - cos 2 pi f (t - t0)) for t0 <= t <= t0 + 1/f, 0 elsewhere.
 
-    height h [m] (seed: 60 mm), frequency f [Hz] (seed: 8 Hz), speed [m/s]
-    (seed: 45 km/h; sets the bump length L = speed / f), start t0 [s].
+    Parameters
+    ----------
+    height : float
+        Bump height h [m] (seed: 60 mm).
+    frequency : float
+        f [Hz] (seed: 8 Hz).
+    speed : float
+        Vehicle speed [m/s] (seed: 45 km/h); sets the bump length L = speed / f.
+    start : float
+        Start time t0 [s].
     """
 
-    height: float = 0.06
-    frequency: float = 8.0
-    speed: float = 45.0 * KMH
+    height: float = defaults.BUMP_HEIGHT
+    frequency: float = defaults.BUMP_FREQUENCY
+    speed: float = defaults.BUMP_SPEED_KMH * KMH
     start: float = 0.0
 
-    def __post_init__(self):
+    kind: ClassVar[str] = "bump"
+
+    def __post_init__(self) -> None:
         object.__setattr__(self, "height", check_finite("bump height", self.height))
         object.__setattr__(self, "frequency", check_positive("bump frequency", self.frequency))
         object.__setattr__(self, "speed", check_positive("bump speed", self.speed))
@@ -63,38 +91,68 @@ class Bump(Road):
         """Bump length L = v / f [m] (1.5625 m for the seed's bump)."""
         return self.speed / self.frequency
 
-    def core_args(self, n_steps, dt):
-        return "bump", [self.height, self.frequency, self.start], None
+    def core_road(self, n_steps: int, dt: float) -> CoreRoad:
+        return _core.RoadKind.BUMP, [self.height, self.frequency, self.start], None
+
+    def spec(self) -> dict[str, Any]:
+        return {"kind": "bump", "height": self.height, "frequency": self.frequency, "speed": self.speed,
+                "start": self.start}
 
 
 @dataclass(frozen=True)
 class Sine(Road):
-    """x_r = a sin(2 pi f t + phase); amplitude a [m], frequency f [Hz], phase [rad]."""
+    """x_r = a sin(2 pi f t + phase).
+
+    Parameters
+    ----------
+    amplitude : float
+        a [m].
+    frequency : float
+        f [Hz].
+    phase : float
+        Phase [rad].
+    """
 
     amplitude: float = 0.01
     frequency: float = 1.0
     phase: float = 0.0
 
-    def __post_init__(self):
+    kind: ClassVar[str] = "sine"
+
+    def __post_init__(self) -> None:
         object.__setattr__(self, "amplitude", check_finite("sine amplitude", self.amplitude))
         object.__setattr__(self, "frequency", check_positive("sine frequency", self.frequency))
         object.__setattr__(self, "phase", check_finite("sine phase", self.phase))
 
-    def core_args(self, n_steps, dt):
-        return "sine", [self.amplitude, self.frequency, self.phase], None
+    def core_road(self, n_steps: int, dt: float) -> CoreRoad:
+        return _core.RoadKind.SINE, [self.amplitude, self.frequency, self.phase], None
+
+    def spec(self) -> dict[str, Any]:
+        return {"kind": "sine", "amplitude": self.amplitude, "frequency": self.frequency, "phase": self.phase}
 
 
 @dataclass(frozen=True, eq=False)
 class Profile(Road):
-    """Heights [m] sampled at the run's dt, t_k = k dt (docs/model.md eq. M16):
-    linear between samples, so x_r' on step k is (h[k+1] - h[k]) / dt.
-    ``dt`` must equal the simulation's dt; the profile needs n_steps + 1 samples.
+    """Heights [m] sampled at the run's dt, t_k = k dt (docs/model.md eq. M16).
+
+    Linear between samples, so x_r' on step k is (h[k+1] - h[k]) / dt.
+
+    Parameters
+    ----------
+    heights : array_like
+        At least n_steps + 1 finite heights [m].
+    dt : float
+        Sample step [s]; must equal the simulation's dt.
     """
 
-    heights: np.ndarray = None  # type: ignore[assignment]
-    dt: float = 1e-4
+    heights: Any = None
+    dt: float = defaults.DT
 
-    def __post_init__(self):
+    kind: ClassVar[str] = "profile"
+
+    def __post_init__(self) -> None:
+        import numpy as np
+
         h = np.ascontiguousarray(real_array("profile heights", self.heights).ravel())
         if h.size < 2:
             raise ValueError(f"profile heights must have >= 2 samples, got {h.size}")
@@ -106,48 +164,57 @@ class Profile(Road):
         object.__setattr__(self, "heights", h)
         object.__setattr__(self, "dt", check_positive("profile dt", self.dt))
 
-    def core_args(self, n_steps, dt):
+    def check_run(self, n_steps: int, dt: float) -> None:
+        """Raise ValueError unless the profile's dt is the run's and it covers n_steps + 1 samples."""
         if abs(self.dt - dt) > 1e-12 * dt:
             raise ValueError(f"profile dt={self.dt!r} must equal the simulation dt={dt!r}")
         if self.heights.size < n_steps + 1:
-            raise ValueError(
-                f"profile length {self.heights.size} is shorter than the run, which needs n_steps + 1 = {n_steps + 1} samples")
-        return "profile", [], self.heights
+            raise ValueError(f"profile length {self.heights.size} is shorter than the run, which needs "
+                             f"n_steps + 1 = {n_steps + 1} samples")
 
+    def core_road(self, n_steps: int, dt: float) -> CoreRoad:
+        self.check_run(n_steps, dt)
+        return _core.RoadKind.PROFILE, [], self.heights
 
-def flat() -> Flat:
-    return Flat()
+    def spec(self) -> dict[str, Any]:
+        import numpy as np
 
-
-def bump(height: float = 0.06, frequency: float = 8.0, speed: float = 45.0 * KMH, start: float = 0.0) -> Bump:
-    """The seed's isolated bump (sec. IV): 60 mm, 8 Hz, 45 km/h by default."""
-    return Bump(height, frequency, speed, start)
-
-
-def sine(amplitude: float = 0.01, frequency: float = 1.0, phase: float = 0.0) -> Sine:
-    return Sine(amplitude, frequency, phase)
-
-
-def profile(heights, dt: float = 1e-4) -> Profile:
-    """A sampled height profile at the simulation step dt."""
-    return Profile(heights, dt)
+        return {"kind": "profile", "dt": self.dt,
+                "sha256": hashlib.sha256(np.ascontiguousarray(self.heights).tobytes()).hexdigest()}
 
 
 @dataclass(frozen=True)
 class Iso8608(Road):
-    """ISO 8608 random road of class A-H at ``speed`` [m/s], generated in the core
-    from ``seed`` (and ``run_index``) at the run's dt (docs/roads_and_comfort.md):
-    one-sided spatial PSD Gd(n0) (n0/n)^2, n0 = 0.1 cycles/m, with a low cut-off
-    ``cutoff`` [cycles/m] that keeps the profile stationary.
+    """ISO 8608 random road of class A-H at ``speed``, generated in the compiled core.
+
+    One-sided spatial PSD Gd(n0) (n0/n)^2, n0 = 0.1 cycles/m, with a low
+    cut-off that keeps the profile stationary (docs/roads_and_comfort.md). A
+    single run drives on the profile of (``seed``, ``run_index``); run i of a
+    Monte-Carlo batch seeded s drives on the profile of (s, i).
+
+    Parameters
+    ----------
+    road_class : str
+        One of "A" ... "H".
+    speed : float
+        Vehicle speed [m/s].
+    seed : int
+        Seed of the generator, in [0, 2**64).
+    run_index : int
+        Run index of the generator, in [0, 2**64).
+    cutoff : float
+        Low spatial cut-off n_c [cycles/m].
     """
 
     road_class: str = "C"
     speed: float = 20.0
     seed: int = 0
     run_index: int = 0
-    cutoff: float = 0.01
+    cutoff: float = defaults.ISO8608_CUTOFF
 
-    def __post_init__(self):
+    kind: ClassVar[str] = "iso8608"
+
+    def __post_init__(self) -> None:
         c = str(self.road_class).strip().upper()
         if len(c) != 1 or c not in ISO8608_CLASSES:
             raise ValueError(f"road class must be one of A-H, got {self.road_class!r}")
@@ -156,25 +223,94 @@ class Iso8608(Road):
         object.__setattr__(self, "cutoff", check_positive("road cutoff", self.cutoff))
         for name in ("seed", "run_index"):
             v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or v < 0 or v >= 2**64:
+            if isinstance(v, bool) or not hasattr(v, "__index__") or not 0 <= int(v) < 2**64:
                 raise ValueError(f"road {name} must be an integer in [0, 2**64), got {v!r}")
+            object.__setattr__(self, name, int(v))
+
+    @property
+    def class_index(self) -> int:
+        """0 for class A ... 7 for class H."""
+        return ISO8608_CLASSES.index(self.road_class)
 
     @property
     def gd_n0(self) -> float:
         """Gd(n0) [m^3] of the class."""
-        return 16e-6 * 4.0 ** ISO8608_CLASSES.index(self.road_class)
+        return 16e-6 * 4.0**self.class_index
 
-    def heights(self, n_samples: int, dt: float) -> np.ndarray:
-        from . import _core
+    def for_run(self, seed: int, run_index: int) -> Iso8608:
+        """The same road with the generator of run ``run_index`` of a batch seeded ``seed``."""
+        return Iso8608(self.road_class, self.speed, seed, run_index, self.cutoff)
 
+    def heights(self, n_samples: int, dt: float) -> Any:
+        """``n_samples`` heights [m] at t_k = k dt, from this road's (seed, run_index)."""
         return _core.iso8608_profile(self.road_class, self.speed, dt, int(n_samples), int(self.seed),
                                      int(self.run_index), self.cutoff)
 
-    def core_args(self, n_steps, dt):
-        return "profile", [], self.heights(n_steps + 1, dt)
+    def profile(self, n_steps: int, dt: float, seed: Optional[int] = None, run_index: Optional[int] = None) -> Profile:
+        """The sampled profile (n_steps + 1 heights) of (seed, run_index), by default this road's own."""
+        r = self.for_run(self.seed if seed is None else seed, self.run_index if run_index is None else run_index)
+        return Profile(r.heights(n_steps + 1, dt), dt)
+
+    def core_road(self, n_steps: int, dt: float) -> CoreRoad:
+        return _core.RoadKind.ISO8608, [float(self.class_index), self.speed, self.cutoff], None
+
+    def spec(self) -> dict[str, Any]:
+        return {"kind": "iso8608", "road_class": self.road_class, "speed": self.speed, "cutoff": self.cutoff}
+
+
+def flat() -> Flat:
+    """A flat road."""
+    return Flat()
+
+
+def bump(height: float = defaults.BUMP_HEIGHT, frequency: float = defaults.BUMP_FREQUENCY,
+         speed: float = defaults.BUMP_SPEED_KMH * KMH, start: float = 0.0) -> Bump:
+    """The seed's isolated bump (sec. IV): 60 mm, 8 Hz, 45 km/h by default; see :class:`Bump`."""
+    return Bump(height, frequency, speed, start)
+
+
+def sine(amplitude: float = 0.01, frequency: float = 1.0, phase: float = 0.0) -> Sine:
+    """A sine road; see :class:`Sine`."""
+    return Sine(amplitude, frequency, phase)
+
+
+def profile(heights: Any, dt: float = defaults.DT) -> Profile:
+    """A sampled height profile at the simulation step dt; see :class:`Profile`."""
+    return Profile(heights, dt)
 
 
 def iso8608(road_class: str = "C", speed: float = 20.0, seed: int = 0, run_index: int = 0,
-            cutoff: float = 0.01) -> Iso8608:
-    """An ISO 8608 random road (class A-H) at ``speed`` [m/s]."""
+            cutoff: float = defaults.ISO8608_CUTOFF) -> Iso8608:
+    """An ISO 8608 random road (class A-H) at ``speed`` [m/s]; see :class:`Iso8608`."""
     return Iso8608(road_class, speed, seed, run_index, cutoff)
+
+
+def from_string(road: Any) -> Road:
+    """A road object from a road or its name: "bump" (the seed's), "flat" or "iso8608:<A..H>" (20 m/s).
+
+    Parameters
+    ----------
+    road : Road or str
+        A road object is returned as it is.
+
+    Returns
+    -------
+    Road
+
+    Raises
+    ------
+    ValueError
+        For anything else.
+    """
+    if isinstance(road, Road):
+        return road
+    if isinstance(road, str):
+        s = road.strip().lower()
+        if s == "bump":
+            return Bump()
+        if s == "flat":
+            return Flat()
+        if s.startswith("iso8608"):
+            _, _, cls = s.partition(":")
+            return Iso8608(cls.upper() or "C")
+    raise ValueError(f"road must be a suspension.roads road, 'bump', 'flat' or 'iso8608:<A..H>', got {road!r}")

@@ -1,6 +1,6 @@
 """The reproduction's figures (PNG, matplotlib Agg): the seed's Fig. 2-8 and two more.
 
-Each ``figN(rep, ax=None)`` draws from a :class:`suspension.reproduce.Reproduction`
+Each ``figN(rep, ax=None)`` draws from a :class:`suspension.reproduction.run.Reproduction`
 on ``ax`` (an axes, or an array of axes of the right shape) or on a new figure,
 and returns the figure.  :func:`write_all` saves them all; :data:`FIGURES`
 maps a short name to (file name, function).
@@ -13,9 +13,10 @@ from typing import Optional
 
 import numpy as np
 
-from .plots import pyplot
+from .. import analysis as an
+from ..plotting import pyplot
 
-__all__ = ["FIGURES", "write_all", "frequency_response", "passive_frequency_response"]
+__all__ = ["FIGURES", "write_all"]
 
 _T_MAX = 1.5  # [s] the bump is over in 0.125 s; the tails are flat after that
 _COL = {"passive": "tab:gray", "closed valve": "tab:orange", "published K": "tab:red"}
@@ -219,39 +220,19 @@ def fig8(rep, ax=None):
 
 
 # ---------------------------------------------------------- frequency response
-def frequency_response(model, K, delay: float, w: np.ndarray) -> np.ndarray:
-    """|C1 (jw I - A - B K e^{-jw tau})^{-1} B1| of the delayed loop (body acc per road velocity) [1/s]."""
-    n = model.A.shape[0]
-    k = np.zeros((1, n)) if K is None else np.asarray(K, float).reshape(1, -1)
-    e = np.exp(-1j * w * delay)[:, None, None]
-    M = 1j * w[:, None, None] * np.eye(n)[None] - model.A[None] - (model.B @ k)[None] * e
-    X = np.linalg.solve(M, np.broadcast_to(model.B1, (len(w),) + model.B1.shape))
-    return np.abs((model.C1[None] @ X)[:, 0, 0])
-
-
-def passive_frequency_response(model, w: np.ndarray) -> np.ndarray:
-    """The same for the 4-state passive car (spring and damper, no actuator: the x5 column removed)."""
-    A, B1, C1 = model.A[:4, :4], model.B1[:4], model.C1[:, :4]
-    M = 1j * w[:, None, None] * np.eye(4)[None] - A[None]
-    X = np.linalg.solve(M, np.broadcast_to(B1, (len(w),) + B1.shape))
-    return np.abs((C1[None] @ X)[:, 0, 0])
-
-
 def fig9(rep, ax=None):
     """Body acceleration per road velocity: passive, closed valve and closed loop, at each vertex."""
-    from . import analysis as an
-
     fig, axs = _axes(ax, 2, 2, (11, 7))
     w = np.logspace(-1, 3.3, rep.config["freq_points"])  # rad/s
     f = w / (2 * math.pi)
     for i, (ms, mu) in enumerate(rep.vertices):
         m = an.linear_model(rep.car, rep.actuator, ms, mu)
         a = axs[i]
-        a.loglog(f, passive_frequency_response(m, w), color=_COL["passive"], ls="--", label="passive (4 states)")
-        a.loglog(f, frequency_response(m, None, 0.0, w), color=_COL["closed valve"], ls="--",
+        a.loglog(f, an.passive_response(m, w), color=_COL["passive"], ls="--", label="passive (4 states)")
+        a.loglog(f, an.closed_loop_response(m, np.zeros(5), 0.0, w), color=_COL["closed valve"], ls="--",
                  label="closed valve (v = 0)")
         for de in rep.designs:
-            a.loglog(f, frequency_response(m, de.K, de.run_delay, w), color=_design_color(rep, de.label), lw=1.2,
+            a.loglog(f, an.closed_loop_response(m, de.K, de.run_delay, w), color=_design_color(rep, de.label), lw=1.2,
                      label=f"closed loop, {de.method} K, τ = {de.run_delay * 1e3:.3g} ms")
         a.set_title(_vlabel(rep, i), fontsize=8)
         a.grid(True, which="both", alpha=0.3)

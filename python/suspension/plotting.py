@@ -1,11 +1,15 @@
-"""Figures from results (matplotlib; the Agg backend is used when no display is set)."""
+"""matplotlib, set up once: the Agg backend when there is no display, and the
+time plots of a run. Every figure of the package draws through ``pyplot()``."""
+
 from __future__ import annotations
 
-from typing import Optional, Sequence
+import os
+from typing import Any, Optional, Sequence
 
-import numpy as np
+__all__ = ["pyplot", "plot_result", "LABELS"]
 
-_LABELS = {
+#: Quantity name -> (label, unit) of the time plots.
+LABELS = {
     "body_acc": ("body acceleration", "m/s²"),
     "deflection": ("suspension deflection x1", "m"),
     "deflection_ratio": ("deflection / zmax", "–"),
@@ -20,25 +24,39 @@ _LABELS = {
 }
 
 
-def pyplot():
+def pyplot() -> Any:
+    """``matplotlib.pyplot``, with the Agg backend when no display is set."""
     import matplotlib
 
     if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        try:
-            import os
-
-            if not os.environ.get("DISPLAY"):
-                matplotlib.use("Agg")
-        except Exception:  # pragma: no cover - backend already fixed
-            pass
+        if not os.environ.get("DISPLAY"):
+            matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
 
 
-def plot_result(res, ax=None, quantities: Sequence[str] = ("body_acc",), label: Optional[str] = None):
-    """Plot quantities of a SimResult against time. ``ax``: one axes (all
-    quantities on it) or an array of axes (one each); None makes a figure."""
+def plot_result(res: Any, ax: Any = None, quantities: Sequence[str] = ("body_acc",),
+                label: Optional[str] = None) -> Any:
+    """Plot quantities of a SimResult against time.
+
+    Parameters
+    ----------
+    res : SimResult
+        The run.
+    ax : matplotlib axes or array of axes, optional
+        One axes (all quantities on it) or one per quantity; None makes a figure.
+    quantities : sequence of str
+        Attributes of ``res`` (keys of :data:`LABELS` get a label and a unit).
+    label : str, optional
+        Legend label (default: the controller's class name).
+
+    Returns
+    -------
+    The axes.
+    """
+    import numpy as np
+
     plt = pyplot()
     if isinstance(quantities, str):
         quantities = (quantities,)
@@ -51,7 +69,7 @@ def plot_result(res, ax=None, quantities: Sequence[str] = ("body_acc",), label: 
         axes = [axes[0]] * len(quantities)
     for a, q in zip(axes, quantities):
         y = getattr(res, q)
-        name, unit = _LABELS.get(q, (q, ""))
+        name, unit = LABELS.get(q, (q, ""))
         a.plot(res.t, y, label=label or type(res.controller).__name__)
         a.set_ylabel(f"{name}\n[{unit}]", fontsize=8)
         a.grid(True, alpha=0.3)

@@ -1,0 +1,35 @@
+"""Independent analysis of a master state feedback u = K x under input delay.
+
+Everything here uses numpy/scipy only and takes a gain K, never the output
+of an SDP solver, so it can check any design; it never imports
+``suspension.synthesis`` (which uses it to verify its results).
+
+The model is the 5-state main linear structure of the seed, eq. (7)/(9)/(11):
+the delayed closed loop is dx/dt = A x + B K x(t - tau) + B1 w, w = dxr/dt.
+
+* :mod:`.model` -- :func:`linear_model`, :func:`vertex_models`: A, B, B1, C1, C2 at given masses;
+* :mod:`.spectrum` -- :func:`rightmost_root_dde`, :func:`rightmost_root`: characteristic roots
+  of the delayed loop (spectral collocation + Newton);
+* :mod:`.frequency` -- :func:`hinf_norm_dde`, :func:`hinf_norm`: swept H-infinity norms, exact delay;
+* :mod:`.margins` -- :func:`delay_margin_dde`, :func:`delay_margin`;
+* :mod:`.curves` -- :func:`gamma_vs_delay`: certified gamma of a design method over delays;
+* :mod:`.verify` -- :func:`verify`: the stability / H-infinity / delay-margin checks of a gain.
+"""
+
+from __future__ import annotations
+
+from .curves import GammaDelayCurve, gamma_vs_delay
+from .frequency import closed_loop_response, frequency_response, hinf_norm, hinf_norm_dde, passive_response
+from .margins import delay_margin, delay_margin_dde
+from .model import LinearModel, linear_model, vertex_models
+from .spectrum import characteristic_roots_dde, quick_abscissa, refine_root, rightmost_root, rightmost_root_dde
+from .verify import VerificationReport, verify
+
+__all__ = [
+    "LinearModel", "linear_model", "vertex_models",
+    "characteristic_roots_dde", "rightmost_root_dde", "rightmost_root", "refine_root", "quick_abscissa",
+    "frequency_response", "closed_loop_response", "passive_response", "hinf_norm_dde", "hinf_norm",
+    "delay_margin_dde", "delay_margin",
+    "gamma_vs_delay", "GammaDelayCurve",
+    "VerificationReport", "verify",
+]

@@ -1,0 +1,137 @@
+"""Frequency responses and swept H-infinity norms of the delayed loop (exact delay, no Pade)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Optional, Sequence
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from ..params import HydraulicActuator, QuarterCar
+from .model import LinearModel, linear_model
+from .spectrum import mode_frequencies, rightmost_root_dde
+
+__all__ = ["frequency_response", "closed_loop_response", "passive_response", "sigma_max", "hinf_norm_dde",
+           "hinf_norm"]
+
+
+def frequency_response(A0: np.ndarray, A1: np.ndarray, Bw: np.ndarray, Cz: np.ndarray, Dk: np.ndarray,
+                       tau: float, w: np.ndarray) -> np.ndarray:
+    """G(jw) = (Cz + Dk e^{-jw tau}) (jw I - A0 - A1 e^{-jw tau})^{-1} Bw for an array w."""
+    n = A0.shape[0]
+    e = np.exp(-1j * w * tau)[:, None, None]
+    M = 1j * w[:, None, None] * np.eye(n)[None] - A0[None] - A1[None] * e
+    X = np.linalg.solve(M, np.broadcast_to(Bw, (len(w),) + Bw.shape))
+    C = Cz[None] + Dk[None] * e
+    return C @ X
+
+
+def closed_loop_response(model: LinearModel, K: Sequence[float], delay: float, w: np.ndarray) -> np.ndarray:
+    """|z1 / dxr/dt| (j w) of the delayed loop with gain K at one mass point.
+
+    Parameters
+    ----------
+    model : LinearModel
+        The linear model at the masses.
+    K : array_like
+        Gain on x1..x5 [m*sqrt(Pa) per state unit].
+    delay : float
+        Input delay [s].
+    w : numpy.ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Magnitudes [1/s], one per frequency.
+    """
+    G = frequency_response(model.A, model.loop(K), model.B1, model.C1, np.zeros((1, model.n)), delay, w)
+    return np.abs(G[:, 0, 0])
+
+
+def passive_response(model: LinearModel, w: np.ndarray) -> np.ndarray:
+    """|z1 / dxr/dt| (j w) of the passive car (no actuator: x5 = 0) at one mass point [1/s].
+
+    Parameters
+    ----------
+    model : LinearModel
+        The linear model at the masses; only its x1..x4 rows are used.
+    w : numpy.ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    numpy.ndarray
+    """
+    A = model.A[:4, :4]
+    G = frequency_response(A, np.zeros_like(A), model.B1[:4], model.C1[:, :4], np.zeros((1, 4)), 0.0, w)
+    return np.abs(G[:, 0, 0])
+
+
+def sigma_max(G: np.ndarray) -> np.ndarray:
+    if G.shape[1] == 1 or G.shape[2] == 1:
+        return np.sqrt(np.sum(np.abs(G) ** 2, axis=(1, 2)))
+    return np.linalg.svd(G, compute_uv=False)[:, 0]
+
+
+def hinf_norm_dde(
+    A0: np.ndarray,
+    A1: np.ndarray,
+    Bw: np.ndarray,
+    Cz: np.ndarray,
+    tau: float,
+    Dk: Optional[np.ndarray] = None,
+    *,
+    wmin: float = 1e-3,
+    wmax: float = 1e5,
+    points: int = 3000,
+    check_stability: bool = True,
+    extra_freqs: Sequence[float] = (),
+) -> tuple[float, float]:
+    """Swept H-infinity norm of x' = A0 x + A1 x(t-tau) + Bw w, z = Cz x + Dk x(t-tau).
+
+    Dense log-spaced sweep (plus ``extra_freqs``, e.g. the imaginary parts of
+    the rightmost roots, where lightly damped peaks sit), then bounded scalar
+    refinement in log(w) around the peak.  Returns (norm, peak frequency
+    [rad/s]); (inf, nan) if unstable.
+    """
+    A0 = np.atleast_2d(np.asarray(A0, float))
+    A1 = np.atleast_2d(np.asarray(A1, float))
+    Bw = np.asarray(Bw, float).reshape(A0.shape[0], -1)
+    Cz = np.atleast_2d(np.asarray(Cz, float))
+    Dk = np.zeros_like(Cz) if Dk is None else np.atleast_2d(np.asarray(Dk, float))
+    if check_stability:
+        r = rightmost_root_dde(A0, A1, tau)
+        if r.real >= 0:
+            return math.inf, math.nan
+        extra_freqs = tuple(extra_freqs) + (abs(r.imag),) + tuple(mode_frequencies(A0, A1, tau))
+    ex = [abs(float(f)) for f in extra_freqs if math.isfinite(f) and abs(f) > wmin]
+    w = np.unique(np.concatenate([[0.0], np.logspace(math.log10(wmin), math.log10(wmax), points), ex]))
+    s = sigma_max(frequency_response(A0, A1, Bw, Cz, Dk, tau, w))
+    i = int(np.argmax(s))
+    best, wbest = float(s[i]), float(w[i])
+    if 0 < i < len(w) - 1:
+        lo, hi = math.log(max(w[i - 1], wmin / 10)), math.log(w[i + 1])
+
+        def f(lw: float) -> float:
+            return -float(sigma_max(frequency_response(A0, A1, Bw, Cz, Dk, tau, np.array([math.exp(lw)])))[0])
+
+        r = minimize_scalar(f, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+        if -r.fun > best:
+            best, wbest = float(-r.fun), float(math.exp(r.x))
+    return best, wbest
+
+
+def hinf_norm(
+    car: QuarterCar,
+    actuator: HydraulicActuator,
+    K: Sequence[float],
+    delay: float,
+    ms: Optional[float] = None,
+    mu: Optional[float] = None,
+    **kwargs: Any,
+) -> tuple[float, float]:
+    """Swept H-infinity norm from dxr/dt to z1 (body acceleration) of the delayed loop; (norm, peak w)."""
+    m = linear_model(car, actuator, ms, mu)
+    return hinf_norm_dde(m.A, m.loop(K), m.B1, m.C1, delay, m.D1 @ np.asarray(K, float).reshape(1, -1), **kwargs)

@@ -1,0 +1,158 @@
+"""Independent verification of a master gain under input delay.
+
+Everything here uses numpy/scipy only and takes a gain K, never the output
+of an SDP solver, so it can check any design (docs/synthesis.md,
+"Verification"); this package never imports ``suspension.synthesis``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from ..errors import DesignVerificationError
+from ..params import HydraulicActuator, QuarterCar, Uncertainty
+from .frequency import hinf_norm_dde
+from .margins import delay_margin
+from .model import linear_model
+from .spectrum import mode_frequencies, rightmost_root_dde
+
+__all__ = ["VerificationReport", "verify"]
+
+
+@dataclass(frozen=True)
+class VerificationReport:
+    """Numbers of the independent checks of one gain (docs/synthesis.md, 'Verification').
+
+    ``roots``: rightmost root per checked (ms, mu); ``hinf``: swept norm per
+    point; ``lmi_margin``: worst eigenvalue margin of the rebuilt LMI blocks
+    (filled in by the synthesis; None here); ``passed`` is the conjunction.
+    """
+
+    delay: float
+    gamma: Optional[float]
+    points: tuple[tuple[float, float], ...]
+    roots: tuple[complex, ...]
+    hinf: tuple[float, ...]
+    peak_freq: tuple[float, ...]
+    delay_margin: float
+    worst_root: float
+    max_hinf: float
+    lmi_margin: Optional[float] = None
+    failures: tuple[str, ...] = ()
+    checks: dict[str, bool] = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        """True when every check passed."""
+        return not self.failures
+
+    def as_dict(self) -> dict[str, Any]:
+        """The numbers as plain data (for JSON reports and design files)."""
+        return {
+            "passed": self.passed,
+            "delay": self.delay,
+            "gamma": self.gamma,
+            "worst_root": self.worst_root,
+            "max_hinf": self.max_hinf,
+            "delay_margin": self.delay_margin,
+            "lmi_margin": self.lmi_margin,
+            "checks": dict(self.checks),
+            "failures": list(self.failures),
+            "points": [list(p) for p in self.points],
+            "roots": [[r.real, r.imag] for r in self.roots],
+            "hinf": list(self.hinf),
+        }
+
+    def summary(self) -> str:
+        """A readable report: one line of figures, then one line per failed check."""
+        lines = [
+            f"delay {self.delay * 1e3:.4g} ms: worst rightmost root {self.worst_root:.4g} 1/s, "
+            f"max swept Hinf {self.max_hinf:.5g}"
+            + (f" (gamma {self.gamma:.5g})" if self.gamma is not None else "")
+            + f", delay margin {self.delay_margin * 1e3:.4g} ms"
+            + (f", worst LMI margin {self.lmi_margin:.3g}" if self.lmi_margin is not None else "")
+        ]
+        lines += [f"FAIL: {f}" for f in self.failures]
+        return "\n".join(lines)
+
+
+def verify(
+    K: Sequence[float],
+    car: QuarterCar = QuarterCar(),
+    actuator: HydraulicActuator = HydraulicActuator(),
+    uncertainty: Uncertainty = Uncertainty(),
+    delay: float = 0.005,
+    gamma: Optional[float] = None,
+    *,
+    grid: int = 3,
+    hinf_rtol: float = 1e-3,
+    lmi_margin: Optional[float] = None,
+    raise_on_fail: bool = True,
+) -> VerificationReport:
+    """Check a gain: stability, swept H-infinity norm <= gamma and delay margin >= delay.
+
+    Stability and the norm are checked at the four vertices and on a
+    ``grid`` x ``grid`` mesh of the mass box (grid < 2: vertices only); the
+    delay margin at the vertices.  ``lmi_margin`` (computed by the caller from
+    rebuilt LMI blocks) fails the report if >= 0.  Raises
+    DesignVerificationError with the numbers when a check fails and
+    ``raise_on_fail``.
+    """
+    K = np.asarray(K, float).ravel()
+    if not np.all(np.isfinite(K)):
+        raise DesignVerificationError(f"K has non-finite entries: {K}")
+    pts = uncertainty.points(car, grid)
+    roots, norms, freqs = [], [], []
+    for ms, mu in pts:
+        m = linear_model(car, actuator, ms, mu)
+        A1 = m.loop(K)
+        r = rightmost_root_dde(m.A, A1, delay)
+        roots.append(r)
+        if r.real < 0:
+            h, wpk = hinf_norm_dde(m.A, A1, m.B1, m.C1, delay, check_stability=False, extra_freqs=[r.imag] + mode_frequencies(m.A, A1, delay))
+        else:
+            h, wpk = math.inf, math.nan
+        norms.append(h)
+        freqs.append(wpk)
+    dm = delay_margin(car, actuator, K, uncertainty)
+    worst = max(r.real for r in roots)
+    hmax = max(norms)
+    failures = []
+    if worst >= 0:
+        bad = [(p, r) for p, r in zip(pts, roots) if r.real >= 0]
+        failures.append(
+            "unstable at delay %.4g ms: " % (delay * 1e3)
+            + ", ".join(f"(ms={p[0]:.6g}, mu={p[1]:.6g}) root {r.real:.5g}{r.imag:+.5g}j" for p, r in bad)
+        )
+    if gamma is not None and not (hmax <= gamma * (1 + hinf_rtol)):
+        failures.append(f"swept Hinf norm {hmax:.6g} exceeds gamma {gamma:.6g}")
+    if not (dm >= delay):
+        failures.append(f"delay margin {dm * 1e3:.5g} ms < delay {delay * 1e3:.5g} ms")
+    if lmi_margin is not None and not (lmi_margin < 0):
+        failures.append(f"LMI blocks not negative definite: worst eigenvalue {lmi_margin:.3g} >= 0")
+    rep = VerificationReport(
+        delay=float(delay),
+        gamma=None if gamma is None else float(gamma),
+        points=tuple(pts),
+        roots=tuple(roots),
+        hinf=tuple(norms),
+        peak_freq=tuple(freqs),
+        delay_margin=float(dm),
+        worst_root=float(worst),
+        max_hinf=float(hmax),
+        lmi_margin=lmi_margin,
+        failures=tuple(failures),
+        checks={
+            "stability": worst < 0,
+            "hinf": gamma is None or hmax <= gamma * (1 + hinf_rtol),
+            "delay_margin": dm >= delay,
+            "lmi": lmi_margin is None or lmi_margin < 0,
+        },
+    )
+    if failures and raise_on_fail:
+        raise DesignVerificationError("design failed verification:\n" + rep.summary(), rep)
+    return rep

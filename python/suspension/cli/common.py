@@ -1,0 +1,125 @@
+"""What every subcommand shares: the exit-status contract, option value types, output-path probes,
+the stage lines on stderr and the common options."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+from typing import Any, Callable
+
+__all__ = ["PROG", "UsageError", "Parser", "Command", "nonneg_float", "pos_float", "pos_int", "nonneg_int", "gain",
+           "writable_dir", "writable_file", "stage", "add_common"]
+
+PROG = "suspension"
+
+
+class UsageError(Exception):
+    """A bad option or config value: exit status 2 with this one-line message."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage dump) and exit status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise UsageError(f"{self.prog}: error: {message}")
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand: ``add_arguments(parser)`` declares its options, ``run(args) -> exit status``."""
+
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+    description: str = ""
+
+
+def _number(text: str, what: str) -> float:
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise argparse.ArgumentTypeError(f"expected a number ({what}), got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return v
+
+
+def nonneg_float(text: str) -> float:
+    v = _number(text, ">= 0")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return v
+
+
+def pos_float(text: str) -> float:
+    v = _number(text, "> 0")
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def _int_at_least(text: str, lo: int) -> int:
+    try:
+        v = int(str(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {text!r}") from None
+    if v < lo:
+        raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {text}")
+    return v
+
+
+def pos_int(text: str) -> int:
+    return _int_at_least(text, 1)
+
+
+def nonneg_int(text: str) -> int:
+    return _int_at_least(text, 0)
+
+
+def gain(text: str) -> list[float]:
+    parts = [p for p in str(text).replace(" ", "").split(",") if p]
+    if len(parts) != 5:
+        raise argparse.ArgumentTypeError(f"expected 5 comma-separated gains on x1..x5, got {text!r}")
+    return [_number(p, "gain") for p in parts]
+
+
+def _probe_write(d: str, what: str) -> None:
+    """Create folder ``d`` if needed and check a file can be written in it (else UsageError)."""
+    try:
+        os.makedirs(d, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=d, prefix=".write-test-"):
+            pass
+    except OSError as e:
+        raise UsageError(f"{PROG}: error: cannot write {what}: {e.strerror or e}") from None
+
+
+def writable_dir(path: str) -> str:
+    _probe_write(path, f"to output directory {path!r}")
+    return path
+
+
+def writable_file(path: str) -> str:
+    if os.path.isdir(path):
+        raise UsageError(f"{PROG}: error: output file {path!r} is a directory")
+    _probe_write(os.path.dirname(os.path.abspath(path)), f"output file {path!r}")
+    return path
+
+
+def stage(args: argparse.Namespace) -> Callable[[str], None]:
+    """A function printing one stage line on stderr (nothing with --quiet)."""
+    if getattr(args, "quiet", False):
+        return lambda s: None
+    return lambda s: print(f"{PROG} {args.command}: {s}", file=sys.stderr, flush=True)
+
+
+def add_common(p: argparse.ArgumentParser) -> None:
+    """--config and --quiet, on every subcommand."""
+    p.add_argument("--config", metavar="FILE",
+                   help="TOML file with the same keys as the long options (underscores; top level or a "
+                        "[<subcommand>] table); the command line wins")
+    p.add_argument("--quiet", action="store_true", help="no stage lines or progress bars on stderr")

@@ -1,0 +1,128 @@
+"""The ``suspension`` console script: ``reproduce``, ``design``, ``simulate``, ``montecarlo``.
+
+Every subcommand takes ``--config FILE``: a TOML file whose keys are the
+subcommand's long option names with underscores (``t_end = 0.5``), either at
+the top level or in a table named after the subcommand (``[reproduce]``).
+The command line wins over the file, the file over the defaults (the seed's).
+
+Bad options (an unknown config key, a negative delay, an output path that
+cannot be written, ...) exit with status 2 and one line on stderr; a design
+that cannot be certified exits with status 1.
+
+Adding a subcommand: a module in this package that defines ``COMMAND`` (a
+:class:`~suspension.cli.common.Command`), listed in :data:`COMMANDS`. Library
+code never imports this package.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import Any, Optional, Sequence
+
+from . import design, montecarlo, reproduce, simulate
+from .common import PROG, Command, Parser, UsageError
+
+__all__ = ["main", "COMMANDS", "build_parser"]
+
+#: The subcommands, in the order of ``--help``.
+COMMANDS: list[Command] = [reproduce.COMMAND, design.COMMAND, simulate.COMMAND, montecarlo.COMMAND]
+
+
+def build_parser(commands: Optional[list[Command]] = None) -> tuple[argparse.ArgumentParser, dict[str, Any]]:
+    """The top-level parser and, per subcommand name, (Command, its subparser)."""
+    from .. import __version__
+
+    parser = Parser(prog=PROG, description="Design, verify and simulate master-slave control of a hydraulic "
+                                            "active suspension (after the seed paper, section IV).")
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    subs = {}
+    for c in commands if commands is not None else COMMANDS:
+        sp = sub.add_parser(c.name, help=c.help, description=getattr(c, "description", "") or c.help)
+        c.add_arguments(sp)
+        subs[c.name] = (c, sp)
+    return parser, subs
+
+
+def _load_toml(path: str) -> dict:
+    try:
+        import tomllib  # type: ignore[import-not-found]
+    except ModuleNotFoundError:  # Python < 3.11
+        import tomli as tomllib  # type: ignore[no-redef]
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise UsageError(f"{PROG}: error: config file {path!r} not found") from None
+    except OSError as e:
+        raise UsageError(f"{PROG}: error: cannot read config file {path!r}: {e.strerror or e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise UsageError(f"{PROG}: error: config file {path!r} is not valid TOML: {e}") from None
+
+
+def _config_defaults(path: str, name: str, sp: argparse.ArgumentParser) -> dict:
+    data = _load_toml(path)
+    names = {c.name for c in COMMANDS} | {name}
+    flat = {k: v for k, v in data.items() if not (isinstance(v, dict) and k in names)}
+    table = data.get(name, {})
+    if not isinstance(table, dict):
+        raise UsageError(f"{PROG}: error: config {path!r}: [{name}] must be a table")
+    flat.update(table)
+    actions = {a.dest: a for a in sp._actions if a.option_strings and a.dest not in ("help", "config")}
+    out = {}
+    for key, val in flat.items():
+        dest = key.replace("-", "_")
+        a = actions.get(dest)
+        if a is None:
+            raise UsageError(f"{PROG} {name}: error: config {path!r}: unknown key {key!r} "
+                             f"(known: {', '.join(sorted(actions))})")
+        if isinstance(a, (argparse._StoreTrueAction, argparse._StoreFalseAction, argparse.BooleanOptionalAction)):
+            if not isinstance(val, bool):
+                raise UsageError(f"{PROG} {name}: error: config {path!r}: {key} must be true or false, got {val!r}")
+            out[dest] = val
+            continue
+        if isinstance(val, list):
+            val = ",".join(str(v) for v in val)
+        if isinstance(val, (dict, bool)):
+            raise UsageError(f"{PROG} {name}: error: config {path!r}: bad value for {key}: {val!r}")
+        try:
+            v = a.type(str(val)) if a.type is not None else str(val)
+        except argparse.ArgumentTypeError as e:
+            raise UsageError(f"{PROG} {name}: error: config {path!r}: {key}: {e}") from None
+        if a.choices is not None and v not in a.choices:
+            raise UsageError(f"{PROG} {name}: error: config {path!r}: {key} must be one of {list(a.choices)}, got {v!r}")
+        out[dest] = v
+    return out
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of the console script; returns the exit status (0 ok, 1 failed design/run, 2 bad usage)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        parser, subs = build_parser()
+        args = parser.parse_args(argv)
+        if not args.command:
+            parser.print_help(sys.stderr)
+            return 2
+        cmd, sp = subs[args.command]
+        if getattr(args, "config", None):
+            sp.set_defaults(**_config_defaults(args.config, args.command, sp))
+            args = parser.parse_args(argv)
+        return int(cmd.run(args) or 0)
+    except UsageError as e:
+        print(str(e).splitlines()[0], file=sys.stderr)
+        return 2
+    except ValueError as e:  # a library check on an option combination
+        print(f"{PROG}: error: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # e.g. piped into `head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,68 @@
+"""``suspension reproduce``: the seed's section IV redone (docs/reproduce.md)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Any, Callable
+
+from .common import PROG, Command, UsageError, add_common, nonneg_float, nonneg_int, pos_float, pos_int, stage, writable_dir
+
+__all__ = ["COMMAND"]
+
+
+_REPRO_TYPES: dict[str, Callable[[str], Any]] = {
+    "delay": nonneg_float, "ms_uncertainty": nonneg_float, "mu_uncertainty": nonneg_float,
+    "zmax": pos_float, "umax": pos_float, "eps": pos_float, "methods": str, "seed_check_delay": nonneg_float,
+    "bump_height": pos_float, "bump_frequency": pos_float, "speed_kmh": pos_float,
+    "t_end": pos_float, "dt": pos_float, "decimate": pos_int, "h1": pos_float, "gamma_tau": nonneg_float,
+    "true_valve_tau": pos_float, "delay_sweep_max": pos_float, "delay_sweep_points": pos_int,
+    "freq_points": pos_int, "verify_grid": nonneg_int, "gamma_curve_points": nonneg_int,
+}
+
+
+def _reproduce_args(p: argparse.ArgumentParser) -> None:
+    from ..reproduction.config import DEFAULTS, METAVARS, OPTION_HELP
+
+    p.add_argument("--out", default="results", metavar="DIR",
+                   help="output directory for report.md, report.json and the PNG figures (default: results)")
+    for key, typ in _REPRO_TYPES.items():
+        d = DEFAULTS[key]
+        if key == "methods":
+            d = ",".join(d)
+        p.add_argument("--" + key.replace("_", "-"), dest=key, type=typ, default=d, metavar=METAVARS.get(key, key.upper()),
+                       help=OPTION_HELP[key] + "")
+    p.add_argument("--figures", dest="figures", action=argparse.BooleanOptionalAction, default=DEFAULTS["figures"],
+                   help="write the PNG figures (default: yes; --no-figures for the report only)")
+    add_common(p)
+
+
+def _reproduce_run(args: argparse.Namespace) -> int:
+    from ..reproduction.config import DEFAULTS, check_config
+    from ..reproduction.run import run_reproduction
+
+    overrides = {k: getattr(args, k) for k in DEFAULTS}
+    try:
+        check_config(overrides)
+    except ValueError as e:
+        raise UsageError(f"{PROG} reproduce: error: {e}") from None
+    out = writable_dir(args.out)
+    say = stage(args)
+    say(f"output directory {os.path.abspath(out)}")
+    rep = run_reproduction(out, log=say, progress=not args.quiet, **overrides).report
+    print(f"report: {os.path.join(out, 'report.md')} and report.json; {len(rep.get('figures', []))} figures")
+    for c in rep["claims"]:
+        ours = c["ours"]
+        if isinstance(ours, list):
+            ours = "[" + ", ".join(f"{v:.4g}" for v in ours) + "]"
+        elif isinstance(ours, float):
+            ours = f"{ours:.4g}"
+        print(f"  {'agrees' if c['agrees'] else 'differs'}: {c['claim']}: seed {c['seed']}, ours {ours}")
+    print(f"total {rep['timing']['total']:.1f} s")
+    return 0
+
+
+COMMAND = Command(
+    "reproduce", "redo the seed's section IV: design, bump runs, figures, report", _reproduce_args, _reproduce_run,
+    "Synthesis at the seed's spec, the certified designs, bump runs at the four vertices (master-slave, passive, "
+    "closed valve, published K), adaptation; writes report.md, report.json and PNG figures (docs/reproduce.md).")

@@ -1,0 +1,59 @@
+"""The seed's numbers and the package's defaults, once (docs/model.md, Table 1).
+
+Every other module takes its defaults from here. Plain Python numbers, no
+imports: this module is at the bottom of the package.
+"""
+
+from __future__ import annotations
+
+#: The seed's published master gain (section IV), on x1..x5, in m*sqrt(Pa) per
+#: state unit (v = K x, seed eq. 30). Unstable under the seed's own 5 ms delay
+#: (docs/model.md erratum 11).
+SEED_K: tuple[float, float, float, float, float] = (19.2347, 66.7809, 2.2915, -4.8484, -2.3538)
+
+#: Standard gravity [m/s^2], used in the tire-load ratio kt*x2/((ms+mu) g) (seed eq. 8).
+GRAVITY = 9.81
+
+#: One km/h in m/s.
+KMH = 1.0 / 3.6
+
+#: Nominal valve time constant tau-bar [s] (seed Fig. 8: "set value 0.0333 s").
+VALVE_TAU = 1.0 / 30.0
+
+# ---------------------------------------------------------------- slave law (docs/model.md sec. 6.3)
+#: Slave error decay rate h1 [1/s].
+SLAVE_H1 = 200.0
+#: Adaptation gain gamma_tau of tau_hat [-].
+SLAVE_GAMMA_TAU = 0.05
+#: Initial estimate tau_hat(0) of the valve time constant [s].
+SLAVE_TAU_HAT0 = VALVE_TAU
+#: Projection bounds of tau_hat [s]: a factor of about 3 around the nominal 1/30 s.
+SLAVE_TAU_BOUNDS = (0.01, 0.1)
+
+# ---------------------------------------------------------------- the seed's synthesis spec (section IV)
+#: Input delay tau of the master [s].
+DELAY = 0.005
+#: Half-widths of the mass box |d ms|, |d mu| [kg].
+MS_UNCERTAINTY = 195.0
+MU_UNCERTAINTY = 25.0
+#: Suspension deflection bound zmax [m].
+ZMAX = 0.08
+#: Bound on the master output |K x| [m*sqrt(Pa)] (printed as 1500 N; docs/model.md erratum 13).
+UMAX = 1500.0
+#: Disturbance-energy level epsilon of Theorem 2 [-].
+EPS = 1.0
+
+# ---------------------------------------------------------------- runs
+#: The seed's isolated bump: height [m], frequency [Hz], speed [km/h].
+BUMP_HEIGHT = 0.06
+BUMP_FREQUENCY = 8.0
+BUMP_SPEED_KMH = 45.0
+#: Integration step [s] and run length [s] of a bump run.
+DT = 1e-4
+T_END = 3.0
+#: Force scale [N] of the reported force ratio.
+FORCE_LIMIT = 1500.0
+#: Valve travel [m] the Monte-Carlo summary checks (seed Fig. 7: +-0.01 m).
+VALVE_LIMIT = 0.01
+#: ISO 8608 low spatial cut-off of the road generator [cycles/m].
+ISO8608_CUTOFF = 0.01

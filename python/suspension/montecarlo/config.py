@@ -1,0 +1,182 @@
+"""The configuration of a Monte-Carlo run: its controller, every input column
+filled in and validated, and the hash that ties a results directory to it."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from typing import Any, Mapping, Optional
+
+import numpy as np
+
+from .. import defaults
+from ..controllers import MasterSlave, Passive, ValveCommand, as_gain
+from ..params import HydraulicActuator, QuarterCar
+from ..roads import ISO8608_CLASSES, Road
+from .sampling import PARAMETERS
+
+__all__ = ["controller_of", "full_inputs", "config_hash", "car_list", "actuator_list", "FLOAT_PARAMS"]
+
+#: The numeric columns of a sample table (every column but ``road_class``).
+FLOAT_PARAMS = tuple(p for p in PARAMETERS if p != "road_class")
+
+
+def car_list(car: QuarterCar) -> list[float]:
+    """The car's fields in order (as the manifest stores them)."""
+    return [car.ms, car.mu, car.ks, car.kt, car.cs, car.ct, car.g]
+
+
+def actuator_list(a: HydraulicActuator) -> list[float]:
+    """The actuator's fields in order, xv_max None as inf (as the manifest stores them)."""
+    return [a.ps, a.area, a.eta, a.alpha, a.beta, a.sigma, a.tau,
+            math.inf if a.xv_max is None else a.xv_max, a.w0_floor]
+
+
+def controller_of(design_or_K: Any, h1: Optional[float], gamma_tau: Optional[float], tau_hat0: Optional[float],
+                  tau_bounds: Optional[tuple[float, float]]) -> tuple[str, Optional[MasterSlave]]:
+    """The controller kind of a run ("passive", "closed_valve", "master_slave") and its MasterSlave.
+
+    Parameters
+    ----------
+    design_or_K : MasterDesign, array_like, MasterSlave, Passive, ValveCommand(0.0) or str
+        What ``monte_carlo`` was given.
+    h1, gamma_tau, tau_hat0, tau_bounds : optional
+        The slave's constants when a bare gain is given (default: the package's, docs/model.md sec. 6.3).
+
+    Returns
+    -------
+    (str, MasterSlave or None)
+    """
+    if isinstance(design_or_K, Passive) or (isinstance(design_or_K, str) and design_or_K == "passive"):
+        return "passive", None
+    if isinstance(design_or_K, str) and design_or_K in ("closed_valve", "closed"):
+        return "closed_valve", None
+    if isinstance(design_or_K, ValveCommand):
+        if not design_or_K.is_closed:
+            raise ValueError("monte_carlo supports ValveCommand(0.0) (closed valve) only")
+        return "closed_valve", None
+    if isinstance(design_or_K, MasterSlave):
+        return "master_slave", design_or_K
+    K = as_gain(design_or_K)
+    ms = MasterSlave(K, h1=defaults.SLAVE_H1 if h1 is None else h1,
+                     gamma_tau=defaults.SLAVE_GAMMA_TAU if gamma_tau is None else gamma_tau,
+                     tau_hat0=defaults.SLAVE_TAU_HAT0 if tau_hat0 is None else tau_hat0,
+                     tau_bounds=defaults.SLAVE_TAU_BOUNDS if tau_bounds is None else tau_bounds)
+    return "master_slave", ms
+
+
+def _columns(cols: Mapping[str, Any], n: int, car: QuarterCar, act: HydraulicActuator, spec: dict[str, Any],
+             ctrl: Optional[MasterSlave]) -> dict[str, np.ndarray]:
+    """Every column, the missing ones filled with the car, actuator, road and controller values."""
+    fill = {
+        "ms": car.ms, "mu": car.mu, "tau": act.tau, "delay": 0.0,
+        "speed": spec.get("speed", math.nan), "height": spec.get("height", math.nan),
+        "h1": ctrl.h1 if ctrl else math.nan, "gamma_tau": ctrl.gamma_tau if ctrl else math.nan,
+        "tau_hat0": ctrl.tau_hat0 if ctrl else math.nan,
+    }
+    out: dict[str, np.ndarray] = {}
+    for k in FLOAT_PARAMS:
+        if k in cols:
+            try:
+                v = np.asarray(cols[k], dtype=float).ravel()
+            except (TypeError, ValueError):
+                raise ValueError(f"sample column {k!r} must be numeric") from None
+            if v.size != n:
+                raise ValueError(f"sample column {k!r} has {v.size} rows, expected {n}")
+        else:
+            v = np.full(n, fill[k], dtype=float)
+        out[k] = v
+    if "road_class" in cols:
+        rc = np.asarray([str(c).strip().upper() for c in np.asarray(cols["road_class"]).ravel()], dtype="<U1")
+        if rc.size != n:
+            raise ValueError(f"sample column 'road_class' has {rc.size} rows, expected {n}")
+    else:
+        rc = np.full(n, spec.get("road_class", ""), dtype="<U1")
+    out["road_class"] = rc
+    return out
+
+
+def _bad(out: Mapping[str, np.ndarray], k: str, mask: np.ndarray, why: str) -> None:
+    if mask.any():
+        i = int(np.argmax(mask))
+        raise ValueError(f"sample row {i}: {k}={out[k][i].item()!r} {why}")
+
+
+def _check_road_columns(out: Mapping[str, np.ndarray], cols: Mapping[str, Any], kind: str) -> None:
+    if kind == "iso8608":
+        _bad(out, "road_class", np.array([c not in ISO8608_CLASSES or c == "" for c in out["road_class"]]),
+             "is not an ISO 8608 road class A..H")
+        _bad(out, "speed", ~np.isfinite(out["speed"]) | (out["speed"] <= 0), "must be finite and > 0")
+    else:
+        for k in ("road_class", "speed"):
+            if k in cols and not (k == "speed" and kind == "bump"):
+                raise ValueError(f"sample column {k!r} needs an ISO 8608 road (road=roads.iso8608(...)), "
+                                 f"got a {kind} road")
+    if kind == "bump":
+        _bad(out, "height", ~np.isfinite(out["height"]), "must be finite")
+    elif "height" in cols:
+        raise ValueError(f"sample column 'height' needs a bump road, got a {kind} road")
+
+
+def _check_slave_columns(out: Mapping[str, np.ndarray], cols: Mapping[str, Any], ctrl: Optional[MasterSlave]) -> None:
+    if ctrl is None:
+        for k in ("h1", "gamma_tau", "tau_hat0"):
+            if k in cols:
+                raise ValueError(f"sample column {k!r} needs a master-slave controller")
+        return
+    lo, hi = ctrl.tau_bounds
+    for k in ("h1", "tau_hat0"):
+        _bad(out, k, ~np.isfinite(out[k]) | (out[k] <= 0), "must be finite and > 0")
+    _bad(out, "gamma_tau", ~np.isfinite(out["gamma_tau"]) | (out["gamma_tau"] < 0), "must be finite and >= 0")
+    _bad(out, "tau_hat0", (out["tau_hat0"] < lo) | (out["tau_hat0"] > hi), f"must lie in tau_bounds {ctrl.tau_bounds}")
+
+
+def full_inputs(cols: Mapping[str, Any], n: int, car: QuarterCar, act: HydraulicActuator, road: Road,
+                ctrl: Optional[MasterSlave], dt: float) -> dict[str, np.ndarray]:
+    """Every parameter column, defaults filled in, validated.
+
+    Parameters
+    ----------
+    cols : mapping
+        The sample table (columns of :data:`~suspension.montecarlo.sampling.PARAMETERS`).
+    n : int
+        Rows.
+    car, act : QuarterCar, HydraulicActuator
+        Defaults of ms, mu [kg] and tau [s].
+    road : Road
+        Defaults of speed [m/s] and height [m].
+    ctrl : MasterSlave or None
+        Defaults of h1, gamma_tau, tau_hat0.
+    dt : float
+        Step [s]; every delay must be a whole multiple of it.
+
+    Returns
+    -------
+    dict of numpy.ndarray
+
+    Raises
+    ------
+    ValueError
+        Naming the row and the column.
+    """
+    spec = road.spec()
+    out = _columns(cols, n, car, act, spec, ctrl)
+    for k in ("ms", "mu", "tau"):
+        _bad(out, k, ~np.isfinite(out[k]) | (out[k] <= 0), "must be finite and > 0")
+    d = out["delay"]
+    q = np.round(d / dt)
+    _bad(out, "delay", ~np.isfinite(d) | (d < 0) | (np.abs(d / dt - q) > 1e-9 * np.maximum(q, 1)),
+         f"must be >= 0 and a whole multiple of dt={dt!r}")
+    _check_road_columns(out, cols, spec["kind"])
+    _check_slave_columns(out, cols, ctrl)
+    return out
+
+
+def config_hash(config: Mapping[str, Any], inputs: Mapping[str, np.ndarray]) -> str:
+    """SHA-256 over the configuration (JSON, sorted keys) and every input column (dtype and bytes)."""
+    h = hashlib.sha256(json.dumps(config, sort_keys=True).encode())
+    for k in sorted(inputs):
+        a = np.ascontiguousarray(inputs[k])
+        h.update(k.encode() + str(a.dtype).encode() + a.tobytes())
+    return h.hexdigest()

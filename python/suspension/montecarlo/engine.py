@@ -1,0 +1,297 @@
+"""The Monte-Carlo engine: chunks of runs through the compiled core, locally or on an executor.
+
+Run ``i`` (the global row index) draws its ISO 8608 road from
+``run_seed(seed, i)`` (rust/iso8608.rs), so a result does not depend on the
+chunk size, the thread count, the executor or on resuming.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Callable, Optional, Union
+
+import numpy as np
+
+from .. import _core, defaults
+from ..controllers import MasterSlave
+from ..params import HydraulicActuator, QuarterCar
+from ..roads import ISO8608_CLASSES, Iso8608, Profile, Road, from_string
+from ..simulation import steps_of
+from ..validation import check_nonnegative, check_positive
+from .config import actuator_list, car_list, config_hash, controller_of, full_inputs
+from .results import METRICS, MonteCarloResult
+from .sampling import check_n, mass_box, table
+from .store import FORMAT, FORMAT_VERSION, Store
+
+__all__ = ["monte_carlo", "run_chunk", "MAX_BATCH_STEPS"]
+
+#: Most steps one Monte-Carlo run may take (rust/limits.rs).
+MAX_BATCH_STEPS: int = _core.MAX_BATCH_STEPS
+
+_CONTROLLER = {"passive": _core.ControllerKind.PASSIVE, "closed_valve": _core.ControllerKind.CLOSED_VALVE,
+               "master_slave": _core.ControllerKind.MASTER_SLAVE}
+_ROAD = {"flat": _core.RoadKind.FLAT, "bump": _core.RoadKind.BUMP, "sine": _core.RoadKind.SINE,
+         "profile": _core.RoadKind.PROFILE, "iso8608": _core.RoadKind.ISO8608}
+
+
+def _road_params(task: dict[str, Any], n: int) -> tuple[np.ndarray, Optional[list[np.ndarray]]]:
+    """The (n, 3) road parameters of the rows, as documented on ``_core.RoadKind``, and the shared profiles."""
+    spec = task["road"]
+    kind = spec["kind"]
+    rp = np.zeros((n, 3))
+    profiles = None
+    if kind == "bump":
+        rp[:, 0], rp[:, 1], rp[:, 2] = task["height"], spec["frequency"], spec["start"]
+    elif kind == "sine":
+        rp[:] = (spec["amplitude"], spec["frequency"], spec["phase"])
+    elif kind == "profile":
+        profiles = [task["profile"]]
+    elif kind == "iso8608":
+        rp[:, 0] = [ISO8608_CLASSES.index(c) for c in task["road_class"]]
+        rp[:, 1], rp[:, 2] = task["speed"], spec["cutoff"]
+    return rp, profiles
+
+
+def run_chunk(task: dict[str, Any]) -> dict[str, np.ndarray]:
+    """One chunk of runs in the compiled core; what an executor or a Dask worker runs.
+
+    Parameters
+    ----------
+    task : dict
+        Plain, picklable data: the chunk's input columns, its first global run
+        index ``start``, the car, actuator and controller objects, the road spec
+        and the run settings (built by ``monte_carlo``).
+
+    Returns
+    -------
+    dict of numpy.ndarray
+        One array per name of :data:`~suspension.montecarlo.results.METRICS`.
+    """
+    n = task["ms"].size
+    rp, profiles = _road_params(task, n)
+    slave: Optional[MasterSlave] = task["controller"]
+    if slave is not None:
+        h1, gt, th0 = task["h1"], task["gamma_tau"], task["tau_hat0"]
+    else:
+        h1, gt, th0 = np.ones(n), np.zeros(n), np.ones(n)
+    col = np.ascontiguousarray
+    raw = _core.simulate_batch(
+        task["car"], task["actuator"], slave,
+        ms=col(task["ms"], float), mu=col(task["mu"], float), tau=col(task["tau"], float),
+        delay=col(task["delay"], float), controller=np.full(n, int(_CONTROLLER[task["kind"]]), dtype=np.int64),
+        h1=col(h1, float), gamma_tau=col(gt, float), tau_hat0=col(th0, float),
+        road=np.full(n, int(_ROAD[task["road"]["kind"]]), dtype=np.int64), road_params=rp,
+        road_seed=np.full(n, task["seed"], dtype=np.uint64),
+        run_index=np.arange(task["start"], task["start"] + n, dtype=np.uint64),
+        profiles=profiles, dt=task["dt"], n_steps=task["n_steps"], zmax=task["zmax"],
+        force_limit=task["force_limit"], threads=task.get("threads"), lanes=task.get("lanes"),
+    )
+    return {k: np.asarray(raw[k]) for k in METRICS}
+
+
+def _is_dask_client(ex: Any) -> bool:
+    return type(ex).__module__.split(".")[0] == "distributed" and hasattr(ex, "gather")
+
+
+def _run_todo(todo: list[int], task: Callable[[int], dict[str, Any]], done: Callable[[int, dict[str, Any]], None],
+              executor: Any) -> None:
+    """Run the chunks ``todo`` locally or on ``executor``, calling ``done(j, metrics)`` as each finishes."""
+    if executor is None:
+        for j in todo:
+            done(j, run_chunk(task(j)))
+    elif _is_dask_client(executor):
+        from distributed import as_completed as dask_as_completed
+
+        futs = {executor.submit(run_chunk, task(j), pure=False): j for j in todo}
+        for fut in dask_as_completed(list(futs)):
+            done(futs[fut], fut.result())
+    elif hasattr(executor, "submit"):
+        from concurrent.futures import as_completed
+
+        cfuts = {executor.submit(run_chunk, task(j)): j for j in todo}
+        try:
+            for cf in as_completed(cfuts):
+                done(cfuts[cf], cf.result())
+        except BaseException:
+            for f in cfuts:
+                f.cancel()
+            raise
+    else:
+        raise ValueError(f"executor must be a concurrent.futures.Executor or a dask.distributed.Client, "
+                         f"got {type(executor).__name__}")
+
+
+def _check_settings(t_end: float, dt: float, zmax: float, force_limit: float, valve_limit: float,
+                    chunk_size: Any, threads: Any, seed: Any) -> tuple[int, int]:
+    n_steps = steps_of(t_end, dt)
+    if n_steps > MAX_BATCH_STEPS:
+        raise ValueError(f"t_end={t_end!r} at dt={dt!r} is {n_steps} steps per run, more than the batch limit "
+                         f"{MAX_BATCH_STEPS:.0e} (each run in flight holds O(steps) road tables)")
+    check_positive("zmax", zmax)
+    check_positive("force_limit", force_limit)
+    check_positive("valve_limit", valve_limit)
+    chunk = check_n(chunk_size)
+    if threads is not None and (not isinstance(threads, (int, np.integer)) or threads < 1):
+        raise ValueError(f"threads must be None or an integer >= 1, got {threads!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
+        raise ValueError(f"seed must be an integer in [0, 2**64), got {seed!r}")
+    return n_steps, chunk
+
+
+def _progress_bar(show: bool, total: int, initial: int) -> Any:
+    if not show or initial == total:
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return tqdm(total=total, initial=initial, unit="chunk", desc="monte carlo")
+
+
+def monte_carlo(
+    design_or_K: Any,
+    samples: Any,
+    *,
+    road: Union[str, Road] = "bump",
+    car: Optional[QuarterCar] = None,
+    actuator: Optional[HydraulicActuator] = None,
+    t_end: float = defaults.T_END,
+    dt: float = defaults.DT,
+    delay: Optional[float] = None,
+    seed: Optional[int] = None,
+    h1: Optional[float] = None,
+    gamma_tau: Optional[float] = None,
+    tau_hat0: Optional[float] = None,
+    tau_bounds: Optional[tuple[float, float]] = None,
+    zmax: float = defaults.ZMAX,
+    force_limit: float = defaults.FORCE_LIMIT,
+    valve_limit: float = defaults.VALVE_LIMIT,
+    chunk_size: int = 1000,
+    out: Optional[Union[str, os.PathLike[str]]] = None,
+    resume: bool = False,
+    executor: Any = None,
+    threads: Optional[int] = None,
+    lanes: Optional[int] = None,
+    progress: bool = True,
+) -> MonteCarloResult:
+    """Run one closed-loop simulation per sample row in the compiled core (docs/montecarlo.md).
+
+    Parameters
+    ----------
+    design_or_K : MasterDesign, array_like, MasterSlave, Passive, ValveCommand(0.0) or str
+        A design (its ``.K``), a gain (5,) [m*sqrt(Pa) per state unit], a
+        MasterSlave (its h1, gamma_tau, tau_hat0, tau_bounds), ``Passive()`` /
+        ``"passive"``, or ``ValveCommand(0.0)`` / ``"closed_valve"``.
+    samples : int or table
+        An int n (uniform in the seed's mass box), or a table of
+        :data:`~suspension.montecarlo.sampling.PARAMETERS` columns (``sample``,
+        ``mass_box``, ``table``, a dict, a DataFrame). Missing columns take the
+        car, actuator, road and controller values.
+    road : Road or str
+        A ``suspension.roads`` road, ``"bump"``, ``"flat"`` or ``"iso8608:C"``.
+    car, actuator : QuarterCar, HydraulicActuator, optional
+        The base parameters (default: the seed's).
+    t_end, dt : float
+        Run length and step [s].
+    delay : float, optional
+        The input delay [s] of every row without a ``delay`` column (a multiple of dt).
+    seed : int, optional
+        The batch seed of the ISO 8608 roads (run i uses run_seed(seed, i)) and of the
+        default mass-box sampler; None: the ``seed`` of an Iso8608 road, else 0. (An Iso8608
+        road's ``run_index`` is ignored: run i is always run i.)
+    h1, gamma_tau, tau_hat0, tau_bounds : optional
+        The slave's constants when a bare gain is given.
+    zmax, force_limit, valve_limit : float
+        Constraint scales: deflection [m], force [N], valve travel [m] (only in ``summary``).
+    chunk_size : int
+        Runs per chunk (one task, one file).
+    out : path, optional
+        Results directory; each finished chunk is written atomically.
+    resume : bool
+        Compute only the chunks missing from ``out``.
+    executor : concurrent.futures.Executor or dask.distributed.Client, optional
+        One task per chunk; identical results.
+    threads : int, optional
+        Rayon threads per chunk (None: all cores).
+    lanes : int, optional
+        None: groups of runs through the SIMD lane kernel (rust/lanes.rs); 1: one
+        at a time; 4/8/16/32: a given group width. Results are bit-identical.
+    progress : bool
+        A tqdm bar over the chunks.
+
+    Returns
+    -------
+    MonteCarloResult
+
+    Raises
+    ------
+    ValueError
+        For any bad input (naming the row and column of a bad sample), or a
+        results directory that belongs to another run.
+    """
+    car = car or QuarterCar()
+    act = actuator or HydraulicActuator()
+    if not isinstance(car, QuarterCar) or not isinstance(act, HydraulicActuator):
+        raise ValueError("car must be a QuarterCar and actuator a HydraulicActuator")
+    if seed is None:
+        seed = int(road.seed) if isinstance(road, Iso8608) else 0
+    road = from_string(road)
+    n_steps, chunk_size = _check_settings(t_end, dt, zmax, force_limit, valve_limit, chunk_size, threads, seed)
+    kind, ctrl = controller_of(design_or_K, h1, gamma_tau, tau_hat0, tau_bounds)
+    cols = mass_box(check_n(samples), car=car, seed=seed) if (
+        isinstance(samples, (int, np.integer)) and not isinstance(samples, bool)) else table(samples)
+    n = next(iter(cols.values())).size
+    if delay is not None and "delay" not in cols:
+        cols = dict(cols, delay=np.full(n, check_nonnegative("delay", delay)))
+    inputs = full_inputs(cols, n, car, act, road, ctrl, dt)
+    if isinstance(road, Profile):
+        road.check_run(n_steps, dt)
+    config = {
+        "controller": kind,
+        "K": None if ctrl is None else [float(v) for v in ctrl.K],
+        "tau_bounds": None if ctrl is None else list(ctrl.tau_bounds),
+        "car": car_list(car), "actuator": actuator_list(act), "road": road.spec(),
+        "t_end": float(t_end), "dt": float(dt), "n_steps": n_steps, "seed": int(seed),
+        "zmax": float(zmax), "force_limit": float(force_limit),
+    }
+    chash = config_hash(config, inputs)
+    n_chunks = -(-n // chunk_size)
+    from .. import __version__
+
+    manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, "version": __version__,
+                "config_hash": chash, "n": n, "chunk_size": chunk_size, "n_chunks": n_chunks,
+                "config": config, "metrics": list(METRICS)}
+    store = Store(out, manifest, inputs, resume) if out is not None else None
+
+    def task(j: int) -> dict[str, Any]:
+        a, b = j * chunk_size, min(n, (j + 1) * chunk_size)
+        t: dict[str, Any] = {k: inputs[k][a:b] for k in inputs}
+        t.update(start=a, car=car, actuator=act, road=config["road"], controller=ctrl, kind=kind, seed=int(seed),
+                 dt=float(dt), n_steps=n_steps, zmax=float(zmax), force_limit=float(force_limit), threads=threads,
+                 lanes=lanes)
+        if isinstance(road, Profile):
+            t["profile"] = road.heights
+        return t
+
+    chunks: list[Optional[dict[str, Any]]] = [None] * n_chunks
+    if store is not None:
+        for j in range(n_chunks):
+            chunks[j] = store.load(j, min(n, (j + 1) * chunk_size) - j * chunk_size)
+    todo = [j for j in range(n_chunks) if chunks[j] is None]
+    bar = _progress_bar(progress, n_chunks, n_chunks - len(todo))
+
+    def done(j: int, m: dict[str, Any]) -> None:
+        chunks[j] = m
+        if store is not None:
+            store.save(j, m)
+        if bar is not None:
+            bar.update(1)
+
+    try:
+        _run_todo(todo, task, done, executor)
+    finally:
+        if bar is not None:
+            bar.close()
+    metrics = {k: np.concatenate([c[k] for c in chunks if c is not None]) for k in METRICS}
+    return MonteCarloResult(inputs=inputs, metrics=metrics, config=config, valve_limit=float(valve_limit),
+                            config_hash=chash)

@@ -1,0 +1,182 @@
+"""Monte-Carlo results: per-run metrics as numpy arrays, violation probabilities with
+confidence intervals, percentiles and plots."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+__all__ = ["METRICS", "MonteCarloResult", "Summary", "wilson_interval", "clopper_pearson_interval"]
+
+#: Per-run metrics, as in ``suspension.Metrics``.
+METRICS = ("peak_acc", "rms_acc", "wk_rms", "max_deflection", "max_deflection_ratio", "max_tire_ratio",
+           "max_force", "max_force_ratio", "max_valve", "rms_tracking", "final_tau_hat", "w0_floor_steps",
+           "diverged_at", "samples")
+
+
+def _interval(k: int, n: int, level: float, method: str) -> tuple[float, float]:
+    if n <= 0:
+        return (math.nan, math.nan)
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method=method)
+    return (float(ci.low), float(ci.high))
+
+
+def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k/n (``scipy.stats.binomtest``); (nan, nan) for n = 0."""
+    return _interval(k, n, level, "wilson")
+
+
+def clopper_pearson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """Exact (Clopper-Pearson) interval of a binomial proportion k/n (``scipy.stats.binomtest``); (nan, nan) for n = 0."""
+    return _interval(k, n, level, "exact")
+
+
+@dataclass
+class Summary:
+    """What ``MonteCarloResult.summary()`` returns; ``str()`` is a readable report."""
+
+    n: int
+    level: float
+    method: str
+    constraints: dict[str, Any]  # name -> {"violations", "probability", "ci", "worst": [{"index", "value", params...}]}
+    percentiles: dict[str, dict[float, float]]  # metric -> {p: value}
+
+    def __str__(self) -> str:
+        lines = [f"Monte Carlo: {self.n} runs; violation probabilities with {self.level:.0%} "
+                 f"{self.method} intervals"]
+        for name, c in self.constraints.items():
+            lo, hi = c["ci"]
+            lines.append(f"  {name:<28} {c['violations']:>7d}/{self.n:<7d} p = {c['probability']:.4g}  "
+                         f"[{lo:.4g}, {hi:.4g}]")
+            if c["worst"]:
+                w = c["worst"][0]
+                par = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                                for k, v in w.items() if k not in ("index", "value"))
+                lines.append(f"      worst: run {w['index']} value {w['value']:.4g} ({par})")
+        lines.append("  percentiles:")
+        for m, ps in self.percentiles.items():
+            lines.append(f"    {m:<22} " + "  ".join(f"p{p:g}={v:.4g}" for p, v in ps.items()))
+        return "\n".join(lines)
+
+
+@dataclass(eq=False)
+class MonteCarloResult:
+    """Inputs (full parameter columns) and per-run metrics as numpy arrays."""
+
+    inputs: dict
+    metrics: dict
+    config: dict
+    valve_limit: float = 0.01
+    config_hash: str = ""
+
+    @property
+    def n(self) -> int:
+        return int(self.metrics["peak_acc"].size)
+
+    @property
+    def diverged(self) -> np.ndarray:
+        return ~np.isnan(self.metrics["diverged_at"])
+
+    def __len__(self) -> int:
+        return self.n
+
+    def to_pandas(self):
+        """One row per run: the parameter columns, then the metrics (needs pandas)."""
+        import pandas as pd
+
+        d = {k: v for k, v in self.inputs.items() if not (v.dtype.kind == "f" and np.all(np.isnan(v)))}
+        if "road_class" in d and not any(d["road_class"]):
+            del d["road_class"]
+        d.update(self.metrics)
+        d["diverged"] = self.diverged
+        return pd.DataFrame(d)
+
+    def violations(self) -> dict:
+        """name -> (boolean violation mask, metric behind it). A diverged run violates every constraint."""
+        m, dv = self.metrics, self.diverged
+        return {
+            "deflection ratio > 1": (dv | (m["max_deflection_ratio"] > 1), m["max_deflection_ratio"]),
+            "tire-load ratio > 1": (dv | (m["max_tire_ratio"] > 1), m["max_tire_ratio"]),
+            "force ratio > 1": (dv | (m["max_force_ratio"] > 1), m["max_force_ratio"]),
+            f"valve > {self.valve_limit:g} m": (dv | (m["max_valve"] > self.valve_limit), m["max_valve"]),
+            "diverged": (dv, np.where(dv, 1.0, 0.0)),
+        }
+
+    def _params_of(self, i: int) -> dict:
+        out = {}
+        for k, v in self.inputs.items():
+            x = v[i]
+            if isinstance(x, (np.floating, float)):
+                if not math.isnan(x):
+                    out[k] = float(x)
+            elif str(x):
+                out[k] = str(x)
+        return out
+
+    def summary(self, level: float = 0.95, method: str = "clopper-pearson", worst: int = 3,
+                percentiles: Sequence[float] = (5, 50, 95, 99)) -> Summary:
+        """Violation probability of each constraint with a confidence interval
+        (``method``: "clopper-pearson" or "wilson"), metric percentiles over the
+        non-diverged runs, and the ``worst`` runs of each constraint with their parameters."""
+        if method not in ("clopper-pearson", "wilson"):
+            raise ValueError(f"method must be 'clopper-pearson' or 'wilson', got {method!r}")
+        if not 0 < level < 1:
+            raise ValueError(f"level must lie in (0, 1), got {level!r}")
+        ci = clopper_pearson_interval if method == "clopper-pearson" else wilson_interval
+        n = self.n
+        cons = {}
+        for name, (mask, val) in self.violations().items():
+            k = int(mask.sum())
+            key = np.where(self.diverged, np.inf, np.nan_to_num(val, nan=-np.inf))
+            if name == "diverged":
+                key = np.where(self.diverged, -self.metrics["diverged_at"], -np.inf)  # earliest first
+            order = np.argsort(-key, kind="stable")[:worst]
+            w = [dict(index=int(i), value=float(val[i]), **self._params_of(int(i))) for i in order
+                 if name != "diverged" or self.diverged[i]]
+            cons[name] = {"violations": k, "probability": k / n if n else math.nan, "ci": ci(k, n, level),
+                          "worst": w}
+        ok = ~self.diverged
+        pct = {}
+        for mname in ("peak_acc", "rms_acc", "wk_rms", "max_deflection_ratio", "max_tire_ratio",
+                      "max_force_ratio", "max_valve", "rms_tracking", "final_tau_hat"):
+            v = self.metrics[mname][ok]
+            v = v[~np.isnan(v)]
+            if v.size:
+                pct[mname] = {float(p): float(x) for p, x in zip(percentiles, np.percentile(v, percentiles))}
+        return Summary(n=n, level=level, method=method, constraints=cons, percentiles=pct)
+
+    def plot(self, metrics: Sequence[str] = ("wk_rms", "max_deflection_ratio", "max_tire_ratio", "max_force_ratio"),
+             against: Optional[Sequence[str]] = None, bins: int = 40):
+        """Histograms of ``metrics`` (top row) and each metric against each varying
+        parameter (scatter, lower rows). Returns the matplotlib figure."""
+        from ..plotting import pyplot
+
+        plt = pyplot()
+
+        if against is None:
+            against = [k for k, v in self.inputs.items()
+                       if v.dtype.kind == "f" and np.nanmax(v) > np.nanmin(v)] if self.n else []
+        metrics = [m for m in metrics if m in self.metrics]
+        ncol = max(len(metrics), 1)
+        fig, axes = plt.subplots(1 + len(against), ncol, figsize=(3.2 * ncol, 2.6 * (1 + len(against))),
+                                 squeeze=False)
+        ok = ~self.diverged
+        for c, m in enumerate(metrics):
+            v = self.metrics[m][ok]
+            axes[0, c].hist(v[np.isfinite(v)], bins=bins)
+            axes[0, c].set_xlabel(m)
+            for r, p in enumerate(against, start=1):
+                ax = axes[r, c]
+                ax.scatter(self.inputs[p][ok], self.metrics[m][ok], s=4, alpha=0.5)
+                if (~ok).any():
+                    ax.scatter(self.inputs[p][~ok], np.zeros((~ok).sum()), s=8, c="r", marker="x", label="diverged")
+                ax.set_xlabel(p)
+                ax.set_ylabel(m)
+        axes[0, 0].set_ylabel("runs")
+        fig.tight_layout()
+        return fig

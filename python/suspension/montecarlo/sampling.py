@@ -1,0 +1,154 @@
+"""Sample tables: one row of run parameters per Monte-Carlo run.
+
+A table is a dict of equal-length numpy columns named after :data:`PARAMETERS`
+(missing columns take the defaults of ``monte_carlo``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional, Sequence, Union
+
+import numpy as np
+
+from ..params import QuarterCar, Uncertainty
+
+__all__ = ["PARAMETERS", "Uniform", "Normal", "Choice", "Distribution", "sample", "mass_box", "table", "check_n",
+           "check_columns"]
+
+#: Columns a sample table may hold (missing ones take the defaults of ``monte_carlo``).
+PARAMETERS = ("ms", "mu", "tau", "delay", "speed", "height", "road_class", "h1", "gamma_tau", "tau_hat0")
+
+
+@dataclass(frozen=True)
+class Uniform:
+    """Uniform on [low, high]."""
+
+    low: float
+    high: float
+
+    def __post_init__(self):
+        if not (math.isfinite(self.low) and math.isfinite(self.high) and self.low <= self.high):
+            raise ValueError(f"Uniform needs finite low <= high, got ({self.low!r}, {self.high!r})")
+
+    def ppf(self, u: np.ndarray) -> np.ndarray:
+        return self.low + (self.high - self.low) * u
+
+
+@dataclass(frozen=True)
+class Normal:
+    """Normal(mean, std), optionally truncated to [low, high] (by inverse CDF)."""
+
+    mean: float
+    std: float
+    low: float = -math.inf
+    high: float = math.inf
+
+    def __post_init__(self):
+        if not (math.isfinite(self.mean) and math.isfinite(self.std) and self.std > 0 and self.low < self.high):
+            raise ValueError(f"Normal needs a finite mean, std > 0 and low < high, got {self!r}")
+
+    def ppf(self, u: np.ndarray) -> np.ndarray:
+        from scipy.stats import norm
+
+        a, b = norm.cdf((self.low - self.mean) / self.std), norm.cdf((self.high - self.mean) / self.std)
+        return self.mean + self.std * norm.ppf(a + (b - a) * u)
+
+
+@dataclass(frozen=True)
+class Choice:
+    """Equally likely values (e.g. delays that are multiples of dt, or road classes)."""
+
+    values: tuple
+
+    def __init__(self, values: Sequence[Any]):
+        v = tuple(values)
+        if not v:
+            raise ValueError("Choice needs at least one value")
+        object.__setattr__(self, "values", v)
+
+    def ppf(self, u: np.ndarray) -> np.ndarray:
+        idx = np.minimum((u * len(self.values)).astype(np.int64), len(self.values) - 1)
+        return np.asarray(self.values, dtype=object if isinstance(self.values[0], str) else float)[idx]
+
+
+
+Distribution = Union[Uniform, Normal, Choice]
+
+
+def sample(n: int, dists: Mapping[str, Union[Distribution, float, str]], *, method: str = "random",
+           seed: int = 0, scramble: bool = True) -> dict[str, np.ndarray]:
+    """A table of ``n`` rows, one column per entry of ``dists``.
+
+    Each entry is a :class:`Uniform`, :class:`Normal`, :class:`Choice` or a
+    constant. ``method``: ``"random"`` (independent draws, numpy PCG64 seeded
+    ``seed``), ``"lhs"`` (``scipy.stats.qmc.LatinHypercube``) or ``"sobol"``
+    (``scipy.stats.qmc.Sobol``; n a power of 2 keeps its balance). Points of the
+    unit cube are mapped through each distribution's inverse CDF.
+    """
+    n = check_n(n)
+    check_columns(dists)
+    random = {k: v for k, v in dists.items() if isinstance(v, (Uniform, Normal, Choice))}
+    d = len(random)
+    if method == "random":
+        u = np.random.default_rng(seed).random((n, d))
+    elif method in ("lhs", "latin", "latin_hypercube"):
+        from scipy.stats import qmc
+
+        u = qmc.LatinHypercube(d=max(d, 1), seed=seed).random(n)[:, :d]
+    elif method == "sobol":
+        from scipy.stats import qmc
+
+        u = qmc.Sobol(d=max(d, 1), scramble=scramble, seed=seed).random(n)[:, :d]
+    else:
+        raise ValueError(f"method must be 'random', 'lhs' or 'sobol', got {method!r}")
+    out: dict[str, np.ndarray] = {}
+    j = 0
+    for k, v in dists.items():
+        if k in random:
+            out[k] = v.ppf(u[:, j])
+            j += 1
+        else:
+            out[k] = np.full(n, v, dtype=object if isinstance(v, str) else float)
+    return out
+
+
+def mass_box(n: int, uncertainty: Optional[Uncertainty] = None, car: Optional[QuarterCar] = None, *,
+             method: str = "random", seed: int = 0) -> dict[str, np.ndarray]:
+    """``n`` (ms, mu) pairs uniform in the box car.ms +- dms, car.mu +- dmu (seed sec. IV)."""
+    u = uncertainty or Uncertainty()
+    c = car or QuarterCar()
+    u.vertices(c)  # checks the box stays positive
+    return sample(n, {"ms": Uniform(c.ms - u.ms, c.ms + u.ms), "mu": Uniform(c.mu - u.mu, c.mu + u.mu)},
+                  method=method, seed=seed)
+
+
+def table(data: Any) -> dict[str, np.ndarray]:
+    """A user table: a mapping of columns, a pandas DataFrame or a numpy structured array."""
+    if hasattr(data, "to_dict") and hasattr(data, "columns"):  # pandas
+        cols = {str(k): np.asarray(data[k]) for k in data.columns}
+    elif isinstance(data, np.ndarray) and data.dtype.names:
+        cols = {k: np.asarray(data[k]) for k in data.dtype.names}
+    elif isinstance(data, Mapping):
+        cols = {str(k): np.asarray(v) for k, v in data.items()}
+    else:
+        raise ValueError(f"samples must be an int, a mapping of columns, a DataFrame or a structured array, "
+                         f"got {type(data).__name__}")
+    check_columns(cols)
+    lens = {k: v.shape for k, v in cols.items()}
+    if not cols or len({v.size for v in cols.values()}) != 1 or any(v.ndim != 1 for v in cols.values()):
+        raise ValueError(f"sample columns must be 1-D and of one length, got shapes {lens}")
+    return cols
+
+
+def check_n(n: Any) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"the number of samples must be an integer >= 1, got {n!r}")
+    return int(n)
+
+
+def check_columns(cols: Mapping[str, Any]) -> None:
+    bad = [k for k in cols if k not in PARAMETERS]
+    if bad:
+        raise ValueError(f"unknown sample parameter(s) {bad}: known are {list(PARAMETERS)}")

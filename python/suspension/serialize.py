@@ -1,0 +1,41 @@
+"""Plain-data conversion for JSON files (reports, design files, manifests)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Optional
+
+__all__ = ["to_jsonable", "finite_or_none"]
+
+
+def finite_or_none(x: Any) -> Optional[float]:
+    """A JSON-safe float: None for NaN, inf or anything that is not a number."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def to_jsonable(o: Any) -> Any:
+    """``o`` with numpy arrays and scalars, tuples and complex numbers turned into JSON types.
+
+    Non-finite floats become None; a complex number becomes [re, im].
+    """
+    import numpy as np
+
+    if isinstance(o, dict):
+        return {str(k): to_jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [to_jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return [to_jsonable(v) for v in o.tolist()]
+    if isinstance(o, (bool, np.bool_)):
+        return bool(o)
+    if isinstance(o, (int, np.integer)):
+        return int(o)
+    if isinstance(o, complex):
+        return [finite_or_none(o.real), finite_or_none(o.imag)]
+    if isinstance(o, (float, np.floating)):
+        return finite_or_none(o)
+    return o

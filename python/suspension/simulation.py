@@ -1,0 +1,327 @@
+"""``simulate()``: one closed-loop run in the compiled core, and its result.
+
+The physics is in the core (rust/sim.rs) and docs/model.md; this module
+validates the inputs, hands the parameter objects to the core (which drops
+the GIL) and wraps the arrays in a frozen result object.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Optional
+
+import numpy as np
+
+from . import _core, defaults
+from .controllers import Controller, Passive
+from .params import HydraulicActuator, QuarterCar
+from .roads import Bump, Road
+from .validation import check_nonnegative, check_positive, real_array
+
+__all__ = ["simulate", "SimResult", "Metrics", "steps_of", "check_delay", "check_decimate"]
+
+#: Most steps one run may take (rust/limits.rs).
+MAX_STEPS: int = _core.MAX_STEPS
+#: Most samples a recorded trajectory may keep (rust/limits.rs); use ``decimate`` for longer runs.
+MAX_RECORDED: int = _core.MAX_RECORDED
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Figures of one run (docs/model.md sec. 8). NaN = not applicable.
+
+    Attributes
+    ----------
+    peak_acc, rms_acc, wk_rms : float
+        Peak, RMS and ISO 2631-1 Wk-weighted RMS body acceleration [m/s^2].
+    max_deflection : float
+        max |x1| [m].
+    max_deflection_ratio, max_tire_ratio, max_force_ratio : float
+        max |x1| / zmax, max |kt x2| / ((ms + mu) g), max |F| / force_limit [-].
+    max_force : float
+        max |S x5 / eta| [N].
+    max_valve : float
+        max |x6| [m].
+    rms_tracking : float
+        RMS of the slave's tracking error e [m*sqrt(Pa)].
+    final_tau_hat : float
+        tau_hat at the end [s].
+    w0_floor_steps : int
+        Steps that started on the w0 floor (docs/model.md sec. 3).
+    diverged_at : float
+        Time the state stopped being finite or bounded [s]; NaN if never.
+    samples : int
+        Samples accumulated.
+    """
+
+    peak_acc: float
+    rms_acc: float
+    wk_rms: float
+    max_deflection: float
+    max_deflection_ratio: float
+    max_tire_ratio: float
+    max_force: float
+    max_force_ratio: float
+    max_valve: float
+    rms_tracking: float
+    final_tau_hat: float
+    w0_floor_steps: int
+    diverged_at: float
+    samples: int
+
+    @property
+    def diverged(self) -> bool:
+        """True if the run's state blew up (``diverged_at`` is set)."""
+        return not math.isnan(self.diverged_at)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The metrics as a plain dict, in field order."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    """Trajectory (every ``decimate``-th sample) and metrics of one run.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Sample times [s].
+    states : numpy.ndarray
+        (M, 6) = [x1 deflection m, x2 tire deflection m, x3 body velocity m/s,
+        x4 wheel velocity m/s, x5 = eta P_L, x6 valve m].
+    u : numpy.ndarray
+        Valve input [m].
+    u_desired : numpy.ndarray
+        Delayed master output K x(t - tau) [m*sqrt(Pa)].
+    force : numpy.ndarray
+        S x5 / eta [N].
+    tau_hat : numpy.ndarray
+        Valve time-constant estimate [s].
+    body_acc : numpy.ndarray
+        Body acceleration [m/s^2].
+    error : numpy.ndarray
+        x6 w0 - u_desired [m*sqrt(Pa)].
+    road_height : numpy.ndarray
+        x_r [m].
+    deflection_ratio, tire_load_ratio : numpy.ndarray
+        x1 / zmax and kt x2 / ((ms + mu) g) [-].
+    metrics : Metrics
+        Figures of the whole run (every step, not only the kept samples).
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    u: np.ndarray
+    u_desired: np.ndarray
+    force: np.ndarray
+    tau_hat: np.ndarray
+    body_acc: np.ndarray
+    error: np.ndarray
+    road_height: np.ndarray
+    deflection_ratio: np.ndarray
+    tire_load_ratio: np.ndarray
+    metrics: Metrics
+    car: QuarterCar
+    actuator: HydraulicActuator
+    controller: Any
+    road: Road
+    dt: float
+    delay: float
+    zmax: float
+
+    @property
+    def diverged(self) -> bool:
+        """True if the state stopped being finite (or bounded); see ``diverged_at``."""
+        return self.metrics.diverged
+
+    @property
+    def diverged_at(self) -> float:
+        """Time of divergence [s]; NaN if the run stayed bounded."""
+        return self.metrics.diverged_at
+
+    @property
+    def w0_floor_steps(self) -> int:
+        """Steps that started in the no-flow region, where w0 was floored (docs/model.md sec. 3)."""
+        return self.metrics.w0_floor_steps
+
+    @property
+    def deflection(self) -> np.ndarray:
+        """Suspension deflection x1 [m]."""
+        return self.states[:, 0]
+
+    @property
+    def valve(self) -> np.ndarray:
+        """Valve displacement x6 [m]."""
+        return self.states[:, 5]
+
+    @property
+    def pressure(self) -> np.ndarray:
+        """Load pressure P_L = x5 / eta [Pa]."""
+        return self.states[:, 4] / self.actuator.eta
+
+    def plot(self, ax: Any = None,
+             quantities: tuple[str, ...] = ("body_acc", "deflection", "tire_load_ratio", "force", "valve", "tau_hat"),
+             label: Optional[str] = None) -> Any:
+        """Plot quantities against time; see :func:`suspension.plotting.plot_result`.
+
+        Returns
+        -------
+        matplotlib axes
+        """
+        from .plotting import plot_result
+
+        return plot_result(self, ax=ax, quantities=quantities, label=label)
+
+
+def steps_of(t_end: float, dt: float) -> int:
+    """Number of steps of a run of length ``t_end`` [s] at step ``dt`` [s].
+
+    Raises
+    ------
+    ValueError
+        Unless t_end is a whole (>= 1) multiple of dt within the step limit.
+    """
+    check_positive("t_end", t_end)
+    check_positive("dt", dt)
+    ratio = t_end / dt
+    if not ratio < MAX_STEPS + 0.5:
+        raise ValueError(f"t_end={t_end!r} / dt={dt!r} is {ratio:.3g} steps, more than the limit {MAX_STEPS:.0e}")
+    n = round(ratio)
+    if n < 1 or abs(t_end / dt - n) > 1e-9 * max(n, 1):
+        raise ValueError(f"t_end={t_end!r} must be a whole (>= 1) multiple of dt={dt!r}")
+    return int(n)
+
+
+def check_delay(delay: float, dt: float) -> float:
+    """``delay`` [s] checked to be >= 0 and a whole multiple of ``dt`` [s]; returned as a float."""
+    d = check_nonnegative("delay", delay)
+    ratio = d / dt
+    if not ratio <= MAX_STEPS:
+        raise ValueError(f"delay={delay!r} is {ratio:.3g} steps of dt={dt!r}, more than the limit {MAX_STEPS:.0e}")
+    n = round(ratio)
+    if abs(ratio - n) > 1e-9 * max(n, 1):
+        raise ValueError(f"delay={delay!r} must be a whole multiple of dt={dt!r}")
+    return d
+
+
+def check_decimate(decimate: Any, n_steps: int, t_end: float, dt: float) -> int:
+    """``decimate`` checked to be an integer in [1, MAX_STEPS] that keeps the record within MAX_RECORDED."""
+    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or not 1 <= decimate <= MAX_STEPS:
+        raise ValueError(f"decimate must be an integer in [1, {MAX_STEPS:.0e}], got {decimate!r}")
+    if n_steps // int(decimate) + 1 > MAX_RECORDED:
+        raise ValueError(
+            f"t_end={t_end!r} at dt={dt!r} with decimate={decimate!r} would record "
+            f"{n_steps // int(decimate) + 1:.3g} samples, more than {MAX_RECORDED:.0e}; raise decimate")
+    return int(decimate)
+
+
+def _check_x0(x0: Any) -> Optional[list[float]]:
+    if x0 is None:
+        return None
+    x0a = real_array("x0", x0).ravel()
+    if x0a.shape != (6,) or not np.all(np.isfinite(x0a)):
+        raise ValueError(f"x0 must be 6 finite numbers, got {x0!r}")
+    return [float(v) for v in x0a]
+
+
+def _check_objects(car: Any, actuator: Any, road: Any, controller: Any) -> None:
+    if not isinstance(car, QuarterCar):
+        raise ValueError(f"car must be a QuarterCar, got {type(car).__name__}")
+    if not isinstance(actuator, HydraulicActuator):
+        raise ValueError(f"actuator must be a HydraulicActuator, got {type(actuator).__name__}")
+    if not isinstance(road, Road):
+        raise ValueError(f"road must be a suspension.roads road, got {type(road).__name__}")
+    if not hasattr(controller, "core_controller"):
+        raise ValueError(f"controller must be Passive, ValveCommand or MasterSlave, got {type(controller).__name__}")
+
+
+def simulate(
+    car: QuarterCar = QuarterCar(),
+    actuator: HydraulicActuator = HydraulicActuator(),
+    controller: Controller = Passive(),
+    road: Road = Bump(),
+    t_end: float = defaults.T_END,
+    dt: float = defaults.DT,
+    delay: float = 0.0,
+    *,
+    decimate: int = 1,
+    zmax: float = defaults.ZMAX,
+    force_limit: float = defaults.FORCE_LIMIT,
+    x0: Optional[np.ndarray] = None,
+) -> SimResult:
+    """Integrate the hydraulic quarter car (docs/model.md eqs. M1-M6) in closed loop.
+
+    RK4 at fixed step ``dt``; the controller is evaluated at each step start
+    and held. A run whose state blows up is returned with ``diverged`` set,
+    not raised.
+
+    Parameters
+    ----------
+    car : QuarterCar
+        Car parameters.
+    actuator : HydraulicActuator
+        Actuator parameters.
+    controller : Passive, ValveCommand or MasterSlave
+        What drives the valve.
+    road : Road
+        The road (``suspension.roads``).
+    t_end : float
+        Run length [s], a whole multiple of dt.
+    dt : float
+        Integration step [s].
+    delay : float
+        The master's input delay tau [s], a whole multiple of dt (used by MasterSlave).
+    decimate : int
+        Keep every n-th sample of the trajectory (the metrics use every step).
+    zmax : float
+        Deflection bound [m] of the reported deflection ratio.
+    force_limit : float
+        Force scale [N] of the reported force ratio.
+    x0 : array_like, optional
+        Initial state (6 numbers; default rest). With Passive, x5 and x6 are taken as 0.
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    ValueError
+        For any bad input, naming it.
+    """
+    _check_objects(car, actuator, road, controller)
+    n = steps_of(t_end, dt)
+    delay = check_delay(delay, dt)
+    decimate = check_decimate(decimate, n, t_end, dt)
+    check_positive("zmax", zmax)
+    check_positive("force_limit", force_limit)
+    x0l = _check_x0(x0)
+    kind, params, prof = road.core_road(n, dt)
+    code, kw = controller.core_controller(n, dt)
+    raw = _core.simulate(
+        car, actuator, code,
+        road=kind, road_params=params, profile=prof, seed=getattr(road, "seed", 0),
+        run_index=getattr(road, "run_index", 0), dt=dt, n_steps=n, delay=delay,
+        decimate=decimate, zmax=zmax, force_limit=force_limit, x0=x0l, **kw,
+    )
+    return _result(raw, car, actuator, controller, road, dt, delay, zmax)
+
+
+def _result(raw: Any, car: QuarterCar, actuator: HydraulicActuator, controller: Any, road: Road, dt: float,
+            delay: float, zmax: float) -> SimResult:
+    m = Metrics(**raw["metrics"])
+    states = raw["states"]
+    for a in ("t", "states", "u", "u_desired", "force", "tau_hat", "body_acc", "error", "road"):
+        raw[a].setflags(write=False)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # a diverged run may hold huge values
+        defl = states[:, 0] / zmax
+        tire = car.kt * states[:, 1] / car.static_tire_load
+    return SimResult(
+        t=raw["t"], states=states, u=raw["u"], u_desired=raw["u_desired"], force=raw["force"],
+        tau_hat=raw["tau_hat"], body_acc=raw["body_acc"], error=raw["error"], road_height=raw["road"],
+        deflection_ratio=defl, tire_load_ratio=tire,
+        metrics=m, car=car, actuator=actuator, controller=controller, road=road,
+        dt=dt, delay=delay, zmax=zmax,
+    )

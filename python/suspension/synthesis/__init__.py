@@ -1,0 +1,28 @@
+"""Robust H-infinity master synthesis over the mass polytope with input delay (seed sec. III.A).
+
+Methods (``method=`` of :func:`design_master`), derived in docs/synthesis.md:
+
+* ``"seed"`` -- the seed's Theorem 2, corrected (free-weighting matrices,
+  functional (16), Jensen-type bound via M, -P Q^-1 P <= Q - 2P);
+* ``"brl"`` -- delay-free bounded-real-lemma state-feedback LMI (tau = 0);
+* ``"wirtinger"`` -- Wirtinger-based integral inequality (Seuret & Gouaisbaut,
+  Automatica 49 (2013) 2860-2866) with a descriptor slack and
+  vertex-dependent Lyapunov-Krasovskii matrices; less conservative;
+* ``"direct"`` -- structured direct search over K (hinfstruct-like); not a certificate.
+
+Modules: :mod:`.scaling` (vertex data and scaling), :mod:`.blocks` (the LMI
+blocks of each method), :mod:`.problem` (the compiled problem, the gamma
+bisection), :mod:`.direct` (the direct search), :mod:`.design`
+(``design_master``, ``MasterDesign``, ``verify_design``). Every result is
+verified by ``suspension.analysis`` plus the eigenvalues of the LMI blocks
+rebuilt in numpy from the returned variables.
+"""
+
+from __future__ import annotations
+
+from .blocks import lmi_margin
+from .design import METHODS, MasterDesign, design_master, verify_design
+from .problem import lmi_design
+from .scaling import Plant, Scaling
+
+__all__ = ["MasterDesign", "verify_design", "Plant", "Scaling", "design_master", "lmi_design", "lmi_margin", "METHODS"]

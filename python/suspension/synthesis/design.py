@@ -1,0 +1,359 @@
+"""``design_master``: the robust H-infinity master over the mass polytope with input delay (seed sec. III.A).
+
+The master gain v = K x (virtual flow v = x6*w0 [m*sqrt(Pa)], seed eq. 7) is
+designed for dx/dt = A_k x + B K x(t - tau) + B1_k w, z1 = C1_k x,
+z2 = C2_k x at the four vertices k of the mass box (seed eqs. 11-12), and
+every result is verified by :func:`verify_design`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from dataclasses import replace as _replace
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from .. import analysis as an
+from .. import defaults
+from ..controllers import SEED_K
+from ..errors import DesignVerificationError, InfeasibleDesignError, SolverError
+from ..params import HydraulicActuator, QuarterCar, Uncertainty
+from ..validation import check_nonnegative, check_positive
+from .blocks import gain_from_variables, lmi_margin
+from .direct import direct_search
+from .problem import LMIProblem, largest_certified_delay, lmi_design, search_eps_d
+from .scaling import Scaling
+
+__all__ = ["METHODS", "MasterDesign", "design_master", "verify_design", "check_spec"]
+
+METHODS = ("seed", "brl", "wirtinger", "direct")
+
+
+@dataclass(frozen=True, eq=False)
+class MasterDesign:
+    """Result of :func:`design_master`.
+
+    Attributes
+    ----------
+    K : numpy.ndarray
+        Gain (5,), v = K x in m*sqrt(Pa) per state unit (seed eq. 30).
+    gamma : float
+        Certified (LMI methods) or verified swept (direct) H-infinity level
+        from dxr/dt to z1 [1/s].
+    variables : dict
+        LMI variables in the *scaled* coordinates of ``scaling`` (x = T x_s, v = su v_s).
+    vertices : tuple
+        The (ms, mu) pairs [kg] designed for.
+    method, solver, status : str
+        How it was obtained.
+    solve_time : float
+        Wall time of the design [s].
+    verification : VerificationReport or None
+        The independent checks (``verify_design``).
+    certificate : bool
+        True for a Lyapunov-Krasovskii/LMI certificate, False for ``method="direct"``.
+    delay : float
+        The delay [s] designed for.
+    spec : dict
+        The specification (car, actuator, uncertainty, zmax, umax, eps, fmax, ...).
+    """
+
+    K: np.ndarray
+    gamma: float
+    variables: dict[str, Any]
+    vertices: tuple[tuple[float, float], ...]
+    method: str
+    solver: str
+    status: str
+    solve_time: float
+    verification: Optional[an.VerificationReport]
+    certificate: bool
+    delay: float
+    spec: dict[str, Any] = field(default_factory=dict)
+    scaling: Optional[Scaling] = None
+    lmi_margin: Optional[float] = None
+    notes: str = ""
+
+    def summary(self) -> str:
+        """One readable paragraph: method, gamma, K, solver, then the verification."""
+        cert = "LMI certificate" if self.certificate else "no Lyapunov certificate: direct search, verified by analysis only"
+        s = (
+            f"method {self.method} ({cert}), "
+            f"delay {self.delay * 1e3:.4g} ms, gamma {self.gamma:.5g}, K = {np.array2string(self.K, precision=5)}, "
+            f"solver {self.solver} status {self.status}, {self.solve_time:.3g} s"
+        )
+        if self.verification is not None:
+            s += "\n" + self.verification.summary()
+        return s
+
+    def plot(self, ax: Any = None, delay: Optional[float] = None) -> Any:
+        """Swept |G(jw)| from dxr/dt to z1 of the delayed loop at each vertex, against gamma.
+
+        Parameters
+        ----------
+        ax : matplotlib axes, optional
+            Where to draw (default: a new figure).
+        delay : float, optional
+            Delay [s] of the loop drawn (default: the design's).
+
+        Returns
+        -------
+        matplotlib axes
+        """
+        from ..plotting import pyplot
+
+        plt = pyplot()
+        ax = ax or plt.subplots(figsize=(7, 4.5))[1]
+        tau = self.delay if delay is None else delay
+        w = np.logspace(-1, 4, 800)
+        car, act = self.spec["car"], self.spec["actuator"]
+        for ms, mu in self.vertices:
+            m = an.linear_model(car, act, ms, mu)
+            ax.loglog(w, an.closed_loop_response(m, self.K, tau, w), label=f"ms={ms:g}, mu={mu:g}")
+        kind = "certificate" if self.certificate else "not a certificate"
+        ax.axhline(self.gamma, ls="--", color="k", label=f"γ = {self.gamma:.4g} ({kind})")
+        ax.set_xlabel("ω [rad/s]")
+        ax.set_ylabel("|z1 / ẋr| [1/s]")
+        ax.set_title(f"method {self.method}, delay {tau * 1e3:g} ms: body acceleration per road velocity", fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        return ax
+
+
+def check_spec(uncertainty: Uncertainty, car: QuarterCar, delay: float, zmax: float, umax: Optional[float],
+               eps: float, fmax: Optional[float], method: str) -> None:
+    """Raise ValueError naming the first bad entry of a design specification (units as in :func:`design_master`)."""
+    check_nonnegative("delay", delay)
+    check_positive("zmax", zmax)
+    if umax is not None:
+        check_positive("umax", umax)
+    check_positive("eps", eps)
+    if fmax is not None:
+        check_positive("fmax", fmax)
+    for name in ("ms", "mu"):
+        v = check_nonnegative(f"uncertainty.{name}", getattr(uncertainty, name))
+        if v >= getattr(car, name):
+            raise ValueError(f"uncertainty.{name}={v!r} must be smaller than car.{name}={getattr(car, name)!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+
+
+def _lmi_branch(method: str, plants: list[Any], sc: Scaling, delay: float, umax_s: Optional[float], eps: float,
+                solver: str, gamma_hi: float, rtol: float, search_delay: bool, opts: dict[str, Any]) -> dict[str, Any]:
+    """The LMI methods: gamma bisection, or InfeasibleDesignError naming the largest certified delay."""
+    if method != "brl" and delay == 0:
+        raise ValueError(f"method {method!r} needs delay > 0; use method='brl' for delay 0")
+    eps_d = opts.pop("eps_d", None) if method == "wirtinger" else None
+    delay_s = delay / sc.t0
+    prob = LMIProblem(method, plants, umax_s, eps, solver, 1e-8, **opts)
+    if isinstance(eps_d, str):
+        if eps_d != "search":
+            raise ValueError(f"eps_d must be a time [s], None or 'search', got {eps_d!r}")
+        eps_d = search_eps_d(prob, delay_s)
+    else:
+        eps_d = None if eps_d is None else float(eps_d) / sc.t0  # seconds -> scaled time
+    try:
+        res = lmi_design(plants, delay_s, method=method, umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi,
+                         rtol=rtol, eps_d=eps_d, problem=prob, **opts)
+    except InfeasibleDesignError:
+        if prob.statuses and all(st == "solver_error" for st in prob.statuses):
+            raise SolverError(
+                f"method {method!r}: solver {solver} failed on every solve (status solver_error) at delay "
+                f"{delay * 1e3:.4g} ms; hint: the problem may be badly scaled or at the edge of feasibility, "
+                "try another delay or solver='CLARABEL'",
+                status="solver_error",
+                solver=solver,
+            ) from None
+        counts = {st: prob.statuses.count(st) for st in dict.fromkeys(prob.statuses)}
+        largest = (largest_certified_delay(prob, delay_s, gamma_hi) * sc.t0
+                   if (search_delay and method != "brl") else None)
+        msg = f"method {method!r}: no certificate at delay {delay * 1e3:.4g} ms"
+        if largest is not None:
+            msg += f"; largest certified delay {largest * 1e3:.3g} ms"
+        msg += f" (searched gamma <= {gamma_hi:g}, solver {solver}, statuses {counts})"
+        raise InfeasibleDesignError(msg, largest_delay=largest, method=method) from None
+    notes = ("brl certifies the delay-free loop only; verified at the requested delay"
+             if method == "brl" and delay > 0 else "")
+    return dict(K=sc.unscale_gain(res["K"]), gamma=res["gamma"], variables=res["variables"], status=res["status"],
+                certificate=True, notes=notes, solver=solver, eps_d=eps_d)
+
+
+def _direct_branch(car: QuarterCar, actuator: HydraulicActuator, uncertainty: Uncertainty, plants: list[Any],
+                   sc: Scaling, delay: float, zmax: float, umax_s: Optional[float], eps: float, fmax: Optional[float],
+                   solver: str, gamma_hi: float, direct_start: Optional[Sequence[float]], direct_margin: float,
+                   direct_maxiter: int, grid: int) -> dict[str, Any]:
+    """The direct search, started from an LMI design (or ``direct_start``); not a certificate."""
+    if direct_start is None:
+        K0 = None
+        for mth in ("wirtinger", "seed"):
+            try:
+                r0 = lmi_design(plants, max(delay, 1e-4) / sc.t0, method=mth, umax=umax_s, eps=eps, solver=solver,
+                                gamma_hi=gamma_hi, rtol=1e-2)
+                K0 = sc.unscale_gain(r0["K"])
+                break
+            except (InfeasibleDesignError, SolverError):
+                continue
+        if K0 is None:
+            K0 = SEED_K.copy()
+    else:
+        K0 = np.asarray(direct_start, float).ravel()
+    # search on the same mass grid as the verification (the swept norm is not convex in the
+    # masses, so the vertices alone are not enough: docs/synthesis.md, sec. 8)
+    grid_models = an.vertex_models(car, actuator, uncertainty, grid=max(grid, 2), zmax=zmax, fmax=fmax)
+    K, hmax, r = direct_search(grid_models, K0, delay, sc, direct_margin, direct_maxiter, 600)
+    if not math.isfinite(hmax) or hmax >= 1e3:
+        raise InfeasibleDesignError(f"direct search found no K with rightmost root <= -{direct_margin} at delay "
+                                    f"{delay * 1e3:.4g} ms", method="direct")
+    # gamma := the dense swept norm (3000 points + refinement) over the grid, i.e. what verify measures
+    gamma = max(an.hinf_norm_dde(m.A, m.B @ K.reshape(1, -1), m.B1, m.C1, delay)[0] for m in grid_models) * (1 + 1e-6)
+    if not math.isfinite(gamma):
+        raise InfeasibleDesignError(f"direct search ended on a gain unstable at delay {delay * 1e3:.4g} ms",
+                                    method="direct")
+    return dict(K=K, gamma=gamma, variables={}, status=("converged" if r.success else f"stopped: {r.message}"),
+                certificate=False, solver="scipy Nelder-Mead",
+                notes="direct search: not a Lyapunov certificate; peak bounds (z2, umax) are not enforced")
+
+
+def design_master(
+    car: QuarterCar = QuarterCar(),
+    actuator: HydraulicActuator = HydraulicActuator(),
+    uncertainty: Uncertainty = Uncertainty(),
+    delay: float = defaults.DELAY,
+    zmax: float = defaults.ZMAX,
+    umax: Optional[float] = defaults.UMAX,
+    eps: float = defaults.EPS,
+    method: str = "seed",
+    fmax: Optional[float] = None,
+    solver: str = "CLARABEL",
+    verify: bool = True,
+    *,
+    gamma_hi: float = 1e3,
+    rtol: float = 1e-3,
+    search_delay: bool = True,
+    direct_start: Optional[Sequence[float]] = None,
+    direct_margin: float = 0.5,
+    direct_maxiter: int = 400,
+    grid: int = 3,
+    **opts: Any,
+) -> MasterDesign:
+    """Design the robust H-infinity master gain v = K x (seed sec. III.A, corrected).
+
+    Parameters
+    ----------
+    car, actuator : QuarterCar, HydraulicActuator
+        The nominal parameters.
+    uncertainty : Uncertainty
+        The mass box [kg]; the LMIs hold at its four vertices.
+    delay : float
+        Input delay tau [s] (seed: 5 ms).
+    zmax : float
+        Deflection bound [m] of z2 (seed eq. 8).
+    umax : float or None
+        Bound on |v| = |K x| [m*sqrt(Pa)], as printed in the seed's (10)/(29)
+        (the seed calls it a force in N; docs/model.md erratum 13). None: no bound.
+    eps : float
+        Energy level epsilon of the peak bounds (28)-(29) [-].
+    method : str
+        "seed" (Theorem 2, corrected), "wirtinger" (less conservative), "brl"
+        (delay-free bounded real lemma) or "direct" (structured search, no certificate).
+    fmax : float, optional
+        Bound on the actuator force |S x5 / eta| [N], an extra z2 row (docs/synthesis.md, sec. 4).
+    solver : str
+        cvxpy SDP solver (default Clarabel).
+    verify : bool
+        Run :func:`verify_design` and raise if it fails.
+    gamma_hi : float
+        Largest gamma searched [1/s].
+    rtol : float
+        Relative tolerance of the gamma bisection.
+    search_delay : bool
+        When infeasible, bisect the largest certified delay for the message.
+    direct_start : array_like, optional
+        Start gain of the direct search (default: an LMI design).
+    direct_margin : float
+        The direct search's rightmost-root margin [1/s].
+    direct_maxiter : int
+        Nelder-Mead iterations of the direct search.
+    grid : int
+        Mass grid n x n of the verification (and of the direct search).
+    **opts
+        To the LMI builder: ``rho``, ``qbar`` for "seed"; ``eps_d`` [s] or "search" for "wirtinger".
+
+    Returns
+    -------
+    MasterDesign
+
+    Raises
+    ------
+    ValueError
+        A bad specification.
+    InfeasibleDesignError
+        No certificate; the message gives the largest certified delay.
+    SolverError
+        The solver is missing or failed on every solve.
+    DesignVerificationError
+        The verification failed.
+    """
+    check_spec(uncertainty, car, delay, zmax, umax, eps, fmax, method)
+    delay = float(delay)
+    verts = tuple(uncertainty.vertices(car))
+    models = [an.linear_model(car, actuator, ms, mu, zmax=zmax, fmax=fmax) for ms, mu in verts]
+    # time unit = the delay (delay_s = 1): the seed's A has entries up to ~1.5e3 1/s, tau A ~ 1 is well scaled
+    sc = Scaling.for_plants(models, umax, t0=delay if delay > 0 else 0.005)
+    plants = [sc.plant(m) for m in models]
+    umax_s = None if umax is None else float(umax) / sc.su  # |v| <= umax <=> |v_s| <= umax / su
+    spec = dict(car=car, actuator=actuator, uncertainty=uncertainty, delay=delay, zmax=zmax, umax=umax, eps=eps,
+                fmax=fmax)
+    t0 = time.perf_counter()
+    if method == "direct":
+        out = _direct_branch(car, actuator, uncertainty, plants, sc, delay, zmax, umax_s, eps, fmax, solver,
+                             gamma_hi, direct_start, direct_margin, direct_maxiter, grid)
+    else:
+        out = _lmi_branch(method, plants, sc, delay, umax_s, eps, solver, gamma_hi, rtol, search_delay, opts)
+        spec["eps_d"], spec["opts"] = out["eps_d"], dict(opts)
+    design = MasterDesign(
+        K=np.asarray(out["K"], float).ravel(), gamma=float(out["gamma"]), variables=out["variables"],
+        vertices=verts, method=method, solver=out["solver"], status=out["status"],
+        solve_time=time.perf_counter() - t0, verification=None, certificate=out["certificate"], delay=delay,
+        spec=spec, scaling=sc, lmi_margin=None, notes=out["notes"],
+    )
+    if verify:
+        # check 1 (LMI blocks rebuilt in numpy from the returned variables) + checks 2-4
+        rep = verify_design(design, grid=grid, raise_on_fail=True)
+        design = _replace(design, verification=rep, lmi_margin=rep.lmi_margin)
+    return design
+
+
+def verify_design(design: MasterDesign, *, grid: int = 3, raise_on_fail: bool = True) -> an.VerificationReport:
+    """Re-run the four checks of a design from its returned matrices only.
+
+    1. LMI margins: every block rebuilt in numpy from ``design.variables``
+       (worst eigenvalue must be < 0), and K must equal the gain those variables
+       define (K_bar P_bar^-1 or K_bar X^-1, mapped back through the scaling);
+    2-4. stability on the vertices and a grid, swept H-infinity <= gamma, delay
+       margin >= delay (``suspension.analysis.verify``).
+    """
+    lmi_m = None
+    extra = []
+    if design.certificate and design.variables:
+        sc = design.scaling
+        spec = design.spec
+        models = [an.linear_model(spec["car"], spec["actuator"], ms, mu, zmax=spec["zmax"], fmax=spec["fmax"]) for ms, mu in design.vertices]
+        plants = [sc.plant(m) for m in models]
+        umax_s = None if spec["umax"] is None else spec["umax"] / sc.su
+        tau_s = 0.0 if design.method == "brl" else design.delay / sc.t0
+        eps_d = spec.get("eps_d")
+        lmi_m, where = lmi_margin(design.method, design.variables, plants, tau_s, design.gamma**2, umax_s, spec["eps"], eps_d=eps_d, **spec.get("opts", {}))
+        K_impl = sc.unscale_gain(gain_from_variables(design.method, design.variables))
+        if not np.allclose(K_impl, design.K, rtol=1e-6, atol=1e-9 * max(1.0, float(np.abs(K_impl).max()))):
+            extra.append(f"K {design.K} differs from the gain of the LMI variables {K_impl}")
+    spec = design.spec
+    rep = an.verify(design.K, spec["car"], spec["actuator"], spec["uncertainty"], design.delay, design.gamma, grid=grid, lmi_margin=lmi_m, raise_on_fail=False)
+    if extra:
+        rep = _replace(rep, failures=rep.failures + tuple(extra), checks={**rep.checks, "gain": False})
+    if raise_on_fail and not rep.passed:
+        raise DesignVerificationError("design failed verification:\n" + rep.summary(), rep)
+    return rep
