@@ -28,6 +28,7 @@ trajectory and for a batch on both cores.
 Run from outside the source tree (so that the installed package is imported):
     cd /tmp && python /work/main/benches/compare.py [--quick]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,7 +41,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 import suspension
-from suspension import HydraulicActuator, MasterSlave, QuarterCar, SEED_K, simulate
+from suspension import SEED_K, HydraulicActuator, MasterSlave, QuarterCar, simulate
 from suspension.roads import Bump
 
 try:
@@ -60,12 +61,32 @@ ROAD = Bump()  # 60 mm, 8 Hz, from t = 0
 def params_array() -> np.ndarray:
     c, a = CAR, ACT
     h1, gam, tau0, (tmin, tmax) = CTRL.h1, CTRL.gamma_tau, CTRL.tau_hat0, CTRL.tau_bounds
-    return np.array([
-        c.ms, c.mu, c.ks, c.kt, c.cs, c.ct,
-        a.ps, a.area, a.eta, a.alpha, a.beta, a.sigma, a.tau, a.w0_floor,
-        h1, gam, tau0, tmin, tmax,
-        ROAD.height, ROAD.frequency, ROAD.start,
-    ])
+    return np.array(
+        [
+            c.ms,
+            c.mu,
+            c.ks,
+            c.kt,
+            c.cs,
+            c.ct,
+            a.ps,
+            a.area,
+            a.eta,
+            a.alpha,
+            a.beta,
+            a.sigma,
+            a.tau,
+            a.w0_floor,
+            h1,
+            gam,
+            tau0,
+            tmin,
+            tmax,
+            ROAD.height,
+            ROAD.frequency,
+            ROAD.start,
+        ]
+    )
 
 
 def loop(p, K, n_steps, dt, n_delay, out):
@@ -94,11 +115,22 @@ def loop(p, K, n_steps, dt, n_delay, out):
         fa = area / eta * y5
         sg = 1.0 if y6 > 0.0 else (-1.0 if y6 < 0.0 else 0.0)
         w0 = math.sqrt(max(ps - sg * y5 / eta, floor * floor))
-        return (rel, y4 - rv, (-fs + fa) / ms, (fs - kt * y2 - ct * (y4 - rv) - fa) / mu,
-                -beta * y5 - eta * alpha * area * rel + eta * sigma * y6 * w0, (u - y6) / tau)
+        return (
+            rel,
+            y4 - rv,
+            (-fs + fa) / ms,
+            (fs - kt * y2 - ct * (y4 - rv) - fa) / mu,
+            -beta * y5 - eta * alpha * area * rel + eta * sigma * y6 * w0,
+            (u - y6) / tau,
+        )
 
     for k in range(n_steps + 1):
-        out[k, 0] = x1; out[k, 1] = x2; out[k, 2] = x3; out[k, 3] = x4; out[k, 4] = x5; out[k, 5] = x6
+        out[k, 0] = x1
+        out[k, 1] = x2
+        out[k, 2] = x3
+        out[k, 3] = x4
+        out[k, 4] = x5
+        out[k, 5] = x6
         if k == n_steps:
             break
         t = k * dt
@@ -174,8 +206,14 @@ def run_scipy(n_steps: int) -> np.ndarray:
         fa = area / eta * y[4]
         w0 = math.sqrt(max(ps - np.sign(y[5]) * y[4] / eta, floor * floor))
         rv = road_v(t)
-        return [rel, y[3] - rv, (-fs + fa) / ms, (fs - kt * y[1] - ct * (y[3] - rv) - fa) / mu,
-                -beta * y[4] - eta * alpha * area * rel + eta * sigma * y[5] * w0, (u - y[5]) / tau]
+        return [
+            rel,
+            y[3] - rv,
+            (-fs + fa) / ms,
+            (fs - kt * y[1] - ct * (y[3] - rv) - fa) / mu,
+            -beta * y[4] - eta * alpha * area * rel + eta * sigma * y[5] * w0,
+            (u - y[5]) / tau,
+        ]
 
     atol = np.array([1e-10, 1e-10, 1e-8, 1e-8, 1e-10, 1e-12])
     x = np.zeros(6)
@@ -207,14 +245,23 @@ def batch_args(n_runs: int) -> dict:
 
     one = np.ones(n_runs)
     return dict(
-        car=CAR, actuator=ACT, slave=CTRL,
-        ms=CAR.ms * one, mu=CAR.mu * one, tau=ACT.tau * one, delay=DELAY * one,
+        car=CAR,
+        actuator=ACT,
+        slave=CTRL,
+        ms=CAR.ms * one,
+        mu=CAR.mu * one,
+        tau=ACT.tau * one,
+        delay=DELAY * one,
         controller=np.full(n_runs, int(_core.ControllerKind.MASTER_SLAVE), dtype=np.int64),
-        h1=CTRL.h1 * one, gamma_tau=CTRL.gamma_tau * one, tau_hat0=CTRL.tau_hat0 * one,
+        h1=CTRL.h1 * one,
+        gamma_tau=CTRL.gamma_tau * one,
+        tau_hat0=CTRL.tau_hat0 * one,
         road=np.full(n_runs, int(_core.RoadKind.BUMP), dtype=np.int64),
         road_params=np.tile([ROAD.height, ROAD.frequency, ROAD.start], (n_runs, 1)).astype(float),
-        road_seed=np.zeros(n_runs, dtype=np.uint64), run_index=np.arange(n_runs, dtype=np.uint64),
-        dt=DT, n_steps=round(T_END / DT),
+        road_seed=np.zeros(n_runs, dtype=np.uint64),
+        run_index=np.arange(n_runs, dtype=np.uint64),
+        dt=DT,
+        n_steps=round(T_END / DT),
     )
 
 
@@ -245,10 +292,15 @@ def main() -> int:
     n = round(T_END / DT)
     n_py = 1000 if args.quick else 3000  # python loop: 0.1 / 0.3 s of the 3 s, scaled
     n_sp = 200 if args.quick else 1000  # solve_ivp: 0.02 / 0.1 s, scaled
-    print(f"suspension {suspension.__version__}, numpy {np.__version__}, numba {getattr(numba, '__version__', 'absent')}, "
-          f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs")
-    print(f"closed loop: seed car/actuator, MasterSlave(SEED_K, h1=200, gamma_tau=0.05), delay {DELAY*1e3:g} ms, "
-          f"bump {ROAD.height*1e3:g} mm {ROAD.frequency:g} Hz, {T_END:g} s at dt={DT:g} ({n} steps)\n")
+    print(
+        f"suspension {suspension.__version__}, numpy {np.__version__}, "
+        f"numba {getattr(numba, '__version__', 'absent')}, "
+        f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs"
+    )
+    print(
+        f"closed loop: seed car/actuator, MasterSlave(SEED_K, h1=200, gamma_tau=0.05), delay {DELAY * 1e3:g} ms, "
+        f"bump {ROAD.height * 1e3:g} mm {ROAD.frequency:g} Hz, {T_END:g} s at dt={DT:g} ({n} steps)\n"
+    )
 
     # ---- agreement ---------------------------------------------------------
     core = run_core().states
@@ -293,8 +345,10 @@ def main() -> int:
         ratio = f"core is {t / t_core:8.1f}x faster" if i >= (2 if t_metrics is not None else 1) else " " * 26
         print(f"  {name:18s} {t * 1e3:10.2f} ms  {t / n * 1e9:10.1f} ns/step   {ratio}   [{how}]")
     if t_metrics is not None and numba is not None:
-        print(f"  (numba's loop keeps 6 arrays and no metrics; against the core's metrics-only run it is "
-              f"{t_nb / t_metrics:.2f}x the core's time)")
+        print(
+            f"  (numba's loop keeps 6 arrays and no metrics; against the core's metrics-only run it is "
+            f"{t_nb / t_metrics:.2f}x the core's time)"
+        )
 
     # ---- timing, a batch on both cores -----------------------------------
     nb_runs = args.batch
@@ -312,34 +366,46 @@ def main() -> int:
                 print(f"  simulate_batch(lanes={lanes}) disagrees with simulate: not timing it", file=sys.stderr)
                 return 1
         for lanes, label in ((None, "SIMD lane kernel"), (1, "scalar loop per run")):
-            t = best_of(lambda: core_batch(**kw, threads=workers, lanes=lanes), 3)
-            print(f"  suspension core    {t:8.3f} s  {t / (nb_runs * n) * 1e9:8.2f} ns/trajectory-step  "
-                  f"[suspension._core.simulate_batch(threads=2, lanes={lanes}): {label}; metrics bit-identical to simulate]")
+            t = best_of(lambda lanes=lanes: core_batch(**kw, threads=workers, lanes=lanes), 3)
+            print(
+                f"  suspension core    {t:8.3f} s  {t / (nb_runs * n) * 1e9:8.2f} ns/trajectory-step  "
+                f"[suspension._core.simulate_batch(threads=2, lanes={lanes}): {label}; "
+                "metrics bit-identical to simulate]"
+            )
             if lanes is None:
                 tb_core = t
+
     def core_pool():
         with ThreadPoolExecutor(workers) as ex:
             list(ex.map(lambda _: run_core(), range(nb_runs)))
 
     t_pool = best_of(core_pool, 2)
-    print(f"  suspension core    {t_pool:8.3f} s  {t_pool / (nb_runs * n) * 1e9:8.2f} ns/trajectory-step  "
-          f"[ThreadPoolExecutor(2) over suspension.simulate, trajectories recorded; the core releases the GIL]")
+    print(
+        f"  suspension core    {t_pool:8.3f} s  {t_pool / (nb_runs * n) * 1e9:8.2f} ns/trajectory-step  "
+        f"[ThreadPoolExecutor(2) over suspension.simulate, trajectories recorded; the core releases the GIL]"
+    )
     if tb_core is None:
         tb_core = t_pool
     if numba is not None:
+
         def numba_pool():
             with ThreadPoolExecutor(workers) as ex:
                 list(ex.map(lambda _: run_numba(n), range(nb_runs)))
 
         tb_nb = best_of(numba_pool, 2)
-        print(f"  numba njit loop    {tb_nb:8.3f} s  {tb_nb / (nb_runs * n) * 1e9:8.2f} ns/trajectory-step  "
-              f"[ThreadPoolExecutor(2), njit(nogil=True)]   core is {tb_nb / tb_core:.1f}x faster")
+        print(
+            f"  numba njit loop    {tb_nb:8.3f} s  {tb_nb / (nb_runs * n) * 1e9:8.2f} ns/trajectory-step  "
+            f"[ThreadPoolExecutor(2), njit(nogil=True)]   core is {tb_nb / tb_core:.1f}x faster"
+        )
     # Python and solve_ivp hold the GIL: the best a user gets is one process per core,
     # i.e. at most the single-trajectory time / 2 per run (not run here: estimated).
     for name, t in (("python RK4 loop", t_py), ("scipy solve_ivp", t_sp)):
         tb = t * nb_runs / workers
-        print(f"  {name:18s} {tb:8.1f} s  {tb / (nb_runs * n) * 1e9:8.1f} ns/trajectory-step  "
-              f"[estimated: single-run time x {nb_runs} / 2 processes, ideal scaling]   core is {tb / tb_core:.0f}x faster")
+        print(
+            f"  {name:18s} {tb:8.1f} s  {tb / (nb_runs * n) * 1e9:8.1f} ns/trajectory-step  "
+            f"[estimated: single-run time x {nb_runs} / 2 processes, ideal scaling]   "
+            f"core is {tb / tb_core:.0f}x faster"
+        )
     return 0
 
 

@@ -14,6 +14,7 @@ scalar path) hashed over every metric; the analysis of the published gain
 hashed over ``repr`` of the floats. Only the public API is used, so the
 script runs unchanged on both sides of a refactor.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -54,14 +55,23 @@ def single_runs() -> str:
 
 def batches() -> str:
     mc = s.montecarlo
-    smp = mc.sample(40, {"ms": mc.Uniform(778.0, 1168.0), "mu": mc.Uniform(89.0, 139.0),
-                         "tau": mc.Uniform(0.025, 0.045), "delay": mc.Choice([0.0, 0.002, 0.005])},
-                    method="lhs", seed=5)
+    smp = mc.sample(
+        40,
+        {
+            "ms": mc.Uniform(778.0, 1168.0),
+            "mu": mc.Uniform(89.0, 139.0),
+            "tau": mc.Uniform(0.025, 0.045),
+            "delay": mc.Choice([0.0, 0.002, 0.005]),
+        },
+        method="lhs",
+        seed=5,
+    )
     parts = []
     for road in ("bump", s.roads.iso8608("D", 25.0)):
         for lanes in (None, 1):
-            r = s.monte_carlo(K5, smp, road=road, t_end=0.5, seed=9, chunk_size=17, threads=2, lanes=lanes,
-                              progress=False)
+            r = s.monte_carlo(
+                K5, smp, road=road, t_end=0.5, seed=9, chunk_size=17, threads=2, lanes=lanes, progress=False
+            )
             parts += [r.metrics[k] for k in sorted(r.metrics)]
     return _h(parts)
 
@@ -90,8 +100,7 @@ def designs() -> str:
 
 def main() -> int:
     got = {}
-    for name, fn in (("single runs", single_runs), ("batches", batches), ("analysis", analysis),
-                     ("designs", designs)):
+    for name, fn in (("single runs", single_runs), ("batches", batches), ("analysis", analysis), ("designs", designs)):
         got[name] = fn()
         print(f"{name:12s} {got[name]}", flush=True)
     print(f"{'total':12s} {_h(list(got.values()))}")

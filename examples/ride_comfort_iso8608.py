@@ -8,6 +8,7 @@ acceleration and the share of runs that break a constraint.
 
     python examples/ride_comfort_iso8608.py --n 500 --classes A,B,C,D --speed 20
 """
+
 import argparse
 
 import numpy as np
@@ -16,8 +17,14 @@ import suspension as sp
 from suspension import montecarlo as mc
 
 # ISO 2631-1 annex C: indicative comfort reactions to the weighted RMS [m/s^2].
-COMFORT = [(0.315, "not uncomfortable"), (0.63, "a little uncomfortable"), (1.0, "fairly uncomfortable"),
-           (1.6, "uncomfortable"), (2.5, "very uncomfortable"), (np.inf, "extremely uncomfortable")]
+COMFORT = [
+    (0.315, "not uncomfortable"),
+    (0.63, "a little uncomfortable"),
+    (1.0, "fairly uncomfortable"),
+    (1.6, "uncomfortable"),
+    (2.5, "very uncomfortable"),
+    (np.inf, "extremely uncomfortable"),
+]
 
 
 def comfort(a):
@@ -35,8 +42,11 @@ def main():
     a = ap.parse_args()
 
     samples = mc.mass_box(a.n, seed=2)
-    controllers = {"passive": sp.Passive(), "closed valve": sp.ValveCommand(0.0),
-                   "master-slave": sp.MasterSlave(sp.SEED_K)}
+    controllers = {
+        "passive": sp.Passive(),
+        "closed valve": sp.ValveCommand(0.0),
+        "master-slave": sp.MasterSlave(sp.SEED_K),
+    }
     rows, dists = [], {}
     for cls in a.classes.split(","):
         road = mc.ISO8608(cls.strip(), a.speed)

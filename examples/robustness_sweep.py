@@ -11,6 +11,7 @@ the violation rate per delay.
     python examples/robustness_sweep.py --n 4096 --design   # a fresh design_master() gain
     python examples/robustness_sweep.py --n 4096 --out sweep/   # resumable: rerun with --resume
 """
+
 import argparse
 
 import numpy as np
@@ -38,14 +39,20 @@ def main():
         K = sp.SEED_K
     car, box = sp.QuarterCar(), sp.Uncertainty()
     delays = [round(d, 6) for d in np.arange(0.0, a.delay_max + 1e-12, 0.001)]
-    samples = mc.sample(a.n, {
-        "ms": mc.Uniform(car.ms - box.ms, car.ms + box.ms),
-        "mu": mc.Uniform(car.mu - box.mu, car.mu + box.mu),
-        "tau": mc.Uniform(0.8 / 30, 1.2 / 30),
-        "delay": mc.Choice(delays),
-    }, method="sobol", seed=1)
-    r = mc.monte_carlo(K, samples, road=sp.roads.bump(), t_end=a.t_end, chunk_size=256, out=a.out,
-                       resume=a.resume, progress=False)
+    samples = mc.sample(
+        a.n,
+        {
+            "ms": mc.Uniform(car.ms - box.ms, car.ms + box.ms),
+            "mu": mc.Uniform(car.mu - box.mu, car.mu + box.mu),
+            "tau": mc.Uniform(0.8 / 30, 1.2 / 30),
+            "delay": mc.Choice(delays),
+        },
+        method="sobol",
+        seed=1,
+    )
+    r = mc.monte_carlo(
+        K, samples, road=sp.roads.bump(), t_end=a.t_end, chunk_size=256, out=a.out, resume=a.resume, progress=False
+    )
     print(f"K = {np.array2string(np.asarray(K), precision=4)}")
     print(r.summary())
     viol = r.violations()

@@ -4,6 +4,7 @@ Under CI (the ``CI`` environment variable set) hypothesis runs derandomised,
 so a submission's result does not depend on the draw; locally it explores
 new cases each run (and keeps failures in its example database).
 """
+
 import os
 
 from hypothesis import settings

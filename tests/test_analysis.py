@@ -1,4 +1,5 @@
 """Tests of suspension.analysis against independent references (Lambert W, scipy.signal, brute force)."""
+
 from __future__ import annotations
 
 import math

@@ -3,6 +3,7 @@ the value; nothing may crash (no PanicException, no TypeError/OverflowError, no 
 
 Run from outside the source tree:  cd /tmp && python -m pytest /work/main/tests/test_bad_inputs.py
 """
+
 from __future__ import annotations
 
 import math
@@ -66,6 +67,7 @@ def test_actuator_positive(field, value):
 # Run settings
 # ----------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("value", BAD_POSITIVE)
 def test_dt(value):
     raises_named(lambda: s.simulate(t_end=0.01, dt=value), "dt", value=value)
@@ -105,8 +107,12 @@ def test_output_scales(field, value):
 # Gains, arrays
 # ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("K", [np.zeros(4), np.zeros(6), np.zeros((5, 2)), np.zeros((2, 5)), np.zeros((5, 1, 1)), []],
-                         ids=["4", "6", "5x2", "2x5", "5x1x1", "empty"])
+
+@pytest.mark.parametrize(
+    "K",
+    [np.zeros(4), np.zeros(6), np.zeros((5, 2)), np.zeros((2, 5)), np.zeros((5, 1, 1)), []],
+    ids=["4", "6", "5x2", "2x5", "5x1x1", "empty"],
+)
 def test_gain_wrong_shape(K):
     raises_named(lambda: s.MasterSlave(K), "K", value=None)
     with pytest.raises(ValueError) as ei:
@@ -127,8 +133,11 @@ def test_valve_command_nan():
     u[37] = NAN
     raises_named(lambda: s.simulate(controller=s.ValveCommand(u), **SHORT), "ValveCommand.u", "37", value=NAN)
     raises_named(lambda: s.simulate(controller=s.ValveCommand(NAN), **SHORT), "ValveCommand.u", value=NAN)
-    raises_named(lambda: s.simulate(controller=s.ValveCommand(lambda t: np.where(t > 0.00495, np.inf, 0.0)), **SHORT),
-                 "ValveCommand.u", value=INF)
+    raises_named(
+        lambda: s.simulate(controller=s.ValveCommand(lambda t: np.where(t > 0.00495, np.inf, 0.0)), **SHORT),
+        "ValveCommand.u",
+        value=INF,
+    )
 
 
 def test_valve_command_too_short():
@@ -169,13 +178,16 @@ def test_slave_scalars(field, value):
     raises_named(lambda: s.MasterSlave(s.SEED_K, **{field: value}), field, value=value)
 
 
-@pytest.mark.parametrize("make,name", [
-    (lambda: roads.bump(height=NAN), "bump height"),
-    (lambda: roads.bump(frequency=0.0), "bump frequency"),
-    (lambda: roads.bump(start=-1.0), "bump start"),
-    (lambda: roads.sine(frequency=-1.0), "sine frequency"),
-    (lambda: roads.sine(amplitude=INF), "sine amplitude"),
-])
+@pytest.mark.parametrize(
+    "make,name",
+    [
+        (lambda: roads.bump(height=NAN), "bump height"),
+        (lambda: roads.bump(frequency=0.0), "bump frequency"),
+        (lambda: roads.bump(start=-1.0), "bump start"),
+        (lambda: roads.sine(frequency=-1.0), "sine frequency"),
+        (lambda: roads.sine(amplitude=INF), "sine amplitude"),
+    ],
+)
 def test_road_parameters(make, name):
     raises_named(make, name)
 
@@ -189,6 +201,7 @@ def test_wrong_object_types(kw):
 # ----------------------------------------------------------------------------
 # Bugs found by this suite and fixed (kept as regression tests)
 # ----------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("u", [np.zeros((101, 2)), lambda t: np.stack([t, t], 1)], ids=["array2d", "callable2d"])
 def test_valve_command_2d_is_rejected(u):
@@ -213,8 +226,11 @@ def test_profile_non_numeric():
     raises_named(lambda: roads.profile(["a", "b"]), "profile")
 
 
-@pytest.mark.parametrize("kw", [dict(t_end=1e30), dict(t_end=1e-3, dt=1e-300), dict(t_end=0.01, decimate=2 ** 70)],
-                         ids=["t_end_1e30", "dt_1e-300", "decimate_2^70"])
+@pytest.mark.parametrize(
+    "kw",
+    [dict(t_end=1e30), dict(t_end=1e-3, dt=1e-300), dict(t_end=0.01, decimate=2**70)],
+    ids=["t_end_1e30", "dt_1e-300", "decimate_2^70"],
+)
 def test_absurd_run_length_is_value_error(kw):
     with pytest.raises(ValueError):
         s.simulate(**kw)
@@ -236,6 +252,7 @@ def test_huge_recorded_run_does_not_abort_the_interpreter():
 # The binding itself
 # ----------------------------------------------------------------------------
 
+
 def test_panic_probe_is_runtime_error_not_panic_exception():
     with pytest.raises(BaseException) as ei:
         _core._panic_probe()
@@ -246,8 +263,17 @@ def test_panic_probe_is_runtime_error_not_panic_exception():
 
 
 _CAR = dict(ms=973.0, mu=114.0, ks=42720.0, kt=101115.0, cs=1095.0, ct=14.6, g=9.81)
-_ACT = dict(ps=10342500.0, area=3.35e-4, eta=1e-7, alpha=4.515e13, beta=1.0, sigma=1.545e9, tau=1 / 30,
-            xv_max=None, w0_floor=1.0)
+_ACT = dict(
+    ps=10342500.0,
+    area=3.35e-4,
+    eta=1e-7,
+    alpha=4.515e13,
+    beta=1.0,
+    sigma=1.545e9,
+    tau=1 / 30,
+    xv_max=None,
+    w0_floor=1.0,
+)
 _SLAVE = dict(K=np.zeros(5), h1=200.0, gamma_tau=0.05, tau_hat0=1 / 30, tau_bounds=(0.01, 0.1))
 
 
@@ -269,10 +295,22 @@ def _core_call(**over):
 
 def _batch_call(**over):
     n = 3
-    cols = dict(ms=np.full(n, 973.0), mu=np.full(n, 114.0), tau=np.full(n, 1 / 30), delay=np.zeros(n),
-                controller=np.full(n, int(_core.ControllerKind.PASSIVE)), h1=np.ones(n), gamma_tau=np.zeros(n),
-                tau_hat0=np.ones(n), road=np.full(n, int(_core.RoadKind.FLAT)), road_params=np.zeros((n, 3)),
-                road_seed=np.zeros(n, np.uint64), run_index=np.arange(n, dtype=np.uint64), dt=1e-4, n_steps=10)
+    cols = dict(
+        ms=np.full(n, 973.0),
+        mu=np.full(n, 114.0),
+        tau=np.full(n, 1 / 30),
+        delay=np.zeros(n),
+        controller=np.full(n, int(_core.ControllerKind.PASSIVE)),
+        h1=np.ones(n),
+        gamma_tau=np.zeros(n),
+        tau_hat0=np.ones(n),
+        road=np.full(n, int(_core.RoadKind.FLAT)),
+        road_params=np.zeros((n, 3)),
+        road_seed=np.zeros(n, np.uint64),
+        run_index=np.arange(n, dtype=np.uint64),
+        dt=1e-4,
+        n_steps=10,
+    )
     slave = over.pop("slave", None)
     cols.update(over)
     return _core.simulate_batch(_ns(_CAR), _ns(_ACT), slave, **cols)
@@ -282,37 +320,45 @@ MS = _core.ControllerKind.MASTER_SLAVE
 VC = _core.ControllerKind.VALVE_COMMAND
 
 
-@pytest.mark.parametrize("over,name", [
-    (dict(n_steps=0), "n_steps"),
-    (dict(decimate=0), "decimate"),
-    (dict(dt=NAN), "dt"),
-    (dict(road=_core.RoadKind.BUMP, road_params=[0.06]), "road_params"),
-    (dict(road=_core.RoadKind.ISO8608, road_params=[9.0, 20.0, 0.01]), "road class"),
-    (dict(road=_core.RoadKind.PROFILE), "profile"),
-    (dict(road=_core.RoadKind.PROFILE, profile=np.zeros(5)), "profile length"),
-    (dict(ctrl=VC), "valve"),
-    (dict(ctrl=VC, valve=np.zeros(3)), "valve command length"),
-    (dict(ctrl=MS), "slave"),
-    (dict(ctrl=MS, slave=_ns(_SLAVE, K=np.zeros(4))), "K"),
-    (dict(ctrl=MS, slave=_ns(_SLAVE, tau_hat0=0.5)), "tau_hat0"),
-    (dict(car=dict(ms=0.0)), "ms"),
-    (dict(act=dict(ps=-1.0)), "ps"),
-    (dict(x0=[0, 0, NAN, 0, 0, 0]), "x0[2]"),
-])
+@pytest.mark.parametrize(
+    "over,name",
+    [
+        (dict(n_steps=0), "n_steps"),
+        (dict(decimate=0), "decimate"),
+        (dict(dt=NAN), "dt"),
+        (dict(road=_core.RoadKind.BUMP, road_params=[0.06]), "road_params"),
+        (dict(road=_core.RoadKind.ISO8608, road_params=[9.0, 20.0, 0.01]), "road class"),
+        (dict(road=_core.RoadKind.PROFILE), "profile"),
+        (dict(road=_core.RoadKind.PROFILE, profile=np.zeros(5)), "profile length"),
+        (dict(ctrl=VC), "valve"),
+        (dict(ctrl=VC, valve=np.zeros(3)), "valve command length"),
+        (dict(ctrl=MS), "slave"),
+        (dict(ctrl=MS, slave=_ns(_SLAVE, K=np.zeros(4))), "K"),
+        (dict(ctrl=MS, slave=_ns(_SLAVE, tau_hat0=0.5)), "tau_hat0"),
+        (dict(car=dict(ms=0.0)), "ms"),
+        (dict(act=dict(ps=-1.0)), "ps"),
+        (dict(x0=[0, 0, NAN, 0, 0, 0]), "x0[2]"),
+    ],
+)
 def test_core_validates_without_the_python_layer(over, name):
     """The compiled core validates on its own (a second line of defence): ValueError naming the input."""
     raises_named(lambda: _core_call(**over), name)
 
 
-@pytest.mark.parametrize("over,name", [
-    (dict(controller=np.full(3, 7)), "controller kind"),
-    (dict(controller=np.full(3, int(VC))), "controller kind"),
-    (dict(controller=np.full(3, int(MS))), "slave"),
-    (dict(road=np.full(3, 9)), "road kind"),
-    (dict(ms=np.array([973.0, -1.0, 973.0])), "row 1: ms"),
-    (dict(road=np.array([0, 4, 0]), road_params=np.array([[0, 0, 0], [9.0, 20.0, 0.01], [0, 0, 0]])),
-     "row 1: road class"),
-])
+@pytest.mark.parametrize(
+    "over,name",
+    [
+        (dict(controller=np.full(3, 7)), "controller kind"),
+        (dict(controller=np.full(3, int(VC))), "controller kind"),
+        (dict(controller=np.full(3, int(MS))), "slave"),
+        (dict(road=np.full(3, 9)), "road kind"),
+        (dict(ms=np.array([973.0, -1.0, 973.0])), "row 1: ms"),
+        (
+            dict(road=np.array([0, 4, 0]), road_params=np.array([[0, 0, 0], [9.0, 20.0, 0.01], [0, 0, 0]])),
+            "row 1: road class",
+        ),
+    ],
+)
 def test_core_batch_validates_without_the_python_layer(over, name):
     raises_named(lambda: _batch_call(**over), name)
 
@@ -338,26 +384,42 @@ def runs(draw):
     nsteps = draw(st.integers(1, 300))
     good_dt = isinstance(dt, float) and math.isfinite(dt) and dt > 0
     t_end = draw(g(st.just(nsteps * dt if good_dt else 0.1)))
-    car_kw = draw(st.dictionaries(st.sampled_from(["ms", "mu", "ks", "kt", "cs", "ct", "g"]),
-                                  g(st.floats(1e-3, 1e6), 12), max_size=3))
-    act_kw = draw(st.dictionaries(st.sampled_from(["ps", "area", "eta", "alpha", "beta", "sigma", "tau", "xv_max",
-                                                   "w0_floor"]),
-                                  g(st.floats(1e-9, 1e14), 12), max_size=3))
+    car_kw = draw(
+        st.dictionaries(
+            st.sampled_from(["ms", "mu", "ks", "kt", "cs", "ct", "g"]), g(st.floats(1e-3, 1e6), 12), max_size=3
+        )
+    )
+    act_kw = draw(
+        st.dictionaries(
+            st.sampled_from(["ps", "area", "eta", "alpha", "beta", "sigma", "tau", "xv_max", "w0_floor"]),
+            g(st.floats(1e-9, 1e14), 12),
+            max_size=3,
+        )
+    )
     kind = draw(st.sampled_from(["passive", "valve", "valve_fn", "ms", "ms"]))
     n = nsteps
     if kind == "passive":
         ctrl = lambda: s.Passive()
     elif kind == "valve":
-        u = draw(st.one_of(g(st.floats(-1e-3, 1e-3)),
-                           st.lists(g(st.floats(-1e-3, 1e-3), 50), min_size=0, max_size=n + 2).map(np.array)))
+        u = draw(
+            st.one_of(
+                g(st.floats(-1e-3, 1e-3)),
+                st.lists(g(st.floats(-1e-3, 1e-3), 50), min_size=0, max_size=n + 2).map(np.array),
+            )
+        )
         ctrl = lambda: s.ValveCommand(u)
     elif kind == "valve_fn":
         amp = draw(g(st.floats(-1e-3, 1e-3)))
         ctrl = lambda: s.ValveCommand(lambda t: amp * np.sin(40 * t))
     else:
-        K = draw(st.one_of(st.lists(g(st.floats(-100, 100), 20), min_size=4, max_size=6),
-                           st.sampled_from([np.zeros((5, 2)), np.zeros((1, 5)), np.zeros((5, 1)), s.SEED_K,
-                                            100 * s.SEED_K, -s.SEED_K])))
+        K = draw(
+            st.one_of(
+                st.lists(g(st.floats(-100, 100), 20), min_size=4, max_size=6),
+                st.sampled_from(
+                    [np.zeros((5, 2)), np.zeros((1, 5)), np.zeros((5, 1)), s.SEED_K, 100 * s.SEED_K, -s.SEED_K]
+                ),
+            )
+        )
         h1 = draw(g(st.floats(1e-3, 1e4)))
         gam = draw(g(st.floats(0, 1e9)))
         lo = draw(g(st.floats(1e-3, 0.05)))
@@ -377,10 +439,13 @@ def runs(draw):
         heights = draw(st.lists(g(st.floats(-0.1, 0.1), 100), min_size=m, max_size=m))
         road = lambda: roads.profile(np.array(heights, dtype=float), dt=dt)
     delay = draw(g(st.integers(0, 60).map(lambda k: k * (dt if good_dt else 1e-4))))
-    decimate = draw(st.one_of(st.integers(1, 50), st.integers(1, 50), st.integers(-2, 500), st.sampled_from([1.5, None])))
+    decimate = draw(
+        st.one_of(st.integers(1, 50), st.integers(1, 50), st.integers(-2, 500), st.sampled_from([1.5, None]))
+    )
     x0 = draw(st.one_of(st.none(), st.none(), st.lists(g(st.floats(-1e-2, 1e-2), 10), min_size=5, max_size=7)))
-    return dict(car_kw=car_kw, act_kw=act_kw, ctrl=ctrl, road=road, dt=dt, t_end=t_end, delay=delay,
-                decimate=decimate, x0=x0)
+    return dict(
+        car_kw=car_kw, act_kw=act_kw, ctrl=ctrl, road=road, dt=dt, t_end=t_end, delay=delay, decimate=decimate, x0=x0
+    )
 
 
 def _bounded(spec) -> bool:
@@ -405,8 +470,17 @@ def test_random_garbage_only_value_error(spec):
         act = s.HydraulicActuator(**spec["act_kw"])
         ctrl = spec["ctrl"]()
         road = spec["road"]()
-        r = s.simulate(car, act, ctrl, road, t_end=spec["t_end"], dt=spec["dt"], delay=spec["delay"],
-                       decimate=spec["decimate"], x0=spec["x0"])
+        r = s.simulate(
+            car,
+            act,
+            ctrl,
+            road,
+            t_end=spec["t_end"],
+            dt=spec["dt"],
+            delay=spec["delay"],
+            decimate=spec["decimate"],
+            x0=spec["x0"],
+        )
     except ValueError as e:
         assert type(e).__name__ != "PanicException"
         assert str(e)  # a message
@@ -429,17 +503,27 @@ pos = st.floats(min_value=5e-324, max_value=1e300, allow_nan=False, allow_infini
     act=st.fixed_dictionaries({k: pos for k in ("ps", "area", "eta", "alpha", "sigma", "tau", "w0_floor")}),
     K=st.lists(st.floats(-1e300, 1e300, allow_nan=False), min_size=5, max_size=5),
     x0=st.lists(st.floats(-1e300, 1e300, allow_nan=False), min_size=6, max_size=6),
-    h1=pos, gamma=st.floats(0, 1e300), height=st.floats(-1e300, 1e300, allow_nan=False),
-    delay_steps=st.integers(0, 50), n=st.integers(1, 200),
+    h1=pos,
+    gamma=st.floats(0, 1e300),
+    height=st.floats(-1e300, 1e300, allow_nan=False),
+    delay_steps=st.integers(0, 50),
+    n=st.integers(1, 200),
 )
 def test_extreme_valid_values_never_crash(car, act, K, x0, h1, gamma, height, delay_steps, n):
     """Every value inside its domain but extreme (1e-323 .. 1e300): the run returns
     (finite, or diverged with a time) or raises ValueError; never a panic or a crash."""
     dt = 1e-4
     try:
-        r = s.simulate(s.QuarterCar(**car), s.HydraulicActuator(**act),
-                       s.MasterSlave(K, h1=h1, gamma_tau=gamma), roads.bump(height),
-                       t_end=n * dt, dt=dt, delay=delay_steps * dt, x0=x0)
+        r = s.simulate(
+            s.QuarterCar(**car),
+            s.HydraulicActuator(**act),
+            s.MasterSlave(K, h1=h1, gamma_tau=gamma),
+            roads.bump(height),
+            t_end=n * dt,
+            dt=dt,
+            delay=delay_steps * dt,
+            x0=x0,
+        )
     except ValueError:
         event("ValueError")
         return

@@ -1,4 +1,5 @@
 """The `suspension` console script through a subprocess: bad options exit 2 with one line; happy paths."""
+
 from __future__ import annotations
 
 import json

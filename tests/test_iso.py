@@ -82,12 +82,10 @@ def test_iso8608_psd_matches_class(road_class, speed, run_index):
     worst = np.max(np.abs(log_ratios))
     mean = log_ratios.mean()
     assert abs(mean) < TOL_MEAN_LOG, (
-        f"class {road_class} at {speed} m/s: mean log PSD ratio {mean:+.3f} "
-        f"(per band {np.round(log_ratios, 3)})"
+        f"class {road_class} at {speed} m/s: mean log PSD ratio {mean:+.3f} (per band {np.round(log_ratios, 3)})"
     )
     assert worst < TOL_BAND_LOG, (
-        f"class {road_class} at {speed} m/s: worst band log ratio {worst:.3f} "
-        f"(per band {np.round(log_ratios, 3)})"
+        f"class {road_class} at {speed} m/s: worst band log ratio {worst:.3f} (per band {np.round(log_ratios, 3)})"
     )
 
 
@@ -116,9 +114,7 @@ def test_iso8608_determinism_and_runs():
     assert e.tobytes() == f.tobytes()
     # pinned: Iso8608::generate_run(dt, n, seed, run_index), i.e. the generator
     # Xoshiro256PlusPlus::seed_from_u64(run_seed(42, 3)) of rust/iso8608.rs
-    np.testing.assert_array_equal(
-        a[:3], [-0.005642307117992185, -0.004308322426741001, -0.00295650581779137]
-    )
+    np.testing.assert_array_equal(a[:3], [-0.005642307117992185, -0.004308322426741001, -0.00295650581779137])
 
 
 @pytest.mark.parametrize("bad", ["Z", "", "AB", "c1"])
@@ -145,10 +141,29 @@ def test_iso8608_bad_numbers_are_value_errors(kwargs):
 # ISO 2631-1:1997 Table 3, Wk weighting factors x 1000 at one-third-octave
 # band centres (principal range 0.5-80 Hz).
 WK_TABLE3 = {
-    0.5: 418, 0.63: 459, 0.8: 477, 1.0: 482, 1.25: 484, 1.6: 494, 2.0: 531,
-    2.5: 631, 3.15: 804, 4.0: 967, 5.0: 1039, 6.3: 1054, 8.0: 1036, 10.0: 988,
-    12.5: 902, 16.0: 768, 20.0: 636, 25.0: 513, 31.5: 405, 40.0: 314,
-    50.0: 246, 63.0: 186, 80.0: 132,
+    0.5: 418,
+    0.63: 459,
+    0.8: 477,
+    1.0: 482,
+    1.25: 484,
+    1.6: 494,
+    2.0: 531,
+    2.5: 631,
+    3.15: 804,
+    4.0: 967,
+    5.0: 1039,
+    6.3: 1054,
+    8.0: 1036,
+    10.0: 988,
+    12.5: 902,
+    16.0: 768,
+    20.0: 636,
+    25.0: 513,
+    31.5: 405,
+    40.0: 314,
+    50.0: 246,
+    63.0: 186,
+    80.0: 132,
 }
 WK_DT = 1e-4
 WK_SETTLE = 10.0  # [s]; slowest pole 0.4 Hz Butterworth, time constant 0.56 s

@@ -1,5 +1,6 @@
 """Monte-Carlo engine (issue 5): determinism, equality with single runs,
 resumable chunk stores, executors, summary statistics, bad input, examples."""
+
 from __future__ import annotations
 
 import json
@@ -23,11 +24,19 @@ T_END = 0.3  # 3000 steps at dt = 1e-4: short, but through the bump and the adap
 
 
 def _samples(n=24, seed=3):
-    return mc.sample(n, {
-        "ms": mc.Uniform(778.0, 1168.0), "mu": mc.Uniform(89.0, 139.0),
-        "tau": mc.Uniform(0.025, 0.045), "delay": mc.Choice([0.0, 0.001, 0.002, 0.005]),
-        "road_class": mc.Choice(["A", "C", "E"]), "speed": mc.Uniform(10.0, 30.0),
-    }, method="lhs", seed=seed)
+    return mc.sample(
+        n,
+        {
+            "ms": mc.Uniform(778.0, 1168.0),
+            "mu": mc.Uniform(89.0, 139.0),
+            "tau": mc.Uniform(0.025, 0.045),
+            "delay": mc.Choice([0.0, 0.001, 0.002, 0.005]),
+            "road_class": mc.Choice(["A", "C", "E"]),
+            "speed": mc.Uniform(10.0, 30.0),
+        },
+        method="lhs",
+        seed=seed,
+    )
 
 
 def _assert_same(a: mc.MonteCarloResult, b: mc.MonteCarloResult):
@@ -43,28 +52,53 @@ def iso_samples():
 
 @pytest.fixture(scope="module")
 def reference(iso_samples):
-    return mc.monte_carlo(SEED_K, iso_samples, road=mc.ISO8608("C"), t_end=T_END, seed=11, chunk_size=24,
-                          threads=1, progress=False)
+    return mc.monte_carlo(
+        SEED_K, iso_samples, road=mc.ISO8608("C"), t_end=T_END, seed=11, chunk_size=24, threads=1, progress=False
+    )
 
 
 # ------------------------------------------------------------------ determinism
 
+
 def test_identical_across_threads_and_chunkings(iso_samples, reference):
-    for threads, chunk, lanes in [(2, 24, None), (2, 5, None), (None, 7, None), (1, 1, None), (2, 24, 1),
-                                  (1, 9, 4), (2, 24, 32)]:
-        r = mc.monte_carlo(SEED_K, iso_samples, road=mc.ISO8608("C"), t_end=T_END, seed=11, chunk_size=chunk,
-                           threads=threads, lanes=lanes, progress=False)
+    for threads, chunk, lanes in [
+        (2, 24, None),
+        (2, 5, None),
+        (None, 7, None),
+        (1, 1, None),
+        (2, 24, 1),
+        (1, 9, 4),
+        (2, 24, 32),
+    ]:
+        r = mc.monte_carlo(
+            SEED_K,
+            iso_samples,
+            road=mc.ISO8608("C"),
+            t_end=T_END,
+            seed=11,
+            chunk_size=chunk,
+            threads=threads,
+            lanes=lanes,
+            progress=False,
+        )
         _assert_same(reference, r)
     # a different batch seed gives different roads
-    other = mc.monte_carlo(SEED_K, iso_samples, road=mc.ISO8608("C"), t_end=T_END, seed=12, chunk_size=24,
-                           progress=False)
+    other = mc.monte_carlo(
+        SEED_K, iso_samples, road=mc.ISO8608("C"), t_end=T_END, seed=12, chunk_size=24, progress=False
+    )
     assert not np.array_equal(other.metrics["wk_rms"], reference.metrics["wk_rms"])
 
 
 def test_single_run_iso_road_is_accepted(iso_samples, reference):
     """roads.Iso8608 (a single-run road) gives its class, speed, cut-off and seed to the batch."""
-    r = mc.monte_carlo(SEED_K, iso_samples, road=roads.iso8608("C", 20.0, seed=11, run_index=99), t_end=T_END,
-                       chunk_size=24, progress=False)
+    r = mc.monte_carlo(
+        SEED_K,
+        iso_samples,
+        road=roads.iso8608("C", 20.0, seed=11, run_index=99),
+        t_end=T_END,
+        chunk_size=24,
+        progress=False,
+    )
     _assert_same(reference, r)
 
 
@@ -75,19 +109,31 @@ def test_run_index_is_global_not_chunk_local(iso_samples, reference):
     i = 13
     road = mc.ISO8608(str(r.inputs["road_class"][i]), float(r.inputs["speed"][i]))
     n = round(T_END / 1e-4)
-    single = sp.simulate(sp.QuarterCar(ms=float(r.inputs["ms"][i]), mu=float(r.inputs["mu"][i])),
-                         sp.HydraulicActuator(tau=float(r.inputs["tau"][i])), MasterSlave(SEED_K),
-                         roads.iso8608(road.road_class, road.speed, seed=11, run_index=i), t_end=T_END,
-                         delay=float(r.inputs["delay"][i]))
-    assert single.metrics.wk_rms == r.metrics["wk_rms"][i]
-    shifted = single.metrics.wk_rms != sp.simulate(
+    single = sp.simulate(
         sp.QuarterCar(ms=float(r.inputs["ms"][i]), mu=float(r.inputs["mu"][i])),
-        sp.HydraulicActuator(tau=float(r.inputs["tau"][i])), MasterSlave(SEED_K),
-        road.profile(n, 1e-4, seed=11, run_index=0), t_end=T_END, delay=float(r.inputs["delay"][i])).metrics.wk_rms
+        sp.HydraulicActuator(tau=float(r.inputs["tau"][i])),
+        MasterSlave(SEED_K),
+        roads.iso8608(road.road_class, road.speed, seed=11, run_index=i),
+        t_end=T_END,
+        delay=float(r.inputs["delay"][i]),
+    )
+    assert single.metrics.wk_rms == r.metrics["wk_rms"][i]
+    shifted = (
+        single.metrics.wk_rms
+        != sp.simulate(
+            sp.QuarterCar(ms=float(r.inputs["ms"][i]), mu=float(r.inputs["mu"][i])),
+            sp.HydraulicActuator(tau=float(r.inputs["tau"][i])),
+            MasterSlave(SEED_K),
+            road.profile(n, 1e-4, seed=11, run_index=0),
+            t_end=T_END,
+            delay=float(r.inputs["delay"][i]),
+        ).metrics.wk_rms
+    )
     assert shifted
 
 
 # ------------------------------------------------------- batch row == simulate()
+
 
 def _single(ctrl, road, row, t_end=T_END, dt=1e-4):
     car = sp.QuarterCar(ms=row["ms"], mu=row["mu"])
@@ -95,12 +141,16 @@ def _single(ctrl, road, row, t_end=T_END, dt=1e-4):
     return sp.simulate(car, act, ctrl, road, t_end=t_end, dt=dt, delay=row.get("delay", 0.0)).metrics.as_dict()
 
 
-@pytest.mark.parametrize("which", ["iso_master_slave", "bump_master_slave", "bump_passive", "iso_closed_valve",
-                                   "sine_master_slave"])
+@pytest.mark.parametrize(
+    "which", ["iso_master_slave", "bump_master_slave", "bump_passive", "iso_closed_valve", "sine_master_slave"]
+)
 def test_batch_row_equals_single_simulate(which):
     dt, n = 1e-4, round(T_END / 1e-4)
-    rows = [dict(ms=850.0, mu=100.0, tau=0.03, delay=0.002), dict(ms=1100.0, mu=130.0, tau=0.04, delay=0.0),
-            dict(ms=973.0, mu=114.0, tau=1 / 30, delay=0.005)]
+    rows = [
+        dict(ms=850.0, mu=100.0, tau=0.03, delay=0.002),
+        dict(ms=1100.0, mu=130.0, tau=0.04, delay=0.0),
+        dict(ms=973.0, mu=114.0, tau=1 / 30, delay=0.005),
+    ]
     cols = {k: np.array([r[k] for r in rows]) for k in rows[0]}
     ms_ctrl = MasterSlave(SEED_K, h1=150.0, gamma_tau=0.02)
     road_kind, ctrl_kind = which.split("_", 1)
@@ -127,12 +177,20 @@ def test_profile_road_equals_single_run():
     cols = {"ms": np.array([900.0, 1000.0]), "delay": np.array([0.0, 0.003])}
     res = mc.monte_carlo(SEED_K, cols, road=prof, t_end=n * dt, dt=dt, progress=False)
     for i in range(2):
-        m = sp.simulate(sp.QuarterCar(ms=cols["ms"][i]), sp.HydraulicActuator(), MasterSlave(SEED_K), prof,
-                        t_end=n * dt, dt=dt, delay=cols["delay"][i]).metrics
+        m = sp.simulate(
+            sp.QuarterCar(ms=cols["ms"][i]),
+            sp.HydraulicActuator(),
+            MasterSlave(SEED_K),
+            prof,
+            t_end=n * dt,
+            dt=dt,
+            delay=cols["delay"][i],
+        ).metrics
         assert m.peak_acc == res.metrics["peak_acc"][i] and m.wk_rms == res.metrics["wk_rms"][i]
 
 
 # ------------------------------------------------------------ chunk directories
+
 
 def test_resume_after_interruption_equals_uninterrupted(tmp_path, iso_samples, reference, monkeypatch):
     out = tmp_path / "mc"
@@ -169,7 +227,9 @@ def test_resume_after_interruption_equals_uninterrupted(tmp_path, iso_samples, r
     _assert_same(reference, mc.monte_carlo(SEED_K, iso_samples, out=out, resume=True, **kw))
     assert calls2 == []
     man = json.loads((out / "manifest.json").read_text())
-    assert man["n"] == 24 and man["chunk_size"] == 5 and man["version"] == sp.__version__ and len(man["config_hash"]) == 64
+    assert (
+        man["n"] == 24 and man["chunk_size"] == 5 and man["version"] == sp.__version__ and len(man["config_hash"]) == 64
+    )
 
 
 def test_corrupt_or_mismatched_directory_is_an_error(tmp_path):
@@ -210,16 +270,25 @@ def test_corrupt_or_mismatched_directory_is_an_error(tmp_path):
 
 # ------------------------------------------------------------------- executors
 
+
 def test_thread_pool_executor_equals_local(iso_samples, reference):
     with ThreadPoolExecutor(max_workers=2) as ex:
-        r = mc.monte_carlo(SEED_K, iso_samples, road=mc.ISO8608("C"), t_end=T_END, seed=11, chunk_size=5,
-                           executor=ex, threads=1, progress=False)
+        r = mc.monte_carlo(
+            SEED_K,
+            iso_samples,
+            road=mc.ISO8608("C"),
+            t_end=T_END,
+            seed=11,
+            chunk_size=5,
+            executor=ex,
+            threads=1,
+            progress=False,
+        )
     _assert_same(reference, r)
 
 
 def test_process_pool_executor_equals_local(capsys):
     import multiprocessing
-
     from concurrent.futures import ProcessPoolExecutor
 
     s = mc.mass_box(12, seed=1)
@@ -231,10 +300,21 @@ def test_process_pool_executor_equals_local(capsys):
 
 def test_dask_local_cluster_equals_local(iso_samples, reference, tmp_path):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cl, \
-            distributed.Client(cl) as client:
-        r = mc.monte_carlo(SEED_K, iso_samples, road=mc.ISO8608("C"), t_end=T_END, seed=11, chunk_size=6,
-                           executor=client, out=tmp_path / "d", progress=False)
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cl,
+        distributed.Client(cl) as client,
+    ):
+        r = mc.monte_carlo(
+            SEED_K,
+            iso_samples,
+            road=mc.ISO8608("C"),
+            t_end=T_END,
+            seed=11,
+            chunk_size=6,
+            executor=client,
+            out=tmp_path / "d",
+            progress=False,
+        )
     _assert_same(reference, r)
     _assert_same(reference, mc.load(tmp_path / "d"))
 
@@ -245,6 +325,7 @@ def test_bad_executor():
 
 
 # --------------------------------------------------------------------- summary
+
 
 def _fake(values, diverged=()):
     n = len(values)
@@ -269,7 +350,7 @@ def test_summary_binomial_intervals():
     w = r.summary(method="wilson").constraints["deflection ratio > 1"]["ci"]
     assert w == pytest.approx((0.107791, 0.603222), abs=1e-6)
     z = s.constraints["tire-load ratio > 1"]
-    assert z["violations"] == 0 and z["ci"][0] == 0.0 and z["ci"][1] == pytest.approx(1 - 0.025 ** 0.1, abs=1e-9)
+    assert z["violations"] == 0 and z["ci"][0] == 0.0 and z["ci"][1] == pytest.approx(1 - 0.025**0.1, abs=1e-9)
     assert mc.clopper_pearson_interval(10, 10)[1] == 1.0
     assert "deflection ratio > 1" in str(s)
 
@@ -302,12 +383,22 @@ def test_to_pandas_and_plot(reference):
 
 # -------------------------------------------------------------------- samplers
 
+
 def test_samplers():
     box = mc.mass_box(64, seed=1)
     assert np.all(np.abs(box["ms"] - 973) <= 195) and np.all(np.abs(box["mu"] - 114) <= 25)
     for method in ("random", "lhs", "sobol"):
-        s = mc.sample(32, {"ms": mc.Uniform(800, 1000), "tau": mc.Normal(1 / 30, 0.003, 0.02, 0.05),
-                           "delay": mc.Choice([0.0, 0.002]), "mu": 120.0}, method=method, seed=2)
+        s = mc.sample(
+            32,
+            {
+                "ms": mc.Uniform(800, 1000),
+                "tau": mc.Normal(1 / 30, 0.003, 0.02, 0.05),
+                "delay": mc.Choice([0.0, 0.002]),
+                "mu": 120.0,
+            },
+            method=method,
+            seed=2,
+        )
         assert s["ms"].shape == (32,) and np.all((s["ms"] >= 800) & (s["ms"] <= 1000))
         assert np.all((s["tau"] >= 0.02) & (s["tau"] <= 0.05)) and set(s["delay"]) <= {0.0, 0.002}
         assert np.all(s["mu"] == 120.0)
@@ -322,25 +413,28 @@ def test_samplers():
 
 # ------------------------------------------------------------------- bad input
 
-@pytest.mark.parametrize("cols, road, match", [
-    ({"ms": [900.0, -1.0]}, "bump", "row 1: ms"),
-    ({"mu": [0.0]}, "bump", "row 0: mu"),
-    ({"delay": [0.0, 0.00015]}, "bump", "row 1: delay"),
-    ({"ms": [900.0]}, "iso8608:Z", "road class"),
-    ({"road_class": ["C", "Q"]}, mc.ISO8608("C"), "row 1: road_class"),
-    ({"road_class": ["C"]}, "bump", "needs an ISO 8608 road"),
-    ({"bogus": [1.0]}, "bump", "unknown sample parameter"),
-    ({"tau_hat0": [0.5]}, "bump", "row 0: tau_hat0"),
-    ({"ms": [900.0, 950.0], "mu": [100.0]}, "bump", "one length"),
-])
+
+@pytest.mark.parametrize(
+    "cols, road, match",
+    [
+        ({"ms": [900.0, -1.0]}, "bump", "row 1: ms"),
+        ({"mu": [0.0]}, "bump", "row 0: mu"),
+        ({"delay": [0.0, 0.00015]}, "bump", "row 1: delay"),
+        ({"ms": [900.0]}, "iso8608:Z", "road class"),
+        ({"road_class": ["C", "Q"]}, mc.ISO8608("C"), "row 1: road_class"),
+        ({"road_class": ["C"]}, "bump", "needs an ISO 8608 road"),
+        ({"bogus": [1.0]}, "bump", "unknown sample parameter"),
+        ({"tau_hat0": [0.5]}, "bump", "row 0: tau_hat0"),
+        ({"ms": [900.0, 950.0], "mu": [100.0]}, "bump", "one length"),
+    ],
+)
 def test_bad_input_raises_before_anything_runs(cols, road, match, monkeypatch):
     def boom(task):
         raise AssertionError("ran")
 
     monkeypatch.setattr(mc, "run_chunk", boom)
     with pytest.raises(ValueError, match=match):
-        mc.monte_carlo(SEED_K, {k: np.asarray(v) for k, v in cols.items()}, road=road, t_end=0.01,
-                       progress=False)
+        mc.monte_carlo(SEED_K, {k: np.asarray(v) for k, v in cols.items()}, road=road, t_end=0.01, progress=False)
 
 
 def test_bad_scalars():
@@ -356,12 +450,29 @@ def test_bad_scalars():
 
 # ------------------------------------------------------------------------- CLI
 
+
 def test_cli_montecarlo(tmp_path, capsys):
     from suspension.cli import main
 
     out = tmp_path / "cli"
-    argv = ["montecarlo", "--n", "6", "--t-end", "0.05", "--road", "iso8608:C", "--speed", "20",
-            "--delay", "0.002", "--chunk-size", "4", "--out", str(out), "--quiet"]
+    argv = [
+        "montecarlo",
+        "--n",
+        "6",
+        "--t-end",
+        "0.05",
+        "--road",
+        "iso8608:C",
+        "--speed",
+        "20",
+        "--delay",
+        "0.002",
+        "--chunk-size",
+        "4",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     assert main(argv) == 0
     first = capsys.readouterr().out
     assert "deflection ratio > 1" in first and (out / "manifest.json").exists()
@@ -374,12 +485,27 @@ def test_cli_montecarlo(tmp_path, capsys):
 
 # -------------------------------------------------------------------- examples
 
+
 @pytest.mark.parametrize("script", ["robustness_sweep.py", "ride_comfort_iso8608.py"])
 def test_examples_run_small(script, tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg")
-    p = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--n", "8", "--t-end", "0.1",
-                        "--plot", str(tmp_path / "fig.png")],
-                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "examples" / script),
+            "--n",
+            "8",
+            "--t-end",
+            "0.1",
+            "--plot",
+            str(tmp_path / "fig.png"),
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() and (tmp_path / "fig.png").exists()
 

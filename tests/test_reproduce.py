@@ -1,4 +1,5 @@
 """reproduce() on a reduced configuration: figures, report rows, agreement with direct library calls."""
+
 from __future__ import annotations
 
 import json
@@ -11,16 +12,30 @@ import pytest
 pytest.importorskip("cvxpy")
 PIL = pytest.importorskip("PIL.Image")
 
-from suspension import SEED_K, HydraulicActuator, MasterSlave, QuarterCar, Uncertainty, roads, simulate
-from suspension import analysis
-from suspension.reproduction.figures import FIGURES
+from suspension import SEED_K, HydraulicActuator, MasterSlave, QuarterCar, Uncertainty, analysis, roads, simulate
 from suspension.reproduction import DEFAULTS, SEED_CLAIMS, check_config, run_reproduction
+from suspension.reproduction.figures import FIGURES
 
 # spec delay 5 ms (so the seed method fails and the published K diverges), short runs, coarse grids
-SMALL = dict(t_end=0.3, delay_sweep_points=3, gamma_curve_points=2, freq_points=30, verify_grid=0, seed_check_delay=0.0,
-             methods=["wirtinger"])
-CLAIM_IDS = ["gamma_min", "K", "max_deflection", "max_tire_ratio", "valve", "tau_hat", "published_K_stable",
-             "body_acc_vs_open_loop"]
+SMALL = dict(
+    t_end=0.3,
+    delay_sweep_points=3,
+    gamma_curve_points=2,
+    freq_points=30,
+    verify_grid=0,
+    seed_check_delay=0.0,
+    methods=["wirtinger"],
+)
+CLAIM_IDS = [
+    "gamma_min",
+    "K",
+    "max_deflection",
+    "max_tire_ratio",
+    "valve",
+    "tau_hat",
+    "published_K_stable",
+    "body_acc_vs_open_loop",
+]
 
 
 @pytest.fixture(scope="module")
@@ -89,8 +104,16 @@ def test_numbers_agree_with_direct_library_calls(repro):
     assert P is not None
     defl, tire = [], []
     for ms, mu in verts:
-        r = simulate(car.replace(ms=ms, mu=mu), act, MasterSlave(P.K, h1=cfg["h1"], gamma_tau=cfg["gamma_tau"]), road,
-                     t_end=cfg["t_end"], dt=cfg["dt"], delay=P.run_delay, decimate=cfg["decimate"])
+        r = simulate(
+            car.replace(ms=ms, mu=mu),
+            act,
+            MasterSlave(P.K, h1=cfg["h1"], gamma_tau=cfg["gamma_tau"]),
+            road,
+            t_end=cfg["t_end"],
+            dt=cfg["dt"],
+            delay=P.run_delay,
+            decimate=cfg["decimate"],
+        )
         defl.append(r.metrics.max_deflection)
         tire.append(r.metrics.max_tire_ratio)
     rows = {c["id"]: c for c in rep.report["claims"]}
@@ -99,9 +122,18 @@ def test_numbers_agree_with_direct_library_calls(repro):
     # the design itself, redone directly
     from suspension.synthesis import design_master
 
-    d = design_master(car, act, Uncertainty(cfg["ms_uncertainty"], cfg["mu_uncertainty"]), delay=P.design.delay,
-                      zmax=cfg["zmax"], umax=cfg["umax"], eps=cfg["eps"], method=P.method, grid=0,
-                      search_delay=False)
+    d = design_master(
+        car,
+        act,
+        Uncertainty(cfg["ms_uncertainty"], cfg["mu_uncertainty"]),
+        delay=P.design.delay,
+        zmax=cfg["zmax"],
+        umax=cfg["umax"],
+        eps=cfg["eps"],
+        method=P.method,
+        grid=0,
+        search_delay=False,
+    )
     assert np.allclose(d.K, rows["K"]["ours"], rtol=1e-4, atol=1e-6)
     assert d.gamma == pytest.approx(rows["gamma_min"]["ours"], rel=1e-4)
     # the published K's verdict, from analysis directly
@@ -116,9 +148,18 @@ def test_numbers_agree_with_direct_library_calls(repro):
         assert c["delays"] == pytest.approx([0.004, 0.008])
         for t, g in zip(c["delays"], c["gamma"]):
             try:
-                ref = design_master(car, act, Uncertainty(cfg["ms_uncertainty"], cfg["mu_uncertainty"]), delay=t,
-                                    zmax=cfg["zmax"], umax=cfg["umax"], eps=cfg["eps"], method=m, verify=False,
-                                    search_delay=False).gamma
+                ref = design_master(
+                    car,
+                    act,
+                    Uncertainty(cfg["ms_uncertainty"], cfg["mu_uncertainty"]),
+                    delay=t,
+                    zmax=cfg["zmax"],
+                    umax=cfg["umax"],
+                    eps=cfg["eps"],
+                    method=m,
+                    verify=False,
+                    search_delay=False,
+                ).gamma
             except InfeasibleDesignError:
                 ref = None
             assert (g is None) == (ref is None), (m, t, g, ref)

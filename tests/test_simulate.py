@@ -11,6 +11,7 @@ References used here, never the simulator itself:
 Run from outside the source tree so that the installed package is imported:
     cd /tmp && python -m pytest /work/main/tests/test_simulate.py
 """
+
 from __future__ import annotations
 
 import math
@@ -31,6 +32,7 @@ ACT = s.HydraulicActuator()
 # ----------------------------------------------------------------------------
 # Independent reference: the model equations, written out here.
 # ----------------------------------------------------------------------------
+
 
 def _sgn(v: float) -> float:
     return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
@@ -75,8 +77,7 @@ def held_reference(u_held, T_hold, xr_dot, x0=None, rtol=1e-10, atol=1e-14, car=
     x = np.zeros(6) if x0 is None else np.asarray(x0, float)
     out = [x.copy()]
     for j, u in enumerate(u_held):
-        sol = solve_ivp(rhs, (j * T_hold, (j + 1) * T_hold), x, method="DOP853",
-                        rtol=rtol, atol=atol, args=(float(u),))
+        sol = solve_ivp(rhs, (j * T_hold, (j + 1) * T_hold), x, method="DOP853", rtol=rtol, atol=atol, args=(float(u),))
         assert sol.success
         x = sol.y[:, -1]
         out.append(x.copy())
@@ -87,13 +88,16 @@ def linear_A5(car=CAR, act=ACT):
     """The seed's eq. (7) matrix A (x1..x5), written out from the paper."""
     ms, mu, ks, kt, cs, ct = car.ms, car.mu, car.ks, car.kt, car.cs, car.ct
     S, eta, al, be = act.area, act.eta, act.alpha, act.beta
-    return np.array([
-        [0, 0, 1, -1, 0],
-        [0, 0, 0, 1, 0],
-        [-ks / ms, 0, -cs / ms, cs / ms, S / (ms * eta)],
-        [ks / mu, -kt / mu, cs / mu, -(cs + ct) / mu, -S / (mu * eta)],
-        [0, 0, -eta * al * S, eta * al * S, -be],
-    ], dtype=float)
+    return np.array(
+        [
+            [0, 0, 1, -1, 0],
+            [0, 0, 0, 1, 0],
+            [-ks / ms, 0, -cs / ms, cs / ms, S / (ms * eta)],
+            [ks / mu, -kt / mu, cs / mu, -(cs + ct) / mu, -S / (mu * eta)],
+            [0, 0, -eta * al * S, eta * al * S, -be],
+        ],
+        dtype=float,
+    )
 
 
 def B1_5(car=CAR):
@@ -109,6 +113,7 @@ def normalised_error(x, ref):
 # ----------------------------------------------------------------------------
 # RK4 order
 # ----------------------------------------------------------------------------
+
 
 def test_rk4_fourth_order_against_solve_ivp():
     """Halving dt cuts the final-state error ~16x (reference: solve_ivp at rtol 1e-12).
@@ -160,6 +165,7 @@ def test_sign_change_kink_documented():
 # Nonlinear plant against solve_ivp
 # ----------------------------------------------------------------------------
 
+
 def test_nonlinear_plant_vs_solve_ivp_small_bump():
     """Smooth valve command over an 8 mm bump, |P_L| < Ps throughout; solve_ivp per
     held-command step of dt = 1e-4 (rtol 1e-10), road at exact times.
@@ -178,8 +184,9 @@ def test_nonlinear_plant_vs_solve_ivp_small_bump():
     acc_ref = np.array([make_rhs(CAR, ACT, bump_velocity(h, f, t0))(k * dt, ref[k], 0.0)[2] for k in range(n + 1)])
     assert np.abs(r.body_acc - acc_ref).max() < 1e-6 * np.ptp(acc_ref)
     np.testing.assert_allclose(r.force, ACT.area * ref[:, 4] / ACT.eta, rtol=0, atol=1e-6 * np.ptp(r.force))
-    road_ref = np.array([0.5 * h * (1 - math.cos(2 * math.pi * f * (t - t0))) if t0 <= t <= t0 + 1 / f else 0.0
-                         for t in r.t])
+    road_ref = np.array(
+        [0.5 * h * (1 - math.cos(2 * math.pi * f * (t - t0))) if t0 <= t <= t0 + 1 / f else 0.0 for t in r.t]
+    )
     np.testing.assert_allclose(r.road_height, road_ref, rtol=0, atol=1e-15)
 
 
@@ -187,17 +194,20 @@ def test_nonlinear_plant_vs_solve_ivp_small_bump():
 # Passive suspension: exact linear solution
 # ----------------------------------------------------------------------------
 
+
 def passive_exact(heights, dt, car=CAR):
     """Exact x1..x4 of the passive quarter car for a road linear between samples
     (x_r' constant = (h[k+1]-h[k])/dt on each step): zero-order-hold discretisation
     through the matrix exponential of the augmented matrix [[A, B], [0, 0]]."""
     ms, mu, ks, kt, cs, ct = car.ms, car.mu, car.ks, car.kt, car.cs, car.ct
-    A = np.array([
-        [0, 0, 1, -1],
-        [0, 0, 0, 1],
-        [-ks / ms, 0, -cs / ms, cs / ms],
-        [ks / mu, -kt / mu, cs / mu, -(cs + ct) / mu],
-    ])
+    A = np.array(
+        [
+            [0, 0, 1, -1],
+            [0, 0, 0, 1],
+            [-ks / ms, 0, -cs / ms, cs / ms],
+            [ks / mu, -kt / mu, cs / mu, -(cs + ct) / mu],
+        ]
+    )
     B = np.array([0.0, -1.0, 0.0, ct / mu])
     M = np.zeros((5, 5))
     M[:4, :4] = A
@@ -232,6 +242,7 @@ def test_passive_vs_matrix_exponential(dt):
 # ----------------------------------------------------------------------------
 # Closed valve: hydraulic lock, no-flow region
 # ----------------------------------------------------------------------------
+
 
 def closed_valve_reference(T, dt_ref=1e-5, h=0.06, f=8.0):
     t = np.arange(round(T / dt_ref) + 1) * dt_ref
@@ -270,7 +281,7 @@ def test_open_valve_beyond_supply_counts_floor_steps():
     Reference: the pressure itself, P_L > Ps with x6 > 0 is the no-flow condition."""
     r = s.simulate(CAR, ACT, s.ValveCommand(1e-6), roads.bump(), t_end=0.6)
     x5, x6 = r.states[:-1, 4], r.states[:-1, 5]
-    no_flow = (ACT.ps - np.sign(x6) * x5 / ACT.eta) < ACT.w0_floor ** 2
+    no_flow = (ACT.ps - np.sign(x6) * x5 / ACT.eta) < ACT.w0_floor**2
     assert no_flow.sum() > 0
     assert r.w0_floor_steps == no_flow.sum()
     assert not r.diverged
@@ -280,14 +291,22 @@ def test_open_valve_beyond_supply_counts_floor_steps():
 # Rest
 # ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("controller", [
-    s.Passive(),
-    s.ValveCommand(0.0),
-    s.MasterSlave(s.SEED_K),
-    s.MasterSlave(s.SEED_K, gamma_tau=10.0),
-], ids=["passive", "valve0", "master_slave", "master_slave_fast_adapt"])
-@pytest.mark.parametrize("road", [roads.flat(), roads.bump(height=0.0), roads.sine(amplitude=0.0),
-                                  roads.profile(np.zeros(2001))], ids=["flat", "bump0", "sine0", "profile0"])
+
+@pytest.mark.parametrize(
+    "controller",
+    [
+        s.Passive(),
+        s.ValveCommand(0.0),
+        s.MasterSlave(s.SEED_K),
+        s.MasterSlave(s.SEED_K, gamma_tau=10.0),
+    ],
+    ids=["passive", "valve0", "master_slave", "master_slave_fast_adapt"],
+)
+@pytest.mark.parametrize(
+    "road",
+    [roads.flat(), roads.bump(height=0.0), roads.sine(amplitude=0.0), roads.profile(np.zeros(2001))],
+    ids=["flat", "bump0", "sine0", "profile0"],
+)
 def test_rest_stays_exactly_at_rest(controller, road):
     r = s.simulate(controller=controller, road=road, t_end=0.2, dt=1e-4, delay=2e-3)
     for a in (r.states, r.u, r.u_desired, r.force, r.body_acc, r.road_height):
@@ -300,6 +319,7 @@ def test_rest_stays_exactly_at_rest(controller, road):
 # ----------------------------------------------------------------------------
 # Slave: exponential error decay
 # ----------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("h1,dt", [(200.0, 2e-5), (50.0, 1e-4)])
 def test_slave_error_decays_at_rate_h1(h1, dt):
@@ -338,6 +358,7 @@ def test_slave_discrete_rate_at_default_step():
 # Projection of tau_hat
 # ----------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("tau_true,bound_index", [(0.2, 1), (0.005, 0)])
 @pytest.mark.parametrize("gamma", [1e6, 1e12])
 def test_projection_keeps_tau_hat_in_bounds(tau_true, bound_index, gamma):
@@ -357,6 +378,7 @@ def test_projection_keeps_tau_hat_in_bounds(tau_true, bound_index, gamma):
 # Delay buffer
 # ----------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("delay", [0.0, 1e-4, 2e-3, 5e-3])
 def test_delay_buffer_applies_K_x_tau_earlier(delay):
     """u_desired(t) = K x(t - tau) from the recorded states, to round-off; 0 for t < tau.
@@ -375,14 +397,16 @@ def test_delay_buffer_applies_K_x_tau_earlier(delay):
     assert np.all(np.abs(r.u_desired[nd:] - ref) <= 1e-14 * scale + 1e-300)
     assert r.u_desired[nd] == pytest.approx(x0[:5] @ K, rel=1e-14) and r.u_desired[nd] != 0.0
     # The tracking error is formed against the same delayed signal.
-    w0 = np.sqrt(np.maximum(ACT.ps - np.sign(r.states[:, 5]) * r.states[:, 4] / ACT.eta, ACT.w0_floor ** 2))
-    np.testing.assert_allclose(r.error, r.states[:, 5] * w0 - r.u_desired, rtol=0,
-                               atol=1e-12 * np.abs(r.u_desired).max())
+    w0 = np.sqrt(np.maximum(ACT.ps - np.sign(r.states[:, 5]) * r.states[:, 4] / ACT.eta, ACT.w0_floor**2))
+    np.testing.assert_allclose(
+        r.error, r.states[:, 5] * w0 - r.u_desired, rtol=0, atol=1e-12 * np.abs(r.u_desired).max()
+    )
 
 
 # ----------------------------------------------------------------------------
 # Adaptation
 # ----------------------------------------------------------------------------
+
 
 def test_adaptation_finds_true_tau():
     """True tau = 0.05, tau_hat0 = 1/30, seed bump, delay 2 ms, SEED_K: tau_hat ends
@@ -397,6 +421,7 @@ def test_adaptation_finds_true_tau():
 # ----------------------------------------------------------------------------
 # Decimation
 # ----------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("k", [1, 2, 7, 1000])
 def test_decimate_keeps_every_kth_sample(k):
@@ -416,8 +441,10 @@ def test_decimate_keeps_every_kth_sample(k):
 # Divergence is reported, not raised
 # ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("K,delay", [(s.SEED_K, 5e-3), (np.array([0, 0, 0, 0, 10.0]), 0.0)],
-                         ids=["seed_K_5ms", "positive_feedback_x5"])
+
+@pytest.mark.parametrize(
+    "K,delay", [(s.SEED_K, 5e-3), (np.array([0, 0, 0, 0, 10.0]), 0.0)], ids=["seed_K_5ms", "positive_feedback_x5"]
+)
 def test_unstable_loop_reports_divergence(K, delay):
     """SEED_K at 5 ms delay is unstable (synthesis issue); u = +10 x5 is positive
     feedback on the pressure (growth rate eta varsigma K5 ~ 1.5e3 /s).
@@ -445,8 +472,9 @@ def test_valve_travel_limit_clamps_x6():
     assert s.HydraulicActuator().xv_max is None
     lim = 5e-4
     assert free.metrics.max_valve > 2 * lim
-    capped = s.simulate(actuator=s.HydraulicActuator(xv_max=lim), controller=ctrl, road=roads.bump(),
-                        t_end=0.5, delay=0.002)
+    capped = s.simulate(
+        actuator=s.HydraulicActuator(xv_max=lim), controller=ctrl, road=roads.bump(), t_end=0.5, delay=0.002
+    )
     assert np.max(np.abs(capped.valve)) <= lim
     assert capped.metrics.max_valve == pytest.approx(lim, rel=1e-12)  # it does reach the stop
     assert not capped.diverged

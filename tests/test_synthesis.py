@@ -1,4 +1,5 @@
 """Tests of suspension.synthesis against independent references (Riccati bisection, analysis checks)."""
+
 from __future__ import annotations
 
 import math
@@ -9,8 +10,8 @@ import pytest
 import scipy.linalg as sla
 
 from suspension import analysis as an
-from suspension.controllers import SEED_K
 from suspension import synthesis as sy
+from suspension.controllers import SEED_K
 from suspension.errors import DesignVerificationError, InfeasibleDesignError
 from suspension.params import HydraulicActuator, QuarterCar, Uncertainty
 

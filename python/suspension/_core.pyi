@@ -1,61 +1,202 @@
-"""Type stub of the compiled core (rust/python.rs)."""
-from typing import Any, Optional, Sequence
+"""Type stub of the compiled core (rust/python.rs), checked by ``python -m mypy.stubtest suspension._core``.
+
+Parameter objects are read by attribute: any object with the attributes of
+``QuarterCar``, ``HydraulicActuator`` and ``MasterSlave`` will do.
+"""
+
+from typing import Any, Final, Protocol, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
 
+__all__ = [
+    "simulate",
+    "simulate_batch",
+    "iso8608_profile",
+    "wk_filter",
+    "_panic_probe",
+    "ControllerKind",
+    "RoadKind",
+    "MAX_STEPS",
+    "MAX_RECORDED",
+    "MAX_BATCH_STEPS",
+    "MAX_DELAY_STEPS",
+    "DIVERGENCE_BOUND",
+    "__version__",
+]
+
 __version__: str
 
+MAX_STEPS: Final[int]
+MAX_RECORDED: Final[int]
+MAX_BATCH_STEPS: Final[int]
+MAX_DELAY_STEPS: Final[int]
+DIVERGENCE_BOUND: Final[float]
+
+class CarLike(Protocol):
+    @property
+    def ms(self) -> float: ...
+    @property
+    def mu(self) -> float: ...
+    @property
+    def ks(self) -> float: ...
+    @property
+    def kt(self) -> float: ...
+    @property
+    def cs(self) -> float: ...
+    @property
+    def ct(self) -> float: ...
+    @property
+    def g(self) -> float: ...
+
+class ActuatorLike(Protocol):
+    @property
+    def ps(self) -> float: ...
+    @property
+    def area(self) -> float: ...
+    @property
+    def eta(self) -> float: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def beta(self) -> float: ...
+    @property
+    def sigma(self) -> float: ...
+    @property
+    def tau(self) -> float: ...
+    @property
+    def xv_max(self) -> float | None: ...
+    @property
+    def w0_floor(self) -> float: ...
+
+class SlaveLike(Protocol):
+    @property
+    def K(self) -> Any: ...
+    @property
+    def h1(self) -> float: ...
+    @property
+    def gamma_tau(self) -> float: ...
+    @property
+    def tau_hat0(self) -> float: ...
+    @property
+    def tau_bounds(self) -> tuple[float, float]: ...
+
+@final
+class ControllerKind:
+    PASSIVE: ControllerKind
+    CLOSED_VALVE: ControllerKind
+    MASTER_SLAVE: ControllerKind
+    VALVE_COMMAND: ControllerKind
+    def __int__(self) -> int: ...
+    def __eq__(self, value: object, /) -> bool: ...
+    def __ne__(self, value: object, /) -> bool: ...
+    __hash__: Any
+
+@final
+class RoadKind:
+    FLAT: RoadKind
+    BUMP: RoadKind
+    SINE: RoadKind
+    PROFILE: RoadKind
+    ISO8608: RoadKind
+    def __int__(self) -> int: ...
+    def __eq__(self, value: object, /) -> bool: ...
+    def __ne__(self, value: object, /) -> bool: ...
+    __hash__: Any
+
+class MetricsDict(TypedDict):
+    peak_acc: float
+    rms_acc: float
+    wk_rms: float
+    max_deflection: float
+    max_deflection_ratio: float
+    max_tire_ratio: float
+    max_force: float
+    max_force_ratio: float
+    max_valve: float
+    rms_tracking: float
+    final_tau_hat: float
+    w0_floor_steps: int
+    diverged_at: float
+    samples: int
+
+class SimulateDict(TypedDict, total=False):
+    metrics: MetricsDict
+    t: npt.NDArray[np.float64]
+    states: npt.NDArray[np.float64]
+    u: npt.NDArray[np.float64]
+    u_desired: npt.NDArray[np.float64]
+    force: npt.NDArray[np.float64]
+    tau_hat: npt.NDArray[np.float64]
+    body_acc: npt.NDArray[np.float64]
+    error: npt.NDArray[np.float64]
+    road: npt.NDArray[np.float64]
+
+class BatchDict(TypedDict):
+    peak_acc: npt.NDArray[np.float64]
+    rms_acc: npt.NDArray[np.float64]
+    wk_rms: npt.NDArray[np.float64]
+    max_deflection: npt.NDArray[np.float64]
+    max_deflection_ratio: npt.NDArray[np.float64]
+    max_tire_ratio: npt.NDArray[np.float64]
+    max_force: npt.NDArray[np.float64]
+    max_force_ratio: npt.NDArray[np.float64]
+    max_valve: npt.NDArray[np.float64]
+    rms_tracking: npt.NDArray[np.float64]
+    final_tau_hat: npt.NDArray[np.float64]
+    w0_floor_steps: npt.NDArray[np.uint64]
+    diverged_at: npt.NDArray[np.float64]
+    samples: npt.NDArray[np.uint64]
+
 def simulate(
-    car: Sequence[float],
-    actuator: Sequence[float],
-    controller: str,
+    car: CarLike,
+    actuator: ActuatorLike,
+    controller: ControllerKind,
     *,
-    road_kind: str,
-    road_params: Sequence[float],
-    profile: Optional[npt.NDArray[np.float64]] = None,
-    valve: Optional[npt.NDArray[np.float64]] = None,
-    gain: Optional[npt.NDArray[np.float64]] = None,
-    slave: Optional[Sequence[float]] = None,
+    road: RoadKind,
+    road_params: list[float],
+    profile: npt.NDArray[np.float64] | None = None,
+    seed: int = 0,
+    run_index: int = 0,
+    slave: SlaveLike | None = None,
+    valve: npt.NDArray[np.float64] | None = None,
     dt: float,
     n_steps: int,
     delay: float,
     decimate: int = 1,
     zmax: float = 0.08,
     force_limit: float = 1500.0,
-    x0: Optional[Sequence[float]] = None,
+    x0: list[float] | None = None,
     record: bool = True,
-) -> dict[str, Any]: ...
-
-def _panic_probe() -> None: ...
-
-def iso8608_profile(
-    road_class: str, speed: float, dt: float, n: int, seed: int, run_index: int = 0, cutoff: float = 0.01
-) -> npt.NDArray[np.float64]: ...
-
-def wk_filter(acc: npt.NDArray[np.float64], dt: float) -> npt.NDArray[np.float64]: ...
-
+) -> SimulateDict: ...
 def simulate_batch(
-    car: Sequence[float],
-    actuator: Sequence[float],
+    car: CarLike,
+    actuator: ActuatorLike,
+    slave: SlaveLike | None = None,
     *,
     ms: npt.NDArray[np.float64],
     mu: npt.NDArray[np.float64],
     tau: npt.NDArray[np.float64],
     delay: npt.NDArray[np.float64],
     controller: npt.NDArray[np.int64],
-    gain: npt.NDArray[np.float64],
-    slave: npt.NDArray[np.float64],
-    road_kind: npt.NDArray[np.int64],
+    h1: npt.NDArray[np.float64],
+    gamma_tau: npt.NDArray[np.float64],
+    tau_hat0: npt.NDArray[np.float64],
+    road: npt.NDArray[np.int64],
     road_params: npt.NDArray[np.float64],
     road_seed: npt.NDArray[np.uint64],
     run_index: npt.NDArray[np.uint64],
-    profiles: Optional[Sequence[npt.NDArray[np.float64]]] = None,
+    profiles: list[npt.NDArray[np.float64]] | None = None,
     dt: float,
     n_steps: int,
     zmax: float = 0.08,
     force_limit: float = 1500.0,
-    x0: Optional[Sequence[float]] = None,
-    threads: Optional[int] = None,
-    lanes: Optional[int] = None,
-) -> dict[str, npt.NDArray[Any]]: ...
+    x0: list[float] | None = None,
+    threads: int | None = None,
+    lanes: int | None = None,
+) -> BatchDict: ...
+def iso8608_profile(
+    road_class: str, speed: float, dt: float, n: int, seed: int, run_index: int = 0, cutoff: float = 0.01
+) -> npt.NDArray[np.float64]: ...
+def wk_filter(acc: npt.NDArray[np.float64], dt: float) -> npt.NDArray[np.float64]: ...
+def _panic_probe() -> None: ...

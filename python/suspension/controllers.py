@@ -12,8 +12,9 @@ Each controller says what the compiled core needs of it (``core_controller``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar, Union
+from typing import Any, ClassVar, Union
 
 import numpy as np
 
@@ -82,14 +83,14 @@ class ValveCommand:
         ``n_steps`` long), or a callable ``u(t)`` evaluated at t_k = k dt [s].
     """
 
-    u: Union[float, np.ndarray, Callable[[np.ndarray], Any]] = 0.0
+    u: float | np.ndarray | Callable[[np.ndarray], Any] = 0.0
 
     kind: ClassVar[str] = "valve"
 
     @property
     def is_closed(self) -> bool:
         """True for the constant command u = 0 (a closed valve)."""
-        return not callable(self.u) and np.ndim(self.u) == 0 and float(self.u) == 0.0  # type: ignore[arg-type]
+        return not callable(self.u) and np.ndim(self.u) == 0 and float(np.asarray(self.u)) == 0.0
 
     def samples(self, n_steps: int, dt: float) -> np.ndarray:
         """u at t_k = k dt, k = 0..n_steps [m], checked finite."""
@@ -169,4 +170,4 @@ class MasterSlave:
         return _core.ControllerKind.MASTER_SLAVE, {"slave": self}
 
 
-Controller = Union[Passive, ValveCommand, MasterSlave]
+Controller = Union[Passive, ValveCommand, MasterSlave]  # noqa: UP007 - a runtime alias (Python 3.10)

@@ -3,9 +3,10 @@
 They are plain Python classes with no dependency, so that ``suspension.analysis``
 and ``suspension.synthesis`` can both import them without importing each other.
 """
+
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any
 
 __all__ = ["SuspensionError", "InfeasibleDesignError", "DesignVerificationError", "SolverError"]
 
@@ -21,7 +22,7 @@ class InfeasibleDesignError(SuspensionError):
     spec, when it was searched (None otherwise).
     """
 
-    def __init__(self, message: str, *, largest_delay: Optional[float] = None, method: Optional[str] = None) -> None:
+    def __init__(self, message: str, *, largest_delay: float | None = None, method: str | None = None) -> None:
         super().__init__(message)
         self.largest_delay = largest_delay
         self.method = method
@@ -38,7 +39,7 @@ class DesignVerificationError(SuspensionError):
 class SolverError(SuspensionError):
     """The numerical solver failed (status other than a verified optimum), or is missing."""
 
-    def __init__(self, message: str, *, status: Optional[str] = None, solver: Optional[str] = None) -> None:
+    def __init__(self, message: str, *, status: str | None = None, solver: str | None = None) -> None:
         super().__init__(message)
         self.status = status
         self.solver = solver

@@ -8,7 +8,7 @@ Actuator Dynamics" (shared/seed), section IV.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
-from typing import Any, ClassVar, Optional
+from typing import Any, ClassVar
 
 from . import defaults
 from .validation import check_nonnegative, check_positive
@@ -121,7 +121,7 @@ class HydraulicActuator(_Validated):
     beta: float = 1.0
     sigma: float = 1.545e9
     tau: float = defaults.VALVE_TAU
-    xv_max: Optional[float] = None
+    xv_max: float | None = None
     w0_floor: float = 1.0
 
     _nonneg = ("beta",)

@@ -4,7 +4,8 @@ time plots of a run. Every figure of the package draws through ``pyplot()``."""
 from __future__ import annotations
 
 import os
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 __all__ = ["pyplot", "plot_result", "LABELS"]
 
@@ -36,8 +37,7 @@ def pyplot() -> Any:
     return plt
 
 
-def plot_result(res: Any, ax: Any = None, quantities: Sequence[str] = ("body_acc",),
-                label: Optional[str] = None) -> Any:
+def plot_result(res: Any, ax: Any = None, quantities: Sequence[str] = ("body_acc",), label: str | None = None) -> Any:
     """Plot quantities of a SimResult against time.
 
     Parameters

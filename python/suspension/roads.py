@@ -9,13 +9,27 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
-from typing import Any, ClassVar, Optional
+from typing import Any, ClassVar
 
 from . import _core, defaults
 from .validation import check_finite, check_nonnegative, check_positive, real_array
 
-__all__ = ["Road", "Flat", "Bump", "Sine", "Profile", "Iso8608", "flat", "bump", "sine", "profile", "iso8608",
-           "from_string", "ISO8608_CLASSES", "KMH"]
+__all__ = [
+    "Road",
+    "Flat",
+    "Bump",
+    "Sine",
+    "Profile",
+    "Iso8608",
+    "flat",
+    "bump",
+    "sine",
+    "profile",
+    "iso8608",
+    "from_string",
+    "ISO8608_CLASSES",
+    "KMH",
+]
 
 #: ISO 8608 road classes; Gd(n0) = 16e-6 * 4**k m^3 for k = 0 (A) ... 7 (H).
 ISO8608_CLASSES = "ABCDEFGH"
@@ -23,7 +37,7 @@ ISO8608_CLASSES = "ABCDEFGH"
 KMH = defaults.KMH
 
 #: What the compiled core needs of a road: its kind, three parameters and, for a profile, the heights.
-CoreRoad = tuple[Any, list[float], Optional[Any]]
+CoreRoad = tuple[Any, list[float], Any | None]
 
 
 class Road:
@@ -95,8 +109,13 @@ class Bump(Road):
         return _core.RoadKind.BUMP, [self.height, self.frequency, self.start], None
 
     def spec(self) -> dict[str, Any]:
-        return {"kind": "bump", "height": self.height, "frequency": self.frequency, "speed": self.speed,
-                "start": self.start}
+        return {
+            "kind": "bump",
+            "height": self.height,
+            "frequency": self.frequency,
+            "speed": self.speed,
+            "start": self.start,
+        }
 
 
 @dataclass(frozen=True)
@@ -169,8 +188,10 @@ class Profile(Road):
         if abs(self.dt - dt) > 1e-12 * dt:
             raise ValueError(f"profile dt={self.dt!r} must equal the simulation dt={dt!r}")
         if self.heights.size < n_steps + 1:
-            raise ValueError(f"profile length {self.heights.size} is shorter than the run, which needs "
-                             f"n_steps + 1 = {n_steps + 1} samples")
+            raise ValueError(
+                f"profile length {self.heights.size} is shorter than the run, which needs "
+                f"n_steps + 1 = {n_steps + 1} samples"
+            )
 
     def core_road(self, n_steps: int, dt: float) -> CoreRoad:
         self.check_run(n_steps, dt)
@@ -179,8 +200,11 @@ class Profile(Road):
     def spec(self) -> dict[str, Any]:
         import numpy as np
 
-        return {"kind": "profile", "dt": self.dt,
-                "sha256": hashlib.sha256(np.ascontiguousarray(self.heights).tobytes()).hexdigest()}
+        return {
+            "kind": "profile",
+            "dt": self.dt,
+            "sha256": hashlib.sha256(np.ascontiguousarray(self.heights).tobytes()).hexdigest(),
+        }
 
 
 @dataclass(frozen=True)
@@ -243,10 +267,11 @@ class Iso8608(Road):
 
     def heights(self, n_samples: int, dt: float) -> Any:
         """``n_samples`` heights [m] at t_k = k dt, from this road's (seed, run_index)."""
-        return _core.iso8608_profile(self.road_class, self.speed, dt, int(n_samples), int(self.seed),
-                                     int(self.run_index), self.cutoff)
+        return _core.iso8608_profile(
+            self.road_class, self.speed, dt, int(n_samples), int(self.seed), int(self.run_index), self.cutoff
+        )
 
-    def profile(self, n_steps: int, dt: float, seed: Optional[int] = None, run_index: Optional[int] = None) -> Profile:
+    def profile(self, n_steps: int, dt: float, seed: int | None = None, run_index: int | None = None) -> Profile:
         """The sampled profile (n_steps + 1 heights) of (seed, run_index), by default this road's own."""
         r = self.for_run(self.seed if seed is None else seed, self.run_index if run_index is None else run_index)
         return Profile(r.heights(n_steps + 1, dt), dt)
@@ -263,8 +288,12 @@ def flat() -> Flat:
     return Flat()
 
 
-def bump(height: float = defaults.BUMP_HEIGHT, frequency: float = defaults.BUMP_FREQUENCY,
-         speed: float = defaults.BUMP_SPEED_KMH * KMH, start: float = 0.0) -> Bump:
+def bump(
+    height: float = defaults.BUMP_HEIGHT,
+    frequency: float = defaults.BUMP_FREQUENCY,
+    speed: float = defaults.BUMP_SPEED_KMH * KMH,
+    start: float = 0.0,
+) -> Bump:
     """The seed's isolated bump (sec. IV): 60 mm, 8 Hz, 45 km/h by default; see :class:`Bump`."""
     return Bump(height, frequency, speed, start)
 
@@ -279,8 +308,13 @@ def profile(heights: Any, dt: float = defaults.DT) -> Profile:
     return Profile(heights, dt)
 
 
-def iso8608(road_class: str = "C", speed: float = 20.0, seed: int = 0, run_index: int = 0,
-            cutoff: float = defaults.ISO8608_CUTOFF) -> Iso8608:
+def iso8608(
+    road_class: str = "C",
+    speed: float = 20.0,
+    seed: int = 0,
+    run_index: int = 0,
+    cutoff: float = defaults.ISO8608_CUTOFF,
+) -> Iso8608:
     """An ISO 8608 random road (class A-H) at ``speed`` [m/s]; see :class:`Iso8608`."""
     return Iso8608(road_class, speed, seed, run_index, cutoff)
 

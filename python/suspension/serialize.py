@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Optional
+from typing import Any
 
 __all__ = ["to_jsonable", "finite_or_none"]
 
 
-def finite_or_none(x: Any) -> Optional[float]:
+def finite_or_none(x: Any) -> float | None:
     """A JSON-safe float: None for NaN, inf or anything that is not a number."""
     try:
         v = float(x)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
@@ -161,9 +161,12 @@ class SimResult:
         """Load pressure P_L = x5 / eta [Pa]."""
         return self.states[:, 4] / self.actuator.eta
 
-    def plot(self, ax: Any = None,
-             quantities: tuple[str, ...] = ("body_acc", "deflection", "tire_load_ratio", "force", "valve", "tau_hat"),
-             label: Optional[str] = None) -> Any:
+    def plot(
+        self,
+        ax: Any = None,
+        quantities: tuple[str, ...] = ("body_acc", "deflection", "tire_load_ratio", "force", "valve", "tau_hat"),
+        label: str | None = None,
+    ) -> Any:
         """Plot quantities against time; see :func:`suspension.plotting.plot_result`.
 
         Returns
@@ -213,11 +216,12 @@ def check_decimate(decimate: Any, n_steps: int, t_end: float, dt: float) -> int:
     if n_steps // int(decimate) + 1 > MAX_RECORDED:
         raise ValueError(
             f"t_end={t_end!r} at dt={dt!r} with decimate={decimate!r} would record "
-            f"{n_steps // int(decimate) + 1:.3g} samples, more than {MAX_RECORDED:.0e}; raise decimate")
+            f"{n_steps // int(decimate) + 1:.3g} samples, more than {MAX_RECORDED:.0e}; raise decimate"
+        )
     return int(decimate)
 
 
-def _check_x0(x0: Any) -> Optional[list[float]]:
+def _check_x0(x0: Any) -> list[float] | None:
     if x0 is None:
         return None
     x0a = real_array("x0", x0).ravel()
@@ -249,7 +253,7 @@ def simulate(
     decimate: int = 1,
     zmax: float = defaults.ZMAX,
     force_limit: float = defaults.FORCE_LIMIT,
-    x0: Optional[np.ndarray] = None,
+    x0: np.ndarray | None = None,
 ) -> SimResult:
     """Integrate the hydraulic quarter car (docs/model.md eqs. M1-M6) in closed loop.
 
@@ -301,16 +305,36 @@ def simulate(
     kind, params, prof = road.core_road(n, dt)
     code, kw = controller.core_controller(n, dt)
     raw = _core.simulate(
-        car, actuator, code,
-        road=kind, road_params=params, profile=prof, seed=getattr(road, "seed", 0),
-        run_index=getattr(road, "run_index", 0), dt=dt, n_steps=n, delay=delay,
-        decimate=decimate, zmax=zmax, force_limit=force_limit, x0=x0l, **kw,
+        car,
+        actuator,
+        code,
+        road=kind,
+        road_params=params,
+        profile=prof,
+        seed=getattr(road, "seed", 0),
+        run_index=getattr(road, "run_index", 0),
+        dt=dt,
+        n_steps=n,
+        delay=delay,
+        decimate=decimate,
+        zmax=zmax,
+        force_limit=force_limit,
+        x0=x0l,
+        **kw,
     )
     return _result(raw, car, actuator, controller, road, dt, delay, zmax)
 
 
-def _result(raw: Any, car: QuarterCar, actuator: HydraulicActuator, controller: Any, road: Road, dt: float,
-            delay: float, zmax: float) -> SimResult:
+def _result(
+    raw: Any,
+    car: QuarterCar,
+    actuator: HydraulicActuator,
+    controller: Any,
+    road: Road,
+    dt: float,
+    delay: float,
+    zmax: float,
+) -> SimResult:
     m = Metrics(**raw["metrics"])
     states = raw["states"]
     for a in ("t", "states", "u", "u_desired", "force", "tau_hat", "body_acc", "error", "road"):
@@ -319,9 +343,23 @@ def _result(raw: Any, car: QuarterCar, actuator: HydraulicActuator, controller: 
         defl = states[:, 0] / zmax
         tire = car.kt * states[:, 1] / car.static_tire_load
     return SimResult(
-        t=raw["t"], states=states, u=raw["u"], u_desired=raw["u_desired"], force=raw["force"],
-        tau_hat=raw["tau_hat"], body_acc=raw["body_acc"], error=raw["error"], road_height=raw["road"],
-        deflection_ratio=defl, tire_load_ratio=tire,
-        metrics=m, car=car, actuator=actuator, controller=controller, road=road,
-        dt=dt, delay=delay, zmax=zmax,
+        t=raw["t"],
+        states=states,
+        u=raw["u"],
+        u_desired=raw["u_desired"],
+        force=raw["force"],
+        tau_hat=raw["tau_hat"],
+        body_acc=raw["body_acc"],
+        error=raw["error"],
+        road_height=raw["road"],
+        deflection_ratio=defl,
+        tire_load_ratio=tire,
+        metrics=m,
+        car=car,
+        actuator=actuator,
+        controller=controller,
+        road=road,
+        dt=dt,
+        delay=delay,
+        zmax=zmax,
     )

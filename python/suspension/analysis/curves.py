@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Optional, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from ..errors import InfeasibleDesignError
 
@@ -23,8 +24,8 @@ class GammaDelayCurve:
 
 
 def gamma_vs_delay(
-    design: Callable[[float], Optional[float]],
-    delays: Sequence[float],
+    design: Callable[[float], float | None],
+    delays: npt.ArrayLike,
     *,
     refine: int = 6,
 ) -> GammaDelayCurve:

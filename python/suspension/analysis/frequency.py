@@ -3,21 +3,23 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy.optimize import minimize_scalar
 
 from ..params import HydraulicActuator, QuarterCar
 from .model import LinearModel, linear_model
 from .spectrum import mode_frequencies, rightmost_root_dde
 
-__all__ = ["frequency_response", "closed_loop_response", "passive_response", "sigma_max", "hinf_norm_dde",
-           "hinf_norm"]
+__all__ = ["frequency_response", "closed_loop_response", "passive_response", "sigma_max", "hinf_norm_dde", "hinf_norm"]
 
 
-def frequency_response(A0: np.ndarray, A1: np.ndarray, Bw: np.ndarray, Cz: np.ndarray, Dk: np.ndarray,
-                       tau: float, w: np.ndarray) -> np.ndarray:
+def frequency_response(
+    A0: np.ndarray, A1: np.ndarray, Bw: np.ndarray, Cz: np.ndarray, Dk: np.ndarray, tau: float, w: np.ndarray
+) -> np.ndarray:
     """G(jw) = (Cz + Dk e^{-jw tau}) (jw I - A0 - A1 e^{-jw tau})^{-1} Bw for an array w."""
     n = A0.shape[0]
     e = np.exp(-1j * w * tau)[:, None, None]
@@ -27,7 +29,7 @@ def frequency_response(A0: np.ndarray, A1: np.ndarray, Bw: np.ndarray, Cz: np.nd
     return C @ X
 
 
-def closed_loop_response(model: LinearModel, K: Sequence[float], delay: float, w: np.ndarray) -> np.ndarray:
+def closed_loop_response(model: LinearModel, K: npt.ArrayLike, delay: float, w: np.ndarray) -> np.ndarray:
     """|z1 / dxr/dt| (j w) of the delayed loop with gain K at one mass point.
 
     Parameters
@@ -81,7 +83,7 @@ def hinf_norm_dde(
     Bw: np.ndarray,
     Cz: np.ndarray,
     tau: float,
-    Dk: Optional[np.ndarray] = None,
+    Dk: np.ndarray | None = None,
     *,
     wmin: float = 1e-3,
     wmax: float = 1e5,
@@ -126,10 +128,10 @@ def hinf_norm_dde(
 def hinf_norm(
     car: QuarterCar,
     actuator: HydraulicActuator,
-    K: Sequence[float],
+    K: npt.ArrayLike,
     delay: float,
-    ms: Optional[float] = None,
-    mu: Optional[float] = None,
+    ms: float | None = None,
+    mu: float | None = None,
     **kwargs: Any,
 ) -> tuple[float, float]:
     """Swept H-infinity norm from dxr/dt to z1 (body acceleration) of the delayed loop; (norm, peak w)."""

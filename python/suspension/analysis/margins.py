@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Optional, Sequence
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy.optimize import brentq
 
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
@@ -36,7 +38,11 @@ def _crossing_margin(A: np.ndarray, b: np.ndarray, k: np.ndarray, points: int, w
         if g[i] == 0:
             wc = w[i]
         else:
-            wc = math.exp(brentq(lambda lw: abs(L(np.array([math.exp(lw)]))[0]) - 1.0, math.log(w[i]), math.log(w[i + 1]), xtol=1e-14))
+            wc = math.exp(
+                brentq(
+                    lambda lw: abs(L(np.array([math.exp(lw)]))[0]) - 1.0, math.log(w[i]), math.log(w[i + 1]), xtol=1e-14
+                )
+            )
         ph = float(np.angle(L(np.array([wc]))[0])) % (2 * math.pi)
         taus.append(ph / wc)
     if abs(np.linalg.det(A)) > 0 and abs(L(np.array([0.0]))[0] - 1.0) < 1e-12:
@@ -98,9 +104,9 @@ def delay_margin_dde(
 def delay_margin(
     car: QuarterCar,
     actuator: HydraulicActuator,
-    K: Sequence[float],
-    uncertainty: Optional[Uncertainty] = Uncertainty(),
-    vertices: Optional[Iterable[tuple[float, float]]] = None,
+    K: npt.ArrayLike,
+    uncertainty: Uncertainty | None = Uncertainty(),
+    vertices: Iterable[tuple[float, float]] | None = None,
     **kwargs: Any,
 ) -> float:
     """Largest delay [s] keeping the loop stable at every vertex (min over the vertex margins).

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .. import defaults
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
@@ -42,7 +43,7 @@ class LinearModel:
         """Number of states (5)."""
         return self.A.shape[0]
 
-    def loop(self, K: Sequence[float]) -> np.ndarray:
+    def loop(self, K: npt.ArrayLike) -> np.ndarray:
         """The delayed term A1 = B K of the closed loop dx/dt = A x + A1 x(t - tau).
 
         Parameters
@@ -63,11 +64,9 @@ class LinearModel:
     def to_control(self) -> Any:
         """A ``control.StateSpace`` with inputs [v, w] and outputs [z1; z2]."""
         try:
-            import control  # type: ignore
+            import control
         except ImportError as exc:  # pragma: no cover - depends on the machine
-            raise ImportError(
-                "LinearModel.to_control() needs the python-control package: pip install control"
-            ) from exc
+            raise ImportError("LinearModel.to_control() needs the python-control package: pip install control") from exc
         Bc = np.hstack([self.B, self.B1])
         Cc = np.vstack([self.C1, self.C2])
         Dc = np.zeros((Cc.shape[0], 2))
@@ -78,11 +77,11 @@ class LinearModel:
 def linear_model(
     car: QuarterCar = QuarterCar(),
     actuator: HydraulicActuator = HydraulicActuator(),
-    ms: Optional[float] = None,
-    mu: Optional[float] = None,
+    ms: float | None = None,
+    mu: float | None = None,
     *,
     zmax: float = defaults.ZMAX,
-    fmax: Optional[float] = None,
+    fmax: float | None = None,
 ) -> LinearModel:
     """Matrices of the seed's eq. (7)-(9) at masses ``ms``, ``mu`` (default: the car's).
 
@@ -127,7 +126,7 @@ def vertex_models(
     *,
     grid: int = 0,
     zmax: float = defaults.ZMAX,
-    fmax: Optional[float] = None,
+    fmax: float | None = None,
 ) -> list[LinearModel]:
     """Models at the four polytope vertices, or on a ``grid`` x ``grid`` mesh of the box (grid >= 2).
 

@@ -9,20 +9,31 @@ det(lambda I - A0 - A1 exp(-lambda tau)) (docs/synthesis.md, "Verification").
 from __future__ import annotations
 
 import math
-from typing import Any, Optional, Sequence
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg as sla
 
 from ..params import HydraulicActuator, QuarterCar
 from .model import linear_model
 
-__all__ = ["characteristic_roots_dde", "rightmost_root_dde", "rightmost_root", "refine_root", "mode_frequencies",
-           "quick_abscissa", "balance"]
+__all__ = [
+    "characteristic_roots_dde",
+    "rightmost_root_dde",
+    "rightmost_root",
+    "refine_root",
+    "mode_frequencies",
+    "quick_abscissa",
+    "balance",
+]
 
 
 def _cheb(N: int) -> tuple[np.ndarray, np.ndarray]:
-    """Chebyshev extremal nodes on [-1, 1] and the differentiation matrix (Trefethen, Spectral Methods in MATLAB, cheb.m)."""
+    """Chebyshev extremal nodes on [-1, 1] and the differentiation matrix.
+
+    As cheb.m of Trefethen, Spectral Methods in MATLAB (SIAM, 2000).
+    """
     x = np.cos(np.pi * np.arange(N + 1) / N)
     c = np.hstack([2.0, np.ones(N - 1), 2.0]) * (-1.0) ** np.arange(N + 1)
     X = np.tile(x, (N + 1, 1)).T
@@ -133,11 +144,11 @@ def rightmost_root_dde(
         ev = np.linalg.eigvals(A0 + A1)
         return complex(ev[np.argmax(ev.real)])
     A0b, A1b = balance(A0, A1)
-    prev: Optional[complex] = None
+    prev: complex | None = None
     N = int(n_nodes)
     while N <= max_nodes:
         ev = characteristic_roots_dde(A0b, A1b, tau, N)
-        best: Optional[complex] = None
+        best: complex | None = None
         for lam in ev[:candidates]:
             r, _ok = refine_root(A0b, A1b, tau, complex(lam))
             if best is None or r.real > best.real + 1e-12:
@@ -155,10 +166,10 @@ def rightmost_root_dde(
 def rightmost_root(
     car: QuarterCar,
     actuator: HydraulicActuator,
-    K: Sequence[float],
+    K: npt.ArrayLike,
     delay: float,
-    ms: Optional[float] = None,
-    mu: Optional[float] = None,
+    ms: float | None = None,
+    mu: float | None = None,
     **kwargs: Any,
 ) -> complex:
     """Rightmost root of the delayed closed loop dx/dt = A x + B K x(t - delay) at masses ms, mu."""
@@ -174,7 +185,9 @@ def mode_frequencies(A0: np.ndarray, A1: np.ndarray, tau: float, k: int = 12, N:
 
 
 def quick_abscissa(A0: np.ndarray, A1: np.ndarray, tau: float, N: int = 12) -> tuple[float, list]:
-    """Rightmost real part and the lightly damped frequencies, for a search loop: one collocation (N nodes) + Newton on the 3 rightmost.
+    """Rightmost real part and the lightly damped frequencies, for a search loop.
+
+    One collocation (N nodes) and Newton on the 3 rightmost eigenvalues.
 
     No convergence loop (speed); the final gain is checked by analysis.verify,
     which has one.

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Optional, Sequence
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ..errors import DesignVerificationError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
@@ -33,7 +34,7 @@ class VerificationReport:
     """
 
     delay: float
-    gamma: Optional[float]
+    gamma: float | None
     points: tuple[tuple[float, float], ...]
     roots: tuple[complex, ...]
     hinf: tuple[float, ...]
@@ -41,7 +42,7 @@ class VerificationReport:
     delay_margin: float
     worst_root: float
     max_hinf: float
-    lmi_margin: Optional[float] = None
+    lmi_margin: float | None = None
     failures: tuple[str, ...] = ()
     checks: dict[str, bool] = field(default_factory=dict)
 
@@ -81,16 +82,16 @@ class VerificationReport:
 
 
 def verify(
-    K: Sequence[float],
+    K: npt.ArrayLike,
     car: QuarterCar = QuarterCar(),
     actuator: HydraulicActuator = HydraulicActuator(),
     uncertainty: Uncertainty = Uncertainty(),
     delay: float = 0.005,
-    gamma: Optional[float] = None,
+    gamma: float | None = None,
     *,
     grid: int = 3,
     hinf_rtol: float = 1e-3,
-    lmi_margin: Optional[float] = None,
+    lmi_margin: float | None = None,
     raise_on_fail: bool = True,
 ) -> VerificationReport:
     """Check a gain: stability, swept H-infinity norm <= gamma and delay margin >= delay.
@@ -113,7 +114,15 @@ def verify(
         r = rightmost_root_dde(m.A, A1, delay)
         roots.append(r)
         if r.real < 0:
-            h, wpk = hinf_norm_dde(m.A, A1, m.B1, m.C1, delay, check_stability=False, extra_freqs=[r.imag] + mode_frequencies(m.A, A1, delay))
+            h, wpk = hinf_norm_dde(
+                m.A,
+                A1,
+                m.B1,
+                m.C1,
+                delay,
+                check_stability=False,
+                extra_freqs=[r.imag] + mode_frequencies(m.A, A1, delay),
+            )
         else:
             h, wpk = math.inf, math.nan
         norms.append(h)

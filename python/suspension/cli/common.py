@@ -8,11 +8,25 @@ import math
 import os
 import sys
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import NoReturn
 
-__all__ = ["PROG", "UsageError", "Parser", "Command", "nonneg_float", "pos_float", "pos_int", "nonneg_int", "gain",
-           "writable_dir", "writable_file", "stage", "add_common"]
+__all__ = [
+    "PROG",
+    "UsageError",
+    "Parser",
+    "Command",
+    "nonneg_float",
+    "pos_float",
+    "pos_int",
+    "nonneg_int",
+    "gain",
+    "writable_dir",
+    "writable_file",
+    "stage",
+    "add_common",
+]
 
 PROG = "suspension"
 
@@ -24,7 +38,7 @@ class UsageError(Exception):
 class Parser(argparse.ArgumentParser):
     """argparse with a one-line error (no usage dump) and exit status 2."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         raise UsageError(f"{self.prog}: error: {message}")
 
 
@@ -119,7 +133,10 @@ def stage(args: argparse.Namespace) -> Callable[[str], None]:
 
 def add_common(p: argparse.ArgumentParser) -> None:
     """--config and --quiet, on every subcommand."""
-    p.add_argument("--config", metavar="FILE",
-                   help="TOML file with the same keys as the long options (underscores; top level or a "
-                        "[<subcommand>] table); the command line wins")
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="TOML file with the same keys as the long options (underscores; top level or a "
+        "[<subcommand>] table); the command line wins",
+    )
     p.add_argument("--quiet", action="store_true", help="no stage lines or progress bars on stderr")

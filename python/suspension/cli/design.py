@@ -12,24 +12,61 @@ __all__ = ["COMMAND"]
 
 
 def _design_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", default="seed", choices=["seed", "wirtinger", "direct", "brl"],
-                   help="synthesis method: seed (Theorem 2, corrected), wirtinger (less conservative LMI), "
-                        "direct (structured search, no certificate), brl (delay-free) (default: seed)")
+    p.add_argument(
+        "--method",
+        default="seed",
+        choices=["seed", "wirtinger", "direct", "brl"],
+        help="synthesis method: seed (Theorem 2, corrected), wirtinger (less conservative LMI), "
+        "direct (structured search, no certificate), brl (delay-free) (default: seed)",
+    )
     p.add_argument("--delay", type=nonneg_float, default=0.005, metavar="S", help="input delay tau [s] (seed: 0.005)")
-    p.add_argument("--ms-uncertainty", dest="ms_uncertainty", type=nonneg_float, default=195.0, metavar="KG",
-                   help="half-width of the sprung-mass box [kg] (seed: 195)")
-    p.add_argument("--mu-uncertainty", dest="mu_uncertainty", type=nonneg_float, default=25.0, metavar="KG",
-                   help="half-width of the unsprung-mass box [kg] (seed: 25)")
+    p.add_argument(
+        "--ms-uncertainty",
+        dest="ms_uncertainty",
+        type=nonneg_float,
+        default=195.0,
+        metavar="KG",
+        help="half-width of the sprung-mass box [kg] (seed: 195)",
+    )
+    p.add_argument(
+        "--mu-uncertainty",
+        dest="mu_uncertainty",
+        type=nonneg_float,
+        default=25.0,
+        metavar="KG",
+        help="half-width of the unsprung-mass box [kg] (seed: 25)",
+    )
     p.add_argument("--zmax", type=pos_float, default=0.08, metavar="M", help="deflection bound [m] (seed: 0.08)")
-    p.add_argument("--umax", type=pos_float, default=1500.0, metavar="M_SQRT_PA",
-                   help="bound on |K x| [m*sqrt(Pa)] (seed: 1500, printed as N; docs/model.md erratum 13)")
+    p.add_argument(
+        "--umax",
+        type=pos_float,
+        default=1500.0,
+        metavar="M_SQRT_PA",
+        help="bound on |K x| [m*sqrt(Pa)] (seed: 1500, printed as N; docs/model.md erratum 13)",
+    )
     p.add_argument("--eps", type=pos_float, default=1.0, metavar="EPS", help="energy level epsilon [-] (seed: 1)")
-    p.add_argument("--fmax", type=pos_float, default=None, metavar="N",
-                   help="optional bound on the actuator force S*x5/eta [N] (default: none)")
-    p.add_argument("--verify-grid", dest="verify_grid", type=nonneg_int, default=3, metavar="N",
-                   help="mass grid n x n of the verification [-] (default 3)")
-    p.add_argument("--json", dest="json_out", default=None, metavar="FILE",
-                   help="also write K, gamma and the verification to this JSON file")
+    p.add_argument(
+        "--fmax",
+        type=pos_float,
+        default=None,
+        metavar="N",
+        help="optional bound on the actuator force S*x5/eta [N] (default: none)",
+    )
+    p.add_argument(
+        "--verify-grid",
+        dest="verify_grid",
+        type=nonneg_int,
+        default=3,
+        metavar="N",
+        help="mass grid n x n of the verification [-] (default 3)",
+    )
+    p.add_argument(
+        "--json",
+        dest="json_out",
+        default=None,
+        metavar="FILE",
+        help="also write K, gamma and the verification to this JSON file",
+    )
     add_common(p)
 
 
@@ -52,8 +89,18 @@ def _design_run(args: argparse.Namespace) -> int:
     say(f"synthesis: method {args.method}, delay {args.delay * 1e3:g} ms")
     try:
         with blas_threads(1):
-            d = design_master(car, HydraulicActuator(), unc, delay=args.delay, zmax=args.zmax, umax=args.umax,
-                              eps=args.eps, method=args.method, fmax=args.fmax, grid=args.verify_grid)
+            d = design_master(
+                car,
+                HydraulicActuator(),
+                unc,
+                delay=args.delay,
+                zmax=args.zmax,
+                umax=args.umax,
+                eps=args.eps,
+                method=args.method,
+                fmax=args.fmax,
+                grid=args.verify_grid,
+            )
     except (InfeasibleDesignError, DesignVerificationError, SolverError) as e:
         print(f"{PROG} design: {type(e).__name__}: {str(e).splitlines()[0]}", file=sys.stderr)
         return 1
@@ -62,12 +109,30 @@ def _design_run(args: argparse.Namespace) -> int:
     if args.json_out:
         with open(args.json_out, "w", encoding="utf-8") as f:
             ver = None if d.verification is None else d.verification.as_dict()
-            json.dump(to_jsonable({"method": d.method, "delay": d.delay, "gamma": d.gamma, "K": d.K,
-                                   "certificate": d.certificate, "status": d.status, "notes": d.notes,
-                                   "verification": ver}), f, indent=1)
+            json.dump(
+                to_jsonable(
+                    {
+                        "method": d.method,
+                        "delay": d.delay,
+                        "gamma": d.gamma,
+                        "K": d.K,
+                        "certificate": d.certificate,
+                        "status": d.status,
+                        "notes": d.notes,
+                        "verification": ver,
+                    }
+                ),
+                f,
+                indent=1,
+            )
         say(f"wrote {args.json_out}")
     return 0
 
 
-COMMAND = Command("design", "design and verify a master gain K", _design_args, _design_run,
-                  "Robust H-infinity master synthesis over the mass box with input delay (suspension.synthesis).")
+COMMAND = Command(
+    "design",
+    "design and verify a master gain K",
+    _design_args,
+    _design_run,
+    "Robust H-infinity master synthesis over the mass box with input delay (suspension.synthesis).",
+)

@@ -19,7 +19,8 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from . import design, montecarlo, reproduce, simulate
 from .common import PROG, Command, Parser, UsageError
@@ -30,12 +31,15 @@ __all__ = ["main", "COMMANDS", "build_parser"]
 COMMANDS: list[Command] = [reproduce.COMMAND, design.COMMAND, simulate.COMMAND, montecarlo.COMMAND]
 
 
-def build_parser(commands: Optional[list[Command]] = None) -> tuple[argparse.ArgumentParser, dict[str, Any]]:
+def build_parser(commands: list[Command] | None = None) -> tuple[argparse.ArgumentParser, dict[str, Any]]:
     """The top-level parser and, per subcommand name, (Command, its subparser)."""
     from .. import __version__
 
-    parser = Parser(prog=PROG, description="Design, verify and simulate master-slave control of a hydraulic "
-                                            "active suspension (after the seed paper, section IV).")
+    parser = Parser(
+        prog=PROG,
+        description="Design, verify and simulate master-slave control of a hydraulic "
+        "active suspension (after the seed paper, section IV).",
+    )
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     subs = {}
@@ -50,7 +54,7 @@ def _load_toml(path: str) -> dict:
     try:
         import tomllib  # type: ignore[import-not-found]
     except ModuleNotFoundError:  # Python < 3.11
-        import tomli as tomllib  # type: ignore[no-redef]
+        import tomli as tomllib  # type: ignore[no-redef, import-not-found, unused-ignore]
     try:
         with open(path, "rb") as f:
             return tomllib.load(f)
@@ -71,13 +75,14 @@ def _config_defaults(path: str, name: str, sp: argparse.ArgumentParser) -> dict:
         raise UsageError(f"{PROG}: error: config {path!r}: [{name}] must be a table")
     flat.update(table)
     actions = {a.dest: a for a in sp._actions if a.option_strings and a.dest not in ("help", "config")}
-    out = {}
+    out: dict[str, Any] = {}
     for key, val in flat.items():
         dest = key.replace("-", "_")
         a = actions.get(dest)
         if a is None:
-            raise UsageError(f"{PROG} {name}: error: config {path!r}: unknown key {key!r} "
-                             f"(known: {', '.join(sorted(actions))})")
+            raise UsageError(
+                f"{PROG} {name}: error: config {path!r}: unknown key {key!r} (known: {', '.join(sorted(actions))})"
+            )
         if isinstance(a, (argparse._StoreTrueAction, argparse._StoreFalseAction, argparse.BooleanOptionalAction)):
             if not isinstance(val, bool):
                 raise UsageError(f"{PROG} {name}: error: config {path!r}: {key} must be true or false, got {val!r}")
@@ -87,17 +92,20 @@ def _config_defaults(path: str, name: str, sp: argparse.ArgumentParser) -> dict:
             val = ",".join(str(v) for v in val)
         if isinstance(val, (dict, bool)):
             raise UsageError(f"{PROG} {name}: error: config {path!r}: bad value for {key}: {val!r}")
+        conv: Any = a.type
         try:
-            v = a.type(str(val)) if a.type is not None else str(val)
+            v = conv(str(val)) if conv is not None else str(val)
         except argparse.ArgumentTypeError as e:
             raise UsageError(f"{PROG} {name}: error: config {path!r}: {key}: {e}") from None
         if a.choices is not None and v not in a.choices:
-            raise UsageError(f"{PROG} {name}: error: config {path!r}: {key} must be one of {list(a.choices)}, got {v!r}")
+            raise UsageError(
+                f"{PROG} {name}: error: config {path!r}: {key} must be one of {list(a.choices)}, got {v!r}"
+            )
         out[dest] = v
     return out
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status (0 ok, 1 failed design/run, 2 bad usage)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:

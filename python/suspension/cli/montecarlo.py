@@ -11,41 +11,118 @@ from .common import Command, add_common, gain, nonneg_float, pos_float, pos_int,
 __all__ = ["COMMAND"]
 
 
-def _montecarlo_args(p: argparse.ArgumentParser) -> None:
+def _run_options(p: argparse.ArgumentParser) -> None:
+    """What every run is: its controller, road and delay."""
     p.add_argument("--n", type=pos_int, default=1000, metavar="N", help="number of runs (default 1000)")
-    p.add_argument("--controller", default="master-slave", choices=["master-slave", "passive", "closed-valve"],
-                   help="controller of every run (default: master-slave with --gain)")
-    p.add_argument("--gain", type=gain, default=None, metavar="K1,..,K5",
-                   help="master gain on x1..x5 (default: the seed's published K)")
-    p.add_argument("--road", default="bump", metavar="ROAD",
-                   help="bump (the seed's 60 mm, 8 Hz bump), flat, or iso8608:<A..H> (default bump)")
+    p.add_argument(
+        "--controller",
+        default="master-slave",
+        choices=["master-slave", "passive", "closed-valve"],
+        help="controller of every run (default: master-slave with --gain)",
+    )
+    p.add_argument(
+        "--gain",
+        type=gain,
+        default=None,
+        metavar="K1,..,K5",
+        help="master gain on x1..x5 (default: the seed's published K)",
+    )
+    p.add_argument(
+        "--road",
+        default="bump",
+        metavar="ROAD",
+        help="bump (the seed's 60 mm, 8 Hz bump), flat, or iso8608:<A..H> (default bump)",
+    )
     p.add_argument("--speed", type=pos_float, default=20.0, metavar="M/S", help="speed on an ISO 8608 road [m/s]")
-    p.add_argument("--delay", type=nonneg_float, default=0.0, metavar="S",
-                   help="input delay of every run [s], a multiple of --dt (default 0)")
-    p.add_argument("--delay-max", dest="delay_max", type=nonneg_float, default=None, metavar="S",
-                   help="instead of --delay: delays uniform on the multiples of --delay-step in [0, S]")
-    p.add_argument("--delay-step", dest="delay_step", type=pos_float, default=1e-3, metavar="S",
-                   help="grid of sampled delays [s] (default 0.001)")
-    p.add_argument("--ms-uncertainty", dest="ms_uncertainty", type=nonneg_float, default=195.0, metavar="KG",
-                   help="sprung mass box half-width [kg] (seed: 195)")
-    p.add_argument("--mu-uncertainty", dest="mu_uncertainty", type=nonneg_float, default=25.0, metavar="KG",
-                   help="unsprung mass box half-width [kg] (seed: 25)")
-    p.add_argument("--tau-spread", dest="tau_spread", type=nonneg_float, default=0.0, metavar="FRAC",
-                   help="true valve time constant uniform in (1 +- FRAC)/30 s (default 0: nominal)")
+    p.add_argument(
+        "--delay",
+        type=nonneg_float,
+        default=0.0,
+        metavar="S",
+        help="input delay of every run [s], a multiple of --dt (default 0)",
+    )
+    p.add_argument(
+        "--delay-max",
+        dest="delay_max",
+        type=nonneg_float,
+        default=None,
+        metavar="S",
+        help="instead of --delay: delays uniform on the multiples of --delay-step in [0, S]",
+    )
+    p.add_argument(
+        "--delay-step",
+        dest="delay_step",
+        type=pos_float,
+        default=1e-3,
+        metavar="S",
+        help="grid of sampled delays [s] (default 0.001)",
+    )
+
+
+def _sample_options(p: argparse.ArgumentParser) -> None:
+    """What varies between runs, and how it is sampled."""
+    p.add_argument(
+        "--ms-uncertainty",
+        dest="ms_uncertainty",
+        type=nonneg_float,
+        default=195.0,
+        metavar="KG",
+        help="sprung mass box half-width [kg] (seed: 195)",
+    )
+    p.add_argument(
+        "--mu-uncertainty",
+        dest="mu_uncertainty",
+        type=nonneg_float,
+        default=25.0,
+        metavar="KG",
+        help="unsprung mass box half-width [kg] (seed: 25)",
+    )
+    p.add_argument(
+        "--tau-spread",
+        dest="tau_spread",
+        type=nonneg_float,
+        default=0.0,
+        metavar="FRAC",
+        help="true valve time constant uniform in (1 +- FRAC)/30 s (default 0: nominal)",
+    )
     p.add_argument("--method", default="random", choices=["random", "lhs", "sobol"], help="sampler (default random)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sampler and of the random roads (default 0)")
+
+
+def _execution_options(p: argparse.ArgumentParser) -> None:
+    """Run length, chunks, threads, executors and outputs."""
     p.add_argument("--t-end", dest="t_end", type=pos_float, default=3.0, metavar="S", help="run length [s] (default 3)")
     p.add_argument("--dt", type=pos_float, default=1e-4, metavar="S", help="integration step [s] (default 1e-4)")
-    p.add_argument("--chunk-size", dest="chunk_size", type=pos_int, default=1000, metavar="N",
-                   help="runs per chunk (one file, one task) (default 1000)")
+    p.add_argument(
+        "--chunk-size",
+        dest="chunk_size",
+        type=pos_int,
+        default=1000,
+        metavar="N",
+        help="runs per chunk (one file, one task) (default 1000)",
+    )
     p.add_argument("--threads", type=pos_int, default=None, metavar="N", help="core threads (default: all cores)")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help="results directory: manifest.json, inputs.npz, one file per finished chunk")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="results directory: manifest.json, inputs.npz, one file per finished chunk",
+    )
     p.add_argument("--resume", action="store_true", help="continue the run in --out, computing only missing chunks")
-    p.add_argument("--dask", default=None, metavar="ADDRESS",
-                   help="run the chunks on a dask.distributed scheduler (e.g. tcp://host:8786)")
+    p.add_argument(
+        "--dask",
+        default=None,
+        metavar="ADDRESS",
+        help="run the chunks on a dask.distributed scheduler (e.g. tcp://host:8786)",
+    )
     p.add_argument("--csv", default=None, metavar="FILE", help="also write one row per run to a CSV file")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="write histograms and scatter plots")
+
+
+def _montecarlo_args(p: argparse.ArgumentParser) -> None:
+    _run_options(p)
+    _sample_options(p)
+    _execution_options(p)
     add_common(p)
 
 
@@ -61,7 +138,10 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
     car = QuarterCar()
     unc = Uncertainty(args.ms_uncertainty, args.mu_uncertainty)
     unc.vertices(car)
-    dists: dict[str, Any] = {"ms": Uniform(car.ms - unc.ms, car.ms + unc.ms), "mu": Uniform(car.mu - unc.mu, car.mu + unc.mu)}
+    dists: dict[str, Any] = {
+        "ms": Uniform(car.ms - unc.ms, car.ms + unc.ms),
+        "mu": Uniform(car.mu - unc.mu, car.mu + unc.mu),
+    }
     if args.tau_spread:
         dists["tau"] = Uniform((1 - args.tau_spread) / 30.0, (1 + args.tau_spread) / 30.0)
     if args.delay_max is not None:
@@ -72,8 +152,11 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
     road = roads.from_string(args.road)
     if isinstance(road, roads.Iso8608):
         road = roads.Iso8608(road.road_class, args.speed, cutoff=road.cutoff)
-    ctl = {"master-slave": SEED_K if args.gain is None else np.asarray(args.gain), "passive": "passive",
-           "closed-valve": "closed_valve"}[args.controller]
+    ctl = {
+        "master-slave": SEED_K if args.gain is None else np.asarray(args.gain),
+        "passive": "passive",
+        "closed-valve": "closed_valve",
+    }[args.controller]
     if args.controller != "master-slave":
         dists.pop("delay")
     samples = sample(args.n, dists, method=args.method, seed=args.seed)
@@ -85,9 +168,21 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
             raise ValueError("--dask needs the optional extra: pip install 'suspension[dask]'") from None
         executor = Client(args.dask)
     say(f"{args.n} runs of {args.t_end:g} s at dt {args.dt:g} s on {args.road}, chunks of {args.chunk_size}")
-    r = monte_carlo(ctl, samples, road=road, car=car, t_end=args.t_end, dt=args.dt, seed=args.seed,
-                    chunk_size=args.chunk_size, out=args.out, resume=args.resume, executor=executor,
-                    threads=args.threads, progress=not args.quiet)
+    r = monte_carlo(
+        ctl,
+        samples,
+        road=road,
+        car=car,
+        t_end=args.t_end,
+        dt=args.dt,
+        seed=args.seed,
+        chunk_size=args.chunk_size,
+        out=args.out,
+        resume=args.resume,
+        executor=executor,
+        threads=args.threads,
+        progress=not args.quiet,
+    )
     print(r.summary())
     if args.csv:
         r.to_pandas().to_csv(args.csv, index=False)
@@ -102,7 +197,10 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
 
 
 COMMAND = Command(
-    "montecarlo", "Monte-Carlo robustness runs over masses, valve constants, delays and roads", _montecarlo_args,
+    "montecarlo",
+    "Monte-Carlo robustness runs over masses, valve constants, delays and roads",
+    _montecarlo_args,
     _montecarlo_run,
     "Runs --n closed-loop simulations in the compiled core (parallel, chunked, resumable with --out/--resume, "
-    "optionally on Dask) and prints violation probabilities with confidence intervals (docs/montecarlo.md).")
+    "optionally on Dask) and prints violation probabilities with confidence intervals (docs/montecarlo.md).",
+)

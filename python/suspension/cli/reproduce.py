@@ -4,36 +4,79 @@ from __future__ import annotations
 
 import argparse
 import os
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
-from .common import PROG, Command, UsageError, add_common, nonneg_float, nonneg_int, pos_float, pos_int, stage, writable_dir
+from .common import (
+    PROG,
+    Command,
+    UsageError,
+    add_common,
+    nonneg_float,
+    nonneg_int,
+    pos_float,
+    pos_int,
+    stage,
+    writable_dir,
+)
 
 __all__ = ["COMMAND"]
 
 
 _REPRO_TYPES: dict[str, Callable[[str], Any]] = {
-    "delay": nonneg_float, "ms_uncertainty": nonneg_float, "mu_uncertainty": nonneg_float,
-    "zmax": pos_float, "umax": pos_float, "eps": pos_float, "methods": str, "seed_check_delay": nonneg_float,
-    "bump_height": pos_float, "bump_frequency": pos_float, "speed_kmh": pos_float,
-    "t_end": pos_float, "dt": pos_float, "decimate": pos_int, "h1": pos_float, "gamma_tau": nonneg_float,
-    "true_valve_tau": pos_float, "delay_sweep_max": pos_float, "delay_sweep_points": pos_int,
-    "freq_points": pos_int, "verify_grid": nonneg_int, "gamma_curve_points": nonneg_int,
+    "delay": nonneg_float,
+    "ms_uncertainty": nonneg_float,
+    "mu_uncertainty": nonneg_float,
+    "zmax": pos_float,
+    "umax": pos_float,
+    "eps": pos_float,
+    "methods": str,
+    "seed_check_delay": nonneg_float,
+    "bump_height": pos_float,
+    "bump_frequency": pos_float,
+    "speed_kmh": pos_float,
+    "t_end": pos_float,
+    "dt": pos_float,
+    "decimate": pos_int,
+    "h1": pos_float,
+    "gamma_tau": nonneg_float,
+    "true_valve_tau": pos_float,
+    "delay_sweep_max": pos_float,
+    "delay_sweep_points": pos_int,
+    "freq_points": pos_int,
+    "verify_grid": nonneg_int,
+    "gamma_curve_points": nonneg_int,
 }
 
 
 def _reproduce_args(p: argparse.ArgumentParser) -> None:
     from ..reproduction.config import DEFAULTS, METAVARS, OPTION_HELP
 
-    p.add_argument("--out", default="results", metavar="DIR",
-                   help="output directory for report.md, report.json and the PNG figures (default: results)")
+    p.add_argument(
+        "--out",
+        default="results",
+        metavar="DIR",
+        help="output directory for report.md, report.json and the PNG figures (default: results)",
+    )
     for key, typ in _REPRO_TYPES.items():
         d = DEFAULTS[key]
         if key == "methods":
             d = ",".join(d)
-        p.add_argument("--" + key.replace("_", "-"), dest=key, type=typ, default=d, metavar=METAVARS.get(key, key.upper()),
-                       help=OPTION_HELP[key] + "")
-    p.add_argument("--figures", dest="figures", action=argparse.BooleanOptionalAction, default=DEFAULTS["figures"],
-                   help="write the PNG figures (default: yes; --no-figures for the report only)")
+        p.add_argument(
+            "--" + key.replace("_", "-"),
+            dest=key,
+            type=typ,
+            default=d,
+            metavar=METAVARS.get(key, key.upper()),
+            help=OPTION_HELP[key] + "",
+        )
+    p.add_argument(
+        "--figures",
+        dest="figures",
+        action=argparse.BooleanOptionalAction,
+        default=DEFAULTS["figures"],
+        help="write the PNG figures (default: yes; --no-figures for the report only)",
+    )
     add_common(p)
 
 
@@ -63,6 +106,10 @@ def _reproduce_run(args: argparse.Namespace) -> int:
 
 
 COMMAND = Command(
-    "reproduce", "redo the seed's section IV: design, bump runs, figures, report", _reproduce_args, _reproduce_run,
+    "reproduce",
+    "redo the seed's section IV: design, bump runs, figures, report",
+    _reproduce_args,
+    _reproduce_run,
     "Synthesis at the seed's spec, the certified designs, bump runs at the four vertices (master-slave, passive, "
-    "closed valve, published K), adaptation; writes report.md, report.json and PNG figures (docs/reproduce.md).")
+    "closed valve, published K), adaptation; writes report.md, report.json and PNG figures (docs/reproduce.md).",
+)

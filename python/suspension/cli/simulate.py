@@ -10,31 +10,81 @@ __all__ = ["COMMAND"]
 
 
 def _simulate_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", default="master-slave", choices=["master-slave", "passive", "closed-valve"],
-                   help="master-slave (gain --gain, delay --delay), passive (no actuator) or closed-valve "
-                        "(u = 0, the seed's open loop) (default: master-slave)")
-    p.add_argument("--gain", type=gain, default=None, metavar="K1,..,K5",
-                   help="master gain on x1..x5 [m*sqrt(Pa) per state unit] (default: the seed's published K)")
-    p.add_argument("--delay", type=nonneg_float, default=0.005, metavar="S",
-                   help="input delay of the master [s], a multiple of --dt (seed: 0.005)")
+    p.add_argument(
+        "--controller",
+        default="master-slave",
+        choices=["master-slave", "passive", "closed-valve"],
+        help="master-slave (gain --gain, delay --delay), passive (no actuator) or closed-valve "
+        "(u = 0, the seed's open loop) (default: master-slave)",
+    )
+    p.add_argument(
+        "--gain",
+        type=gain,
+        default=None,
+        metavar="K1,..,K5",
+        help="master gain on x1..x5 [m*sqrt(Pa) per state unit] (default: the seed's published K)",
+    )
+    p.add_argument(
+        "--delay",
+        type=nonneg_float,
+        default=0.005,
+        metavar="S",
+        help="input delay of the master [s], a multiple of --dt (seed: 0.005)",
+    )
     p.add_argument("--ms", type=pos_float, default=None, metavar="KG", help="sprung mass [kg] (default 973)")
     p.add_argument("--mu", type=pos_float, default=None, metavar="KG", help="unsprung mass [kg] (default 114)")
-    p.add_argument("--valve-tau", dest="valve_tau", type=pos_float, default=1.0 / 30.0, metavar="S",
-                   help="true valve time constant [s] (default 1/30)")
-    p.add_argument("--bump-height", dest="bump_height", type=pos_float, default=0.06, metavar="M",
-                   help="bump height [m] (seed: 0.06)")
-    p.add_argument("--bump-frequency", dest="bump_frequency", type=pos_float, default=8.0, metavar="HZ",
-                   help="bump frequency [Hz] (seed: 8)")
-    p.add_argument("--speed-kmh", dest="speed_kmh", type=pos_float, default=45.0, metavar="KMH",
-                   help="vehicle speed [km/h] (seed: 45)")
+    p.add_argument(
+        "--valve-tau",
+        dest="valve_tau",
+        type=pos_float,
+        default=1.0 / 30.0,
+        metavar="S",
+        help="true valve time constant [s] (default 1/30)",
+    )
+    p.add_argument(
+        "--bump-height",
+        dest="bump_height",
+        type=pos_float,
+        default=0.06,
+        metavar="M",
+        help="bump height [m] (seed: 0.06)",
+    )
+    p.add_argument(
+        "--bump-frequency",
+        dest="bump_frequency",
+        type=pos_float,
+        default=8.0,
+        metavar="HZ",
+        help="bump frequency [Hz] (seed: 8)",
+    )
+    p.add_argument(
+        "--speed-kmh",
+        dest="speed_kmh",
+        type=pos_float,
+        default=45.0,
+        metavar="KMH",
+        help="vehicle speed [km/h] (seed: 45)",
+    )
     p.add_argument("--t-end", dest="t_end", type=pos_float, default=3.0, metavar="S", help="run length [s] (default 3)")
     p.add_argument("--dt", type=pos_float, default=1e-4, metavar="S", help="integration step [s] (default 1e-4)")
-    p.add_argument("--h1", type=pos_float, default=200.0, metavar="PER_S", help="slave error decay rate [1/s] (default 200)")
-    p.add_argument("--gamma-tau", dest="gamma_tau", type=nonneg_float, default=0.05, metavar="GAIN",
-                   help="slave adaptation gain [-] (default 0.05)")
+    p.add_argument(
+        "--h1", type=pos_float, default=200.0, metavar="PER_S", help="slave error decay rate [1/s] (default 200)"
+    )
+    p.add_argument(
+        "--gamma-tau",
+        dest="gamma_tau",
+        type=nonneg_float,
+        default=0.05,
+        metavar="GAIN",
+        help="slave adaptation gain [-] (default 0.05)",
+    )
     p.add_argument("--decimate", type=pos_int, default=10, metavar="N", help="keep every n-th sample [-] (default 10)")
-    p.add_argument("--out", default=None, metavar="FILE",
-                   help="write the trajectory: .csv (t, states, u, force, tau_hat, body_acc) or .npz")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="FILE",
+        help="write the trajectory: .csv (t, states, u, force, tau_hat, body_acc) or .npz",
+    )
     p.add_argument("--plot", default=None, metavar="FILE.png", help="write a PNG of the run")
     add_common(p)
 
@@ -53,6 +103,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
     from ..simulation import simulate
 
     car = QuarterCar()
+    ctl: Passive | ValveCommand | MasterSlave
     try:
         car = car.replace(ms=args.ms or car.ms, mu=args.mu or car.mu)
         act = HydraulicActuator(tau=args.valve_tau)
@@ -76,10 +127,20 @@ def _simulate_run(args: argparse.Namespace) -> int:
     if args.out:
         cols = np.column_stack([r.t, r.states, r.u, r.force, r.tau_hat, r.body_acc])
         if args.out.endswith(".csv"):
-            np.savetxt(args.out, cols, delimiter=",", header="t,x1,x2,x3,x4,x5,x6,u,force,tau_hat,body_acc", comments="")
+            np.savetxt(
+                args.out, cols, delimiter=",", header="t,x1,x2,x3,x4,x5,x6,u,force,tau_hat,body_acc", comments=""
+            )
         else:
-            np.savez(args.out, t=r.t, states=r.states, u=r.u, u_desired=r.u_desired, force=r.force,
-                     tau_hat=r.tau_hat, body_acc=r.body_acc)
+            np.savez(
+                args.out,
+                t=r.t,
+                states=r.states,
+                u=r.u,
+                u_desired=r.u_desired,
+                force=r.force,
+                tau_hat=r.tau_hat,
+                body_acc=r.body_acc,
+            )
         say(f"wrote {args.out}")
     if args.plot:
         import matplotlib
@@ -91,5 +152,10 @@ def _simulate_run(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMAND = Command("simulate", "one bump run of the hydraulic quarter car", _simulate_args, _simulate_run,
-                  "One closed-loop run over the seed's isolated bump (suspension.simulation).")
+COMMAND = Command(
+    "simulate",
+    "one bump run of the hydraulic quarter car",
+    _simulate_args,
+    _simulate_run,
+    "One closed-loop run over the seed's isolated bump (suspension.simulation).",
+)

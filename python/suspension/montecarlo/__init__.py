@@ -25,7 +25,22 @@ from .store import load
 ISO8608 = Iso8608
 
 __all__ = [
-    "monte_carlo", "MonteCarloResult", "Summary", "ISO8608", "iso8608",
-    "Uniform", "Normal", "Choice", "mass_box", "sample", "table", "load", "run_chunk",
-    "PARAMETERS", "METRICS", "MAX_BATCH_STEPS", "wilson_interval", "clopper_pearson_interval",
+    "monte_carlo",
+    "MonteCarloResult",
+    "Summary",
+    "ISO8608",
+    "iso8608",
+    "Uniform",
+    "Normal",
+    "Choice",
+    "mass_box",
+    "sample",
+    "table",
+    "load",
+    "run_chunk",
+    "PARAMETERS",
+    "METRICS",
+    "MAX_BATCH_STEPS",
+    "wilson_interval",
+    "clopper_pearson_interval",
 ]

@@ -6,7 +6,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from typing import Any, Mapping, Optional
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -29,12 +30,26 @@ def car_list(car: QuarterCar) -> list[float]:
 
 def actuator_list(a: HydraulicActuator) -> list[float]:
     """The actuator's fields in order, xv_max None as inf (as the manifest stores them)."""
-    return [a.ps, a.area, a.eta, a.alpha, a.beta, a.sigma, a.tau,
-            math.inf if a.xv_max is None else a.xv_max, a.w0_floor]
+    return [
+        a.ps,
+        a.area,
+        a.eta,
+        a.alpha,
+        a.beta,
+        a.sigma,
+        a.tau,
+        math.inf if a.xv_max is None else a.xv_max,
+        a.w0_floor,
+    ]
 
 
-def controller_of(design_or_K: Any, h1: Optional[float], gamma_tau: Optional[float], tau_hat0: Optional[float],
-                  tau_bounds: Optional[tuple[float, float]]) -> tuple[str, Optional[MasterSlave]]:
+def controller_of(
+    design_or_K: Any,
+    h1: float | None,
+    gamma_tau: float | None,
+    tau_hat0: float | None,
+    tau_bounds: tuple[float, float] | None,
+) -> tuple[str, MasterSlave | None]:
     """The controller kind of a run ("passive", "closed_valve", "master_slave") and its MasterSlave.
 
     Parameters
@@ -59,20 +74,34 @@ def controller_of(design_or_K: Any, h1: Optional[float], gamma_tau: Optional[flo
     if isinstance(design_or_K, MasterSlave):
         return "master_slave", design_or_K
     K = as_gain(design_or_K)
-    ms = MasterSlave(K, h1=defaults.SLAVE_H1 if h1 is None else h1,
-                     gamma_tau=defaults.SLAVE_GAMMA_TAU if gamma_tau is None else gamma_tau,
-                     tau_hat0=defaults.SLAVE_TAU_HAT0 if tau_hat0 is None else tau_hat0,
-                     tau_bounds=defaults.SLAVE_TAU_BOUNDS if tau_bounds is None else tau_bounds)
+    ms = MasterSlave(
+        K,
+        h1=defaults.SLAVE_H1 if h1 is None else h1,
+        gamma_tau=defaults.SLAVE_GAMMA_TAU if gamma_tau is None else gamma_tau,
+        tau_hat0=defaults.SLAVE_TAU_HAT0 if tau_hat0 is None else tau_hat0,
+        tau_bounds=defaults.SLAVE_TAU_BOUNDS if tau_bounds is None else tau_bounds,
+    )
     return "master_slave", ms
 
 
-def _columns(cols: Mapping[str, Any], n: int, car: QuarterCar, act: HydraulicActuator, spec: dict[str, Any],
-             ctrl: Optional[MasterSlave]) -> dict[str, np.ndarray]:
+def _columns(
+    cols: Mapping[str, Any],
+    n: int,
+    car: QuarterCar,
+    act: HydraulicActuator,
+    spec: dict[str, Any],
+    ctrl: MasterSlave | None,
+) -> dict[str, np.ndarray]:
     """Every column, the missing ones filled with the car, actuator, road and controller values."""
     fill = {
-        "ms": car.ms, "mu": car.mu, "tau": act.tau, "delay": 0.0,
-        "speed": spec.get("speed", math.nan), "height": spec.get("height", math.nan),
-        "h1": ctrl.h1 if ctrl else math.nan, "gamma_tau": ctrl.gamma_tau if ctrl else math.nan,
+        "ms": car.ms,
+        "mu": car.mu,
+        "tau": act.tau,
+        "delay": 0.0,
+        "speed": spec.get("speed", math.nan),
+        "height": spec.get("height", math.nan),
+        "h1": ctrl.h1 if ctrl else math.nan,
+        "gamma_tau": ctrl.gamma_tau if ctrl else math.nan,
         "tau_hat0": ctrl.tau_hat0 if ctrl else math.nan,
     }
     out: dict[str, np.ndarray] = {}
@@ -105,21 +134,26 @@ def _bad(out: Mapping[str, np.ndarray], k: str, mask: np.ndarray, why: str) -> N
 
 def _check_road_columns(out: Mapping[str, np.ndarray], cols: Mapping[str, Any], kind: str) -> None:
     if kind == "iso8608":
-        _bad(out, "road_class", np.array([c not in ISO8608_CLASSES or c == "" for c in out["road_class"]]),
-             "is not an ISO 8608 road class A..H")
+        _bad(
+            out,
+            "road_class",
+            np.array([c not in ISO8608_CLASSES or c == "" for c in out["road_class"]]),
+            "is not an ISO 8608 road class A..H",
+        )
         _bad(out, "speed", ~np.isfinite(out["speed"]) | (out["speed"] <= 0), "must be finite and > 0")
     else:
         for k in ("road_class", "speed"):
             if k in cols and not (k == "speed" and kind == "bump"):
-                raise ValueError(f"sample column {k!r} needs an ISO 8608 road (road=roads.iso8608(...)), "
-                                 f"got a {kind} road")
+                raise ValueError(
+                    f"sample column {k!r} needs an ISO 8608 road (road=roads.iso8608(...)), got a {kind} road"
+                )
     if kind == "bump":
         _bad(out, "height", ~np.isfinite(out["height"]), "must be finite")
     elif "height" in cols:
         raise ValueError(f"sample column 'height' needs a bump road, got a {kind} road")
 
 
-def _check_slave_columns(out: Mapping[str, np.ndarray], cols: Mapping[str, Any], ctrl: Optional[MasterSlave]) -> None:
+def _check_slave_columns(out: Mapping[str, np.ndarray], cols: Mapping[str, Any], ctrl: MasterSlave | None) -> None:
     if ctrl is None:
         for k in ("h1", "gamma_tau", "tau_hat0"):
             if k in cols:
@@ -132,8 +166,15 @@ def _check_slave_columns(out: Mapping[str, np.ndarray], cols: Mapping[str, Any],
     _bad(out, "tau_hat0", (out["tau_hat0"] < lo) | (out["tau_hat0"] > hi), f"must lie in tau_bounds {ctrl.tau_bounds}")
 
 
-def full_inputs(cols: Mapping[str, Any], n: int, car: QuarterCar, act: HydraulicActuator, road: Road,
-                ctrl: Optional[MasterSlave], dt: float) -> dict[str, np.ndarray]:
+def full_inputs(
+    cols: Mapping[str, Any],
+    n: int,
+    car: QuarterCar,
+    act: HydraulicActuator,
+    road: Road,
+    ctrl: MasterSlave | None,
+    dt: float,
+) -> dict[str, np.ndarray]:
     """Every parameter column, defaults filled in, validated.
 
     Parameters
@@ -166,8 +207,12 @@ def full_inputs(cols: Mapping[str, Any], n: int, car: QuarterCar, act: Hydraulic
         _bad(out, k, ~np.isfinite(out[k]) | (out[k] <= 0), "must be finite and > 0")
     d = out["delay"]
     q = np.round(d / dt)
-    _bad(out, "delay", ~np.isfinite(d) | (d < 0) | (np.abs(d / dt - q) > 1e-9 * np.maximum(q, 1)),
-         f"must be >= 0 and a whole multiple of dt={dt!r}")
+    _bad(
+        out,
+        "delay",
+        ~np.isfinite(d) | (d < 0) | (np.abs(d / dt - q) > 1e-9 * np.maximum(q, 1)),
+        f"must be >= 0 and a whole multiple of dt={dt!r}",
+    )
     _check_road_columns(out, cols, spec["kind"])
     _check_slave_columns(out, cols, ctrl)
     return out

@@ -8,7 +8,8 @@ chunk size, the thread count, the executor or on resuming.
 from __future__ import annotations
 
 import os
-from typing import Any, Callable, Optional, Union
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -28,13 +29,21 @@ __all__ = ["monte_carlo", "run_chunk", "MAX_BATCH_STEPS"]
 #: Most steps one Monte-Carlo run may take (rust/limits.rs).
 MAX_BATCH_STEPS: int = _core.MAX_BATCH_STEPS
 
-_CONTROLLER = {"passive": _core.ControllerKind.PASSIVE, "closed_valve": _core.ControllerKind.CLOSED_VALVE,
-               "master_slave": _core.ControllerKind.MASTER_SLAVE}
-_ROAD = {"flat": _core.RoadKind.FLAT, "bump": _core.RoadKind.BUMP, "sine": _core.RoadKind.SINE,
-         "profile": _core.RoadKind.PROFILE, "iso8608": _core.RoadKind.ISO8608}
+_CONTROLLER = {
+    "passive": _core.ControllerKind.PASSIVE,
+    "closed_valve": _core.ControllerKind.CLOSED_VALVE,
+    "master_slave": _core.ControllerKind.MASTER_SLAVE,
+}
+_ROAD = {
+    "flat": _core.RoadKind.FLAT,
+    "bump": _core.RoadKind.BUMP,
+    "sine": _core.RoadKind.SINE,
+    "profile": _core.RoadKind.PROFILE,
+    "iso8608": _core.RoadKind.ISO8608,
+}
 
 
-def _road_params(task: dict[str, Any], n: int) -> tuple[np.ndarray, Optional[list[np.ndarray]]]:
+def _road_params(task: dict[str, Any], n: int) -> tuple[np.ndarray, list[np.ndarray] | None]:
     """The (n, 3) road parameters of the rows, as documented on ``_core.RoadKind``, and the shared profiles."""
     spec = task["road"]
     kind = spec["kind"]
@@ -69,32 +78,47 @@ def run_chunk(task: dict[str, Any]) -> dict[str, np.ndarray]:
     """
     n = task["ms"].size
     rp, profiles = _road_params(task, n)
-    slave: Optional[MasterSlave] = task["controller"]
+    slave: MasterSlave | None = task["controller"]
     if slave is not None:
         h1, gt, th0 = task["h1"], task["gamma_tau"], task["tau_hat0"]
     else:
         h1, gt, th0 = np.ones(n), np.zeros(n), np.ones(n)
     col = np.ascontiguousarray
     raw = _core.simulate_batch(
-        task["car"], task["actuator"], slave,
-        ms=col(task["ms"], float), mu=col(task["mu"], float), tau=col(task["tau"], float),
-        delay=col(task["delay"], float), controller=np.full(n, int(_CONTROLLER[task["kind"]]), dtype=np.int64),
-        h1=col(h1, float), gamma_tau=col(gt, float), tau_hat0=col(th0, float),
-        road=np.full(n, int(_ROAD[task["road"]["kind"]]), dtype=np.int64), road_params=rp,
+        task["car"],
+        task["actuator"],
+        slave,
+        ms=col(task["ms"], float),
+        mu=col(task["mu"], float),
+        tau=col(task["tau"], float),
+        delay=col(task["delay"], float),
+        controller=np.full(n, int(_CONTROLLER[task["kind"]]), dtype=np.int64),
+        h1=col(h1, float),
+        gamma_tau=col(gt, float),
+        tau_hat0=col(th0, float),
+        road=np.full(n, int(_ROAD[task["road"]["kind"]]), dtype=np.int64),
+        road_params=rp,
         road_seed=np.full(n, task["seed"], dtype=np.uint64),
         run_index=np.arange(task["start"], task["start"] + n, dtype=np.uint64),
-        profiles=profiles, dt=task["dt"], n_steps=task["n_steps"], zmax=task["zmax"],
-        force_limit=task["force_limit"], threads=task.get("threads"), lanes=task.get("lanes"),
+        profiles=profiles,
+        dt=task["dt"],
+        n_steps=task["n_steps"],
+        zmax=task["zmax"],
+        force_limit=task["force_limit"],
+        threads=task.get("threads"),
+        lanes=task.get("lanes"),
     )
-    return {k: np.asarray(raw[k]) for k in METRICS}
+    got: dict[str, Any] = dict(raw)
+    return {k: np.asarray(got[k]) for k in METRICS}
 
 
 def _is_dask_client(ex: Any) -> bool:
     return type(ex).__module__.split(".")[0] == "distributed" and hasattr(ex, "gather")
 
 
-def _run_todo(todo: list[int], task: Callable[[int], dict[str, Any]], done: Callable[[int, dict[str, Any]], None],
-              executor: Any) -> None:
+def _run_todo(
+    todo: list[int], task: Callable[[int], dict[str, Any]], done: Callable[[int, dict[str, Any]], None], executor: Any
+) -> None:
     """Run the chunks ``todo`` locally or on ``executor``, calling ``done(j, metrics)`` as each finishes."""
     if executor is None:
         for j in todo:
@@ -117,16 +141,28 @@ def _run_todo(todo: list[int], task: Callable[[int], dict[str, Any]], done: Call
                 f.cancel()
             raise
     else:
-        raise ValueError(f"executor must be a concurrent.futures.Executor or a dask.distributed.Client, "
-                         f"got {type(executor).__name__}")
+        raise ValueError(
+            f"executor must be a concurrent.futures.Executor or a dask.distributed.Client, "
+            f"got {type(executor).__name__}"
+        )
 
 
-def _check_settings(t_end: float, dt: float, zmax: float, force_limit: float, valve_limit: float,
-                    chunk_size: Any, threads: Any, seed: Any) -> tuple[int, int]:
+def _check_settings(
+    t_end: float,
+    dt: float,
+    zmax: float,
+    force_limit: float,
+    valve_limit: float,
+    chunk_size: Any,
+    threads: Any,
+    seed: Any,
+) -> tuple[int, int]:
     n_steps = steps_of(t_end, dt)
     if n_steps > MAX_BATCH_STEPS:
-        raise ValueError(f"t_end={t_end!r} at dt={dt!r} is {n_steps} steps per run, more than the batch limit "
-                         f"{MAX_BATCH_STEPS:.0e} (each run in flight holds O(steps) road tables)")
+        raise ValueError(
+            f"t_end={t_end!r} at dt={dt!r} is {n_steps} steps per run, more than the batch limit "
+            f"{MAX_BATCH_STEPS:.0e} (each run in flight holds O(steps) road tables)"
+        )
     check_positive("zmax", zmax)
     check_positive("force_limit", force_limit)
     check_positive("valve_limit", valve_limit)
@@ -148,30 +184,76 @@ def _progress_bar(show: bool, total: int, initial: int) -> Any:
     return tqdm(total=total, initial=initial, unit="chunk", desc="monte carlo")
 
 
+def _config(
+    kind: str,
+    ctrl: MasterSlave | None,
+    car: QuarterCar,
+    act: HydraulicActuator,
+    road: Road,
+    t_end: float,
+    dt: float,
+    n_steps: int,
+    seed: int,
+    zmax: float,
+    force_limit: float,
+) -> dict[str, Any]:
+    """What the results depend on besides the input columns (hashed into the manifest)."""
+    return {
+        "controller": kind,
+        "K": None if ctrl is None else [float(v) for v in ctrl.K],
+        "tau_bounds": None if ctrl is None else list(ctrl.tau_bounds),
+        "car": car_list(car),
+        "actuator": actuator_list(act),
+        "road": road.spec(),
+        "t_end": float(t_end),
+        "dt": float(dt),
+        "n_steps": n_steps,
+        "seed": int(seed),
+        "zmax": float(zmax),
+        "force_limit": float(force_limit),
+    }
+
+
+def _manifest(config: dict[str, Any], chash: str, n: int, chunk_size: int, n_chunks: int) -> dict[str, Any]:
+    from .. import __version__
+
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "version": __version__,
+        "config_hash": chash,
+        "n": n,
+        "chunk_size": chunk_size,
+        "n_chunks": n_chunks,
+        "config": config,
+        "metrics": list(METRICS),
+    }
+
+
 def monte_carlo(
     design_or_K: Any,
     samples: Any,
     *,
-    road: Union[str, Road] = "bump",
-    car: Optional[QuarterCar] = None,
-    actuator: Optional[HydraulicActuator] = None,
+    road: str | Road = "bump",
+    car: QuarterCar | None = None,
+    actuator: HydraulicActuator | None = None,
     t_end: float = defaults.T_END,
     dt: float = defaults.DT,
-    delay: Optional[float] = None,
-    seed: Optional[int] = None,
-    h1: Optional[float] = None,
-    gamma_tau: Optional[float] = None,
-    tau_hat0: Optional[float] = None,
-    tau_bounds: Optional[tuple[float, float]] = None,
+    delay: float | None = None,
+    seed: int | None = None,
+    h1: float | None = None,
+    gamma_tau: float | None = None,
+    tau_hat0: float | None = None,
+    tau_bounds: tuple[float, float] | None = None,
     zmax: float = defaults.ZMAX,
     force_limit: float = defaults.FORCE_LIMIT,
     valve_limit: float = defaults.VALVE_LIMIT,
     chunk_size: int = 1000,
-    out: Optional[Union[str, os.PathLike[str]]] = None,
+    out: str | os.PathLike[str] | None = None,
     resume: bool = False,
     executor: Any = None,
-    threads: Optional[int] = None,
-    lanes: Optional[int] = None,
+    threads: int | None = None,
+    lanes: int | None = None,
     progress: bool = True,
 ) -> MonteCarloResult:
     """Run one closed-loop simulation per sample row in the compiled core (docs/montecarlo.md).
@@ -238,42 +320,46 @@ def monte_carlo(
     road = from_string(road)
     n_steps, chunk_size = _check_settings(t_end, dt, zmax, force_limit, valve_limit, chunk_size, threads, seed)
     kind, ctrl = controller_of(design_or_K, h1, gamma_tau, tau_hat0, tau_bounds)
-    cols = mass_box(check_n(samples), car=car, seed=seed) if (
-        isinstance(samples, (int, np.integer)) and not isinstance(samples, bool)) else table(samples)
+    cols = (
+        mass_box(check_n(samples), car=car, seed=seed)
+        if (isinstance(samples, (int, np.integer)) and not isinstance(samples, bool))
+        else table(samples)
+    )
     n = next(iter(cols.values())).size
     if delay is not None and "delay" not in cols:
         cols = dict(cols, delay=np.full(n, check_nonnegative("delay", delay)))
     inputs = full_inputs(cols, n, car, act, road, ctrl, dt)
     if isinstance(road, Profile):
         road.check_run(n_steps, dt)
-    config = {
-        "controller": kind,
-        "K": None if ctrl is None else [float(v) for v in ctrl.K],
-        "tau_bounds": None if ctrl is None else list(ctrl.tau_bounds),
-        "car": car_list(car), "actuator": actuator_list(act), "road": road.spec(),
-        "t_end": float(t_end), "dt": float(dt), "n_steps": n_steps, "seed": int(seed),
-        "zmax": float(zmax), "force_limit": float(force_limit),
-    }
+    config = _config(kind, ctrl, car, act, road, t_end, dt, n_steps, seed, zmax, force_limit)
     chash = config_hash(config, inputs)
     n_chunks = -(-n // chunk_size)
-    from .. import __version__
-
-    manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, "version": __version__,
-                "config_hash": chash, "n": n, "chunk_size": chunk_size, "n_chunks": n_chunks,
-                "config": config, "metrics": list(METRICS)}
+    manifest = _manifest(config, chash, n, chunk_size, n_chunks)
     store = Store(out, manifest, inputs, resume) if out is not None else None
 
     def task(j: int) -> dict[str, Any]:
         a, b = j * chunk_size, min(n, (j + 1) * chunk_size)
         t: dict[str, Any] = {k: inputs[k][a:b] for k in inputs}
-        t.update(start=a, car=car, actuator=act, road=config["road"], controller=ctrl, kind=kind, seed=int(seed),
-                 dt=float(dt), n_steps=n_steps, zmax=float(zmax), force_limit=float(force_limit), threads=threads,
-                 lanes=lanes)
+        t.update(
+            start=a,
+            car=car,
+            actuator=act,
+            road=config["road"],
+            controller=ctrl,
+            kind=kind,
+            seed=int(seed),
+            dt=float(dt),
+            n_steps=n_steps,
+            zmax=float(zmax),
+            force_limit=float(force_limit),
+            threads=threads,
+            lanes=lanes,
+        )
         if isinstance(road, Profile):
             t["profile"] = road.heights
         return t
 
-    chunks: list[Optional[dict[str, Any]]] = [None] * n_chunks
+    chunks: list[dict[str, Any] | None] = [None] * n_chunks
     if store is not None:
         for j in range(n_chunks):
             chunks[j] = store.load(j, min(n, (j + 1) * chunk_size) - j * chunk_size)
@@ -293,5 +379,6 @@ def monte_carlo(
         if bar is not None:
             bar.close()
     metrics = {k: np.concatenate([c[k] for c in chunks if c is not None]) for k in METRICS}
-    return MonteCarloResult(inputs=inputs, metrics=metrics, config=config, valve_limit=float(valve_limit),
-                            config_hash=chash)
+    return MonteCarloResult(
+        inputs=inputs, metrics=metrics, config=config, valve_limit=float(valve_limit), config_hash=chash
+    )

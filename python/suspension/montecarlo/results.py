@@ -4,17 +4,31 @@ confidence intervals, percentiles and plots."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence
+from typing import Any
 
 import numpy as np
 
 __all__ = ["METRICS", "MonteCarloResult", "Summary", "wilson_interval", "clopper_pearson_interval"]
 
 #: Per-run metrics, as in ``suspension.Metrics``.
-METRICS = ("peak_acc", "rms_acc", "wk_rms", "max_deflection", "max_deflection_ratio", "max_tire_ratio",
-           "max_force", "max_force_ratio", "max_valve", "rms_tracking", "final_tau_hat", "w0_floor_steps",
-           "diverged_at", "samples")
+METRICS = (
+    "peak_acc",
+    "rms_acc",
+    "wk_rms",
+    "max_deflection",
+    "max_deflection_ratio",
+    "max_tire_ratio",
+    "max_force",
+    "max_force_ratio",
+    "max_valve",
+    "rms_tracking",
+    "final_tau_hat",
+    "w0_floor_steps",
+    "diverged_at",
+    "samples",
+)
 
 
 def _interval(k: int, n: int, level: float, method: str) -> tuple[float, float]:
@@ -32,7 +46,10 @@ def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
 
 
 def clopper_pearson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Exact (Clopper-Pearson) interval of a binomial proportion k/n (``scipy.stats.binomtest``); (nan, nan) for n = 0."""
+    """Exact (Clopper-Pearson) interval of a binomial proportion k/n (``scipy.stats.binomtest``).
+
+    (nan, nan) for n = 0.
+    """
     return _interval(k, n, level, "exact")
 
 
@@ -47,16 +64,19 @@ class Summary:
     percentiles: dict[str, dict[float, float]]  # metric -> {p: value}
 
     def __str__(self) -> str:
-        lines = [f"Monte Carlo: {self.n} runs; violation probabilities with {self.level:.0%} "
-                 f"{self.method} intervals"]
+        lines = [f"Monte Carlo: {self.n} runs; violation probabilities with {self.level:.0%} {self.method} intervals"]
         for name, c in self.constraints.items():
             lo, hi = c["ci"]
-            lines.append(f"  {name:<28} {c['violations']:>7d}/{self.n:<7d} p = {c['probability']:.4g}  "
-                         f"[{lo:.4g}, {hi:.4g}]")
+            lines.append(
+                f"  {name:<28} {c['violations']:>7d}/{self.n:<7d} p = {c['probability']:.4g}  [{lo:.4g}, {hi:.4g}]"
+            )
             if c["worst"]:
                 w = c["worst"][0]
-                par = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                                for k, v in w.items() if k not in ("index", "value"))
+                par = ", ".join(
+                    f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                    for k, v in w.items()
+                    if k not in ("index", "value")
+                )
                 lines.append(f"      worst: run {w['index']} value {w['value']:.4g} ({par})")
         lines.append("  percentiles:")
         for m, ps in self.percentiles.items():
@@ -107,8 +127,8 @@ class MonteCarloResult:
             "diverged": (dv, np.where(dv, 1.0, 0.0)),
         }
 
-    def _params_of(self, i: int) -> dict:
-        out = {}
+    def _params_of(self, i: int) -> dict[str, Any]:
+        out: dict[str, Any] = {}
         for k, v in self.inputs.items():
             x = v[i]
             if isinstance(x, (np.floating, float)):
@@ -118,8 +138,13 @@ class MonteCarloResult:
                 out[k] = str(x)
         return out
 
-    def summary(self, level: float = 0.95, method: str = "clopper-pearson", worst: int = 3,
-                percentiles: Sequence[float] = (5, 50, 95, 99)) -> Summary:
+    def summary(
+        self,
+        level: float = 0.95,
+        method: str = "clopper-pearson",
+        worst: int = 3,
+        percentiles: Sequence[float] = (5, 50, 95, 99),
+    ) -> Summary:
         """Violation probability of each constraint with a confidence interval
         (``method``: "clopper-pearson" or "wilson"), metric percentiles over the
         non-diverged runs, and the ``worst`` runs of each constraint with their parameters."""
@@ -136,22 +161,37 @@ class MonteCarloResult:
             if name == "diverged":
                 key = np.where(self.diverged, -self.metrics["diverged_at"], -np.inf)  # earliest first
             order = np.argsort(-key, kind="stable")[:worst]
-            w = [dict(index=int(i), value=float(val[i]), **self._params_of(int(i))) for i in order
-                 if name != "diverged" or self.diverged[i]]
-            cons[name] = {"violations": k, "probability": k / n if n else math.nan, "ci": ci(k, n, level),
-                          "worst": w}
+            w = [
+                dict(index=int(i), value=float(val[i]), **self._params_of(int(i)))
+                for i in order
+                if name != "diverged" or self.diverged[i]
+            ]
+            cons[name] = {"violations": k, "probability": k / n if n else math.nan, "ci": ci(k, n, level), "worst": w}
         ok = ~self.diverged
         pct = {}
-        for mname in ("peak_acc", "rms_acc", "wk_rms", "max_deflection_ratio", "max_tire_ratio",
-                      "max_force_ratio", "max_valve", "rms_tracking", "final_tau_hat"):
+        for mname in (
+            "peak_acc",
+            "rms_acc",
+            "wk_rms",
+            "max_deflection_ratio",
+            "max_tire_ratio",
+            "max_force_ratio",
+            "max_valve",
+            "rms_tracking",
+            "final_tau_hat",
+        ):
             v = self.metrics[mname][ok]
             v = v[~np.isnan(v)]
             if v.size:
                 pct[mname] = {float(p): float(x) for p, x in zip(percentiles, np.percentile(v, percentiles))}
         return Summary(n=n, level=level, method=method, constraints=cons, percentiles=pct)
 
-    def plot(self, metrics: Sequence[str] = ("wk_rms", "max_deflection_ratio", "max_tire_ratio", "max_force_ratio"),
-             against: Optional[Sequence[str]] = None, bins: int = 40):
+    def plot(
+        self,
+        metrics: Sequence[str] = ("wk_rms", "max_deflection_ratio", "max_tire_ratio", "max_force_ratio"),
+        against: Sequence[str] | None = None,
+        bins: int = 40,
+    ):
         """Histograms of ``metrics`` (top row) and each metric against each varying
         parameter (scatter, lower rows). Returns the matplotlib figure."""
         from ..plotting import pyplot
@@ -159,12 +199,14 @@ class MonteCarloResult:
         plt = pyplot()
 
         if against is None:
-            against = [k for k, v in self.inputs.items()
-                       if v.dtype.kind == "f" and np.nanmax(v) > np.nanmin(v)] if self.n else []
+            against = (
+                [k for k, v in self.inputs.items() if v.dtype.kind == "f" and np.nanmax(v) > np.nanmin(v)]
+                if self.n
+                else []
+            )
         metrics = [m for m in metrics if m in self.metrics]
         ncol = max(len(metrics), 1)
-        fig, axes = plt.subplots(1 + len(against), ncol, figsize=(3.2 * ncol, 2.6 * (1 + len(against))),
-                                 squeeze=False)
+        fig, axes = plt.subplots(1 + len(against), ncol, figsize=(3.2 * ncol, 2.6 * (1 + len(against))), squeeze=False)
         ok = ~self.diverged
         for c, m in enumerate(metrics):
             v = self.metrics[m][ok]

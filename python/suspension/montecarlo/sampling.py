@@ -7,15 +7,26 @@ A table is a dict of equal-length numpy columns named after :data:`PARAMETERS`
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Optional, Sequence, Union
+from typing import Any, Union
 
 import numpy as np
 
 from ..params import QuarterCar, Uncertainty
 
-__all__ = ["PARAMETERS", "Uniform", "Normal", "Choice", "Distribution", "sample", "mass_box", "table", "check_n",
-           "check_columns"]
+__all__ = [
+    "PARAMETERS",
+    "Uniform",
+    "Normal",
+    "Choice",
+    "Distribution",
+    "sample",
+    "mass_box",
+    "table",
+    "check_n",
+    "check_columns",
+]
 
 #: Columns a sample table may hold (missing ones take the defaults of ``monte_carlo``).
 PARAMETERS = ("ms", "mu", "tau", "delay", "speed", "height", "road_class", "h1", "gamma_tau", "tau_hat0")
@@ -73,12 +84,17 @@ class Choice:
         return np.asarray(self.values, dtype=object if isinstance(self.values[0], str) else float)[idx]
 
 
+Distribution = Union[Uniform, Normal, Choice]  # noqa: UP007 - a runtime alias (Python 3.10)
 
-Distribution = Union[Uniform, Normal, Choice]
 
-
-def sample(n: int, dists: Mapping[str, Union[Distribution, float, str]], *, method: str = "random",
-           seed: int = 0, scramble: bool = True) -> dict[str, np.ndarray]:
+def sample(
+    n: int,
+    dists: Mapping[str, Distribution | float | str],
+    *,
+    method: str = "random",
+    seed: int = 0,
+    scramble: bool = True,
+) -> dict[str, np.ndarray]:
     """A table of ``n`` rows, one column per entry of ``dists``.
 
     Each entry is a :class:`Uniform`, :class:`Normal`, :class:`Choice` or a
@@ -107,21 +123,28 @@ def sample(n: int, dists: Mapping[str, Union[Distribution, float, str]], *, meth
     j = 0
     for k, v in dists.items():
         if k in random:
-            out[k] = v.ppf(u[:, j])
+            out[k] = random[k].ppf(u[:, j])
             j += 1
         else:
             out[k] = np.full(n, v, dtype=object if isinstance(v, str) else float)
     return out
 
 
-def mass_box(n: int, uncertainty: Optional[Uncertainty] = None, car: Optional[QuarterCar] = None, *,
-             method: str = "random", seed: int = 0) -> dict[str, np.ndarray]:
+def mass_box(
+    n: int,
+    uncertainty: Uncertainty | None = None,
+    car: QuarterCar | None = None,
+    *,
+    method: str = "random",
+    seed: int = 0,
+) -> dict[str, np.ndarray]:
     """``n`` (ms, mu) pairs uniform in the box car.ms +- dms, car.mu +- dmu (seed sec. IV)."""
     u = uncertainty or Uncertainty()
     c = car or QuarterCar()
     u.vertices(c)  # checks the box stays positive
-    return sample(n, {"ms": Uniform(c.ms - u.ms, c.ms + u.ms), "mu": Uniform(c.mu - u.mu, c.mu + u.mu)},
-                  method=method, seed=seed)
+    return sample(
+        n, {"ms": Uniform(c.ms - u.ms, c.ms + u.ms), "mu": Uniform(c.mu - u.mu, c.mu + u.mu)}, method=method, seed=seed
+    )
 
 
 def table(data: Any) -> dict[str, np.ndarray]:
@@ -133,8 +156,10 @@ def table(data: Any) -> dict[str, np.ndarray]:
     elif isinstance(data, Mapping):
         cols = {str(k): np.asarray(v) for k, v in data.items()}
     else:
-        raise ValueError(f"samples must be an int, a mapping of columns, a DataFrame or a structured array, "
-                         f"got {type(data).__name__}")
+        raise ValueError(
+            f"samples must be an int, a mapping of columns, a DataFrame or a structured array, "
+            f"got {type(data).__name__}"
+        )
     check_columns(cols)
     lens = {k: v.shape for k, v in cols.items()}
     if not cols or len({v.size for v in cols.values()}) != 1 or any(v.ndim != 1 for v in cols.values()):

@@ -12,7 +12,8 @@ import json
 import os
 import tempfile
 import zipfile
-from typing import Any, Callable, Mapping, Optional, Union
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -24,18 +25,26 @@ FORMAT = "suspension-montecarlo"
 FORMAT_VERSION = 1
 
 
+def _savez(f: Any, arrays: Mapping[str, np.ndarray]) -> None:
+    """``np.savez`` of named arrays (numpy's stub types ``**kwds`` as its keyword options)."""
+    save: Any = np.savez
+    save(f, **arrays)
+
+
 class Store:
     """A results directory: manifest.json, inputs.npz and chunk_NNNNNN.npz files."""
 
-    def __init__(self, path: Union[str, os.PathLike[str]], manifest: dict[str, Any],
-                 inputs: Mapping[str, np.ndarray], resume: bool) -> None:
+    def __init__(
+        self, path: str | os.PathLike[str], manifest: dict[str, Any], inputs: Mapping[str, np.ndarray], resume: bool
+    ) -> None:
         self.path = os.fspath(path)
         self.manifest = manifest
         mpath = os.path.join(self.path, "manifest.json")
         if os.path.isdir(self.path) and [f for f in os.listdir(self.path) if not f.startswith(".tmp-")]:
             if not os.path.exists(mpath):
-                raise ValueError(f"results directory {self.path!r} is not empty and has no manifest.json: "
-                                 f"refusing to write into it")
+                raise ValueError(
+                    f"results directory {self.path!r} is not empty and has no manifest.json: refusing to write into it"
+                )
             try:
                 with open(mpath) as f:
                     old = json.load(f)
@@ -44,26 +53,30 @@ class Store:
             if not isinstance(old, dict) or old.get("format") != FORMAT:
                 raise ValueError(f"results directory {self.path!r}: manifest.json is not a {FORMAT} manifest")
             if not resume:
-                raise ValueError(f"results directory {self.path!r} already holds a Monte-Carlo run: pass "
-                                 f"resume=True to continue it, or choose another directory")
+                raise ValueError(
+                    f"results directory {self.path!r} already holds a Monte-Carlo run: pass "
+                    f"resume=True to continue it, or choose another directory"
+                )
             for k in ("format_version", "config_hash", "n", "chunk_size"):
                 if old.get(k) != manifest[k]:
-                    raise ValueError(f"results directory {self.path!r} belongs to another run: its {k} is "
-                                     f"{old.get(k)!r}, this run's is {manifest[k]!r}")
+                    raise ValueError(
+                        f"results directory {self.path!r} belongs to another run: its {k} is "
+                        f"{old.get(k)!r}, this run's is {manifest[k]!r}"
+                    )
             # A write cut short by a killed process leaves a temporary file that was never
             # renamed into place: it holds nothing valid, so a resume clears it.
-            for f in os.listdir(self.path):
-                if f.startswith(".tmp-") and f.endswith(".part"):
+            for name in os.listdir(self.path):
+                if name.startswith(".tmp-") and name.endswith(".part"):
                     try:
-                        os.unlink(os.path.join(self.path, f))
+                        os.unlink(os.path.join(self.path, name))
                     except OSError:
                         pass
             if not os.path.exists(os.path.join(self.path, "inputs.npz")):  # killed right after the manifest
-                self._atomic(os.path.join(self.path, "inputs.npz"), lambda f: np.savez(f, **inputs))
+                self._atomic(os.path.join(self.path, "inputs.npz"), lambda f: _savez(f, inputs))
         else:
             os.makedirs(self.path, exist_ok=True)
             self._atomic(mpath, lambda f: f.write(json.dumps(manifest, indent=2, sort_keys=True).encode()))
-            self._atomic(os.path.join(self.path, "inputs.npz"), lambda f: np.savez(f, **inputs))
+            self._atomic(os.path.join(self.path, "inputs.npz"), lambda f: _savez(f, inputs))
 
     def chunk_path(self, j: int) -> str:
         return os.path.join(self.path, f"chunk_{j:06d}.npz")
@@ -83,7 +96,7 @@ class Store:
                 pass
             raise
 
-    def load(self, j: int, size: int) -> Optional[dict]:
+    def load(self, j: int, size: int) -> dict | None:
         p = self.chunk_path(j)
         if not os.path.exists(p):
             return None
@@ -91,20 +104,26 @@ class Store:
             with np.load(p, allow_pickle=False) as z:
                 got = {k: z[k] for k in z.files}
         except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
-            raise ValueError(f"results directory {self.path!r}: chunk file {os.path.basename(p)} is corrupt "
-                             f"({e}); delete it to recompute that chunk") from None
+            raise ValueError(
+                f"results directory {self.path!r}: chunk file {os.path.basename(p)} is corrupt "
+                f"({e}); delete it to recompute that chunk"
+            ) from None
         h = str(got.pop("config_hash", ""))
         if h != self.manifest["config_hash"] or any(k not in got or got[k].shape != (size,) for k in METRICS):
-            raise ValueError(f"results directory {self.path!r}: chunk file {os.path.basename(p)} does not match "
-                             f"the manifest (another configuration or a truncated chunk); delete it to recompute")
+            raise ValueError(
+                f"results directory {self.path!r}: chunk file {os.path.basename(p)} does not match "
+                f"the manifest (another configuration or a truncated chunk); delete it to recompute"
+            )
         return {k: got[k] for k in METRICS}
 
     def save(self, j: int, metrics: Mapping[str, np.ndarray]) -> None:
-        self._atomic(self.chunk_path(j),
-                     lambda f: np.savez(f, config_hash=np.asarray(self.manifest["config_hash"]), **metrics))
+        self._atomic(
+            self.chunk_path(j),
+            lambda f: _savez(f, {"config_hash": np.asarray(self.manifest["config_hash"]), **metrics}),
+        )
 
 
-def load(path: Union[str, os.PathLike], valve_limit: float = 0.01) -> "MonteCarloResult":
+def load(path: str | os.PathLike, valve_limit: float = 0.01) -> MonteCarloResult:
     """Read a complete results directory written with ``out=``."""
     path = os.fspath(path)
     try:
@@ -126,5 +145,6 @@ def load(path: Union[str, os.PathLike], valve_limit: float = 0.01) -> "MonteCarl
             raise ValueError(f"{path!r}: chunk {j} is missing (an interrupted run): resume it with resume=True")
         chunks.append(c)
     metrics = {k: np.concatenate([c[k] for c in chunks]) for k in METRICS}
-    return MonteCarloResult(inputs=inputs, metrics=metrics, config=man["config"], valve_limit=valve_limit,
-                            config_hash=man["config_hash"])
+    return MonteCarloResult(
+        inputs=inputs, metrics=metrics, config=man["config"], valve_limit=valve_limit, config_hash=man["config_hash"]
+    )

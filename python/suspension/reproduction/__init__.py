@@ -16,10 +16,18 @@ from typing import Any
 
 from .config import DEFAULTS, METAVARS, OPTION_HELP, SEED_CLAIMS, check_config
 
-__all__ = ["reproduce", "run_reproduction", "Reproduction", "DEFAULTS", "OPTION_HELP", "METAVARS", "SEED_CLAIMS",
-           "check_config"]
+__all__ = [
+    "reproduce",
+    "run_reproduction",
+    "Reproduction",
+    "DEFAULTS",
+    "OPTION_HELP",
+    "METAVARS",
+    "SEED_CLAIMS",
+    "check_config",
+]
 
-_LAZY = {"reproduce": ".run", "run_reproduction": ".run", "Reproduction": ".run"}
+_LAZY = {"reproduce": ".run", "run_reproduction": ".run", "Reproduction": ".result"}
 
 
 def __getattr__(name: str) -> Any:

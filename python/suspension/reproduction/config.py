@@ -6,7 +6,7 @@ Light on purpose (no numpy): the command line reads :data:`DEFAULTS`,
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any
 
 from .. import defaults
 from ..params import QuarterCar
@@ -16,7 +16,7 @@ __all__ = ["SEED_CLAIMS", "DEFAULTS", "OPTION_HELP", "METAVARS", "check_config"]
 
 
 #: The seed's numbers (section IV) that the report sets beside ours.
-SEED_CLAIMS = {
+SEED_CLAIMS: dict[str, Any] = {
     "gamma_min": 7.6986,
     "K": list(defaults.SEED_K),
     "max_deflection": 0.028,
@@ -62,9 +62,9 @@ OPTION_HELP: dict[str, str] = {
     "umax": "bound on the master output |K x| [m*sqrt(Pa)] (seed: 1500, printed as N; docs/model.md erratum 13)",
     "eps": "disturbance-energy level epsilon of Theorem 2 [-] (seed: 1)",
     "methods": "less conservative synthesis methods tried at the spec delay, comma separated, from "
-               "wirtinger, direct, brl; empty for none (default: wirtinger)",
+    "wirtinger, direct, brl; empty for none (default: wirtinger)",
     "seed_check_delay": "extra delay at which the seed's method is also run, to compare its gamma and K with the "
-                        "published ones [s] (default 0.002; 0 = off)",
+    "published ones [s] (default 0.002; 0 = off)",
     "bump_height": "bump height h [m] (seed: 0.06)",
     "bump_frequency": "bump frequency f [Hz] (seed: 8)",
     "speed_kmh": "vehicle speed [km/h]; sets the bump length v/f (seed: 45)",
@@ -77,8 +77,8 @@ OPTION_HELP: dict[str, str] = {
     "delay_sweep_max": "largest delay of the gamma / rightmost-root sweep [s] (default 0.008)",
     "delay_sweep_points": "number of delays in that sweep [-] (default 17)",
     "gamma_curve_points": "delays (evenly spaced in (0, delay_sweep_max]) at which the seed's method and the "
-                          "wirtinger method are re-solved for the certified gamma-against-delay curve [-] "
-                          "(default 8; 0 = off)",
+    "wirtinger method are re-solved for the certified gamma-against-delay curve [-] "
+    "(default 8; 0 = off)",
     "freq_points": "frequencies in the frequency-response figure [-] (default 400)",
     "verify_grid": "mass-grid size n (n x n) of each design's verification [-] (default 3)",
     "figures": "write the PNG figures (true/false; default true)",
@@ -88,10 +88,27 @@ _METHODS_OK = ("wirtinger", "direct", "brl", "seed")
 
 #: The metavariable (unit) of each option on the command line.
 METAVARS: dict[str, str] = {
-    "delay": "S", "ms_uncertainty": "KG", "mu_uncertainty": "KG", "zmax": "M", "umax": "M_SQRT_PA", "eps": "EPS",
-    "methods": "LIST", "seed_check_delay": "S", "bump_height": "M", "bump_frequency": "HZ", "speed_kmh": "KMH",
-    "t_end": "S", "dt": "S", "decimate": "N", "h1": "PER_S", "gamma_tau": "GAIN", "true_valve_tau": "S",
-    "delay_sweep_max": "S", "delay_sweep_points": "N", "freq_points": "N", "verify_grid": "N",
+    "delay": "S",
+    "ms_uncertainty": "KG",
+    "mu_uncertainty": "KG",
+    "zmax": "M",
+    "umax": "M_SQRT_PA",
+    "eps": "EPS",
+    "methods": "LIST",
+    "seed_check_delay": "S",
+    "bump_height": "M",
+    "bump_frequency": "HZ",
+    "speed_kmh": "KMH",
+    "t_end": "S",
+    "dt": "S",
+    "decimate": "N",
+    "h1": "PER_S",
+    "gamma_tau": "GAIN",
+    "true_valve_tau": "S",
+    "delay_sweep_max": "S",
+    "delay_sweep_points": "N",
+    "freq_points": "N",
+    "verify_grid": "N",
     "gamma_curve_points": "N",
 }
 
@@ -136,7 +153,7 @@ def _as_methods(v: Any) -> list[str]:
     return [m for m in items if m != "seed"]
 
 
-def check_config(overrides: Optional[dict] = None) -> dict:
+def check_config(overrides: dict | None = None) -> dict:
     """DEFAULTS updated with ``overrides``, validated; ValueError names the bad key."""
     cfg = dict(DEFAULTS)
     for k, v in (overrides or {}).items():
@@ -148,8 +165,18 @@ def check_config(overrides: Optional[dict] = None) -> dict:
     cfg["delay"] = _as_float("delay", cfg["delay"], nonneg=True)
     cfg["true_valve_tau"] = _as_float("true_valve_tau", cfg["true_valve_tau"])
     cfg["seed_check_delay"] = _as_float("seed_check_delay", cfg["seed_check_delay"], nonneg=True)
-    for k in ("zmax", "umax", "eps", "bump_height", "bump_frequency", "speed_kmh", "t_end", "dt", "h1",
-              "delay_sweep_max"):
+    for k in (
+        "zmax",
+        "umax",
+        "eps",
+        "bump_height",
+        "bump_frequency",
+        "speed_kmh",
+        "t_end",
+        "dt",
+        "h1",
+        "delay_sweep_max",
+    ):
         cfg[k] = _as_float(k, cfg[k])
     cfg["gamma_tau"] = _as_float("gamma_tau", cfg["gamma_tau"], nonneg=True)
     cfg["decimate"] = _as_int("decimate", cfg["decimate"], 1)
@@ -167,5 +194,3 @@ def check_config(overrides: Optional[dict] = None) -> dict:
     if cfg["ms_uncertainty"] >= car.ms or cfg["mu_uncertainty"] >= car.mu:
         raise ValueError(f"the mass box must stay inside the masses (ms < {car.ms}, mu < {car.mu} kg)")
     return cfg
-
-

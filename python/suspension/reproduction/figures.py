@@ -1,15 +1,15 @@
 """The reproduction's figures (PNG, matplotlib Agg): the seed's Fig. 2-8 and two more.
 
-Each ``figN(rep, ax=None)`` draws from a :class:`suspension.reproduction.run.Reproduction`
+Each ``figN(rep, ax=None)`` draws from a :class:`suspension.reproduction.result.Reproduction`
 on ``ax`` (an axes, or an array of axes of the right shape) or on a new figure,
 and returns the figure.  :func:`write_all` saves them all; :data:`FIGURES`
 maps a short name to (file name, function).
 """
+
 from __future__ import annotations
 
 import math
 import os
-from typing import Optional
 
 import numpy as np
 
@@ -52,7 +52,7 @@ def _design_color(rep, label: str) -> str:
     return _COL.get(label, "k")
 
 
-def _primary_label(rep) -> Optional[str]:
+def _primary_label(rep) -> str | None:
     return rep.primary.label if rep.primary is not None else None
 
 
@@ -84,11 +84,17 @@ def fig2(rep, ax=None):
         for s in (1, -1):
             axs[0].axhline(s * um, color="k", ls="--", lw=0.8, label="±umax (seed eq. 10)" if s > 0 else None)
     else:
-        axs[0].text(0.02, 0.05, f"max |û_d| = {peak:.3g} m·√Pa, far inside umax = {um:g} m·√Pa (line off scale)",
-                    transform=axs[0].transAxes, fontsize=8)
+        axs[0].text(
+            0.02,
+            0.05,
+            f"max |û_d| = {peak:.3g} m·√Pa, far inside umax = {um:g} m·√Pa (line off scale)",
+            transform=axs[0].transAxes,
+            fontsize=8,
+        )
     for s in (1, -1):
-        axs[1].axhline(s * 1500.0, color="k", ls=":", lw=0.8,
-                       label="±1500 N (umax read as a force, erratum 13)" if s > 0 else None)
+        axs[1].axhline(
+            s * 1500.0, color="k", ls=":", lw=0.8, label="±1500 N (umax read as a force, erratum 13)" if s > 0 else None
+        )
     axs[0].set_ylabel("master output û_d = K·x(t−τ)\n[m·√Pa] (virtual flow, not a force)", fontsize=8)
     axs[1].set_ylabel("actuator force S·x5/η [N]", fontsize=8)
     axs[1].set_xlabel("time [s]")
@@ -135,8 +141,14 @@ def _per_vertex(rep, ax, attr: str, ylabel: str, title: str, bounds=None, bound_
                 continue
             t, k = _window(r)
             y = getattr(r, attr)[k]
-            a.plot(t, y, lw=1, color=_design_color(rep, lab), label=lab + (" (diverged)" if r.diverged else ""),
-                   ls="-" if lab not in _COL else "--")
+            a.plot(
+                t,
+                y,
+                lw=1,
+                color=_design_color(rep, lab),
+                label=lab + (" (diverged)" if r.diverged else ""),
+                ls="-" if lab not in _COL else "--",
+            )
         if bounds is not None:
             for j, b in enumerate(bounds):
                 a.axhline(b, color="k", ls=":", lw=0.9, label=bound_label if j == 0 else None)
@@ -152,21 +164,36 @@ def _per_vertex(rep, ax, attr: str, ylabel: str, title: str, bounds=None, bound_
 
 def fig4(rep, ax=None):
     """Body acceleration at the four vertices: master-slave, passive, closed valve."""
-    return _per_vertex(rep, ax, "body_acc", "body acceleration [m/s²]",
-                       "Fig. 4 — body acceleration, seed bump, four vertices")
+    return _per_vertex(
+        rep, ax, "body_acc", "body acceleration [m/s²]", "Fig. 4 — body acceleration, seed bump, four vertices"
+    )
 
 
 def fig5(rep, ax=None):
     """Suspension deflection x1 against +-zmax."""
     z = rep.config["zmax"]
-    return _per_vertex(rep, ax, "deflection", "suspension deflection x1 [m]",
-                       "Fig. 5 — suspension deflection against ±zmax", bounds=(z, -z), bound_label=f"±zmax = {z:g} m")
+    return _per_vertex(
+        rep,
+        ax,
+        "deflection",
+        "suspension deflection x1 [m]",
+        "Fig. 5 — suspension deflection against ±zmax",
+        bounds=(z, -z),
+        bound_label=f"±zmax = {z:g} m",
+    )
 
 
 def fig6(rep, ax=None):
     """Dynamic / static tire-load ratio against +-1."""
-    return _per_vertex(rep, ax, "tire_load_ratio", "kt·x2 / ((ms+mu)·g) [–]",
-                       "Fig. 6 — dynamic/static tire load ratio against ±1", bounds=(1.0, -1.0), bound_label="±1")
+    return _per_vertex(
+        rep,
+        ax,
+        "tire_load_ratio",
+        "kt·x2 / ((ms+mu)·g) [–]",
+        "Fig. 6 — dynamic/static tire load ratio against ±1",
+        bounds=(1.0, -1.0),
+        bound_label="±1",
+    )
 
 
 # ------------------------------------------------------------------ Fig. 7
@@ -229,19 +256,32 @@ def fig9(rep, ax=None):
         m = an.linear_model(rep.car, rep.actuator, ms, mu)
         a = axs[i]
         a.loglog(f, an.passive_response(m, w), color=_COL["passive"], ls="--", label="passive (4 states)")
-        a.loglog(f, an.closed_loop_response(m, np.zeros(5), 0.0, w), color=_COL["closed valve"], ls="--",
-                 label="closed valve (v = 0)")
+        a.loglog(
+            f,
+            an.closed_loop_response(m, np.zeros(5), 0.0, w),
+            color=_COL["closed valve"],
+            ls="--",
+            label="closed valve (v = 0)",
+        )
         for de in rep.designs:
-            a.loglog(f, an.closed_loop_response(m, de.K, de.run_delay, w), color=_design_color(rep, de.label), lw=1.2,
-                     label=f"closed loop, {de.method} K, τ = {de.run_delay * 1e3:.3g} ms")
+            a.loglog(
+                f,
+                an.closed_loop_response(m, de.K, de.run_delay, w),
+                color=_design_color(rep, de.label),
+                lw=1.2,
+                label=f"closed loop, {de.method} K, τ = {de.run_delay * 1e3:.3g} ms",
+            )
         a.set_title(_vlabel(rep, i), fontsize=8)
         a.grid(True, which="both", alpha=0.3)
         a.set_ylabel("|body acc / road velocity| [1/s]", fontsize=8)
         if i >= 2:
             a.set_xlabel("frequency [Hz]")
     axs[0].legend(fontsize=7, loc="lower left")
-    _title(fig, "Frequency response of body acceleration to road velocity (linear model, delayed loop "
-                "C1(jωI − A − BK·exp(−jωτ))⁻¹B1)")
+    _title(
+        fig,
+        "Frequency response of body acceleration to road velocity (linear model, delayed loop "
+        "C1(jωI − A − BK·exp(−jωτ))⁻¹B1)",
+    )
     return fig
 
 
@@ -261,13 +301,27 @@ def fig10(rep, ax=None):
         axs[0].semilogy(d, h, "o-", ms=3, color=cols[nm], label=lab)
         axs[1].plot(d, sw[nm]["rightmost_root"], "o-", ms=3, color=cols[nm], label=lab)
     for de in rep.designs:
-        axs[0].semilogy([de.design.delay * 1e3], [de.design.gamma], "*", ms=11, color=cols[de.name],
-                        label=f"certified γ of {de.name} at {de.design.delay * 1e3:.3g} ms")
+        axs[0].semilogy(
+            [de.design.delay * 1e3],
+            [de.design.gamma],
+            "*",
+            ms=11,
+            color=cols[de.name],
+            label=f"certified γ of {de.name} at {de.design.delay * 1e3:.3g} ms",
+        )
     # Certified gamma of each method re-solved at each delay (no curve where it finds no certificate).
     for j, (m, c) in enumerate(sorted(sw.get("certified_gamma", {}).items())):
         g = np.array([np.nan if v is None else v for v in c["gamma"]], float)
-        axs[0].semilogy(np.asarray(c["delays"]) * 1e3, g, "s--", ms=4, lw=1.2, color=("k", "0.45")[j % 2],
-                        mfc="none", label=f"certified γ, method {m} re-solved per delay")
+        axs[0].semilogy(
+            np.asarray(c["delays"]) * 1e3,
+            g,
+            "s--",
+            ms=4,
+            lw=1.2,
+            color=("k", "0.45")[j % 2],
+            mfc="none",
+            label=f"certified γ, method {m} re-solved per delay",
+        )
     axs[0].axhline(7.6986, color="k", ls=":", lw=0.9, label="seed's γ_min = 7.6986")
     axs[1].axhline(0.0, color="k", lw=0.8)
     for a in axs:
@@ -327,7 +381,7 @@ def write_all(rep, out_dir: str, progress: bool = False, dpi: int = 110) -> list
     from tqdm.auto import tqdm
 
     paths = []
-    for key, (fname, fn) in tqdm(list(FIGURES.items()), desc="figures", disable=not progress, leave=False):
+    for _key, (fname, fn) in tqdm(list(FIGURES.items()), desc="figures", disable=not progress, leave=False):
         fig = fn(rep)
         p = os.path.join(out_dir, fname)
         fig.savefig(p, dpi=dpi, bbox_inches="tight")

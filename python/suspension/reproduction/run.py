@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -35,97 +35,38 @@ from ..simulation import SimResult, simulate
 from ..synthesis import MasterDesign, design_master
 from ..threads import blas_threads
 from .config import SEED_CLAIMS, check_config
+from .report import build_report, write_report
+from .result import CLOSED, PASSIVE, PUBLISHED, DesignEntry, Reproduction, floor_delay, verification_dict
 
-__all__ = ["reproduce", "run_reproduction", "Reproduction", "DesignEntry", "verification_dict", "settle_time", "PASSIVE", "CLOSED",
-           "PUBLISHED"]
-
-PASSIVE = "passive"
-CLOSED = "closed valve"
-PUBLISHED = "published K"
+__all__ = ["reproduce", "run_reproduction"]
 
 
-def verification_dict(rep: Optional[an.VerificationReport]) -> Optional[dict[str, Any]]:
-    """``rep.as_dict()``, or None without a report."""
-    return None if rep is None else rep.as_dict()
+def _design(
+    car: QuarterCar,
+    act: HydraulicActuator,
+    unc: Uncertainty,
+    cfg: dict[str, Any],
+    method: str,
+    delay: float,
+    search_delay: bool = True,
+) -> MasterDesign:
+    return design_master(
+        car,
+        act,
+        unc,
+        delay=delay,
+        zmax=cfg["zmax"],
+        umax=cfg["umax"],
+        eps=cfg["eps"],
+        method=method,
+        grid=cfg["verify_grid"],
+        search_delay=search_delay,
+    )
 
 
-def floor_delay(d: float, dt: float) -> float:
-    """The largest whole multiple of dt [s] that is <= d [s] (to 1e-9 relative)."""
-    n = math.floor(d / dt + 1e-9)
-    return n * dt
-
-
-@dataclass
-class DesignEntry:
-    """One design used by the reproduction: the MasterDesign and the delay it is run at."""
-
-    name: str
-    method: str
-    design: MasterDesign
-    run_delay: float
-    role: str
-
-    @property
-    def K(self) -> np.ndarray:
-        """The design's gain."""
-        return self.design.K
-
-    @property
-    def label(self) -> str:
-        """The controller label of its runs."""
-        return f"master-slave, {self.method} K ({self.run_delay * 1e3:.3g} ms)"
-
-
-@dataclass
-class Reproduction:
-    """Everything a reproduction computed: config, designs, runs and the report dict.
-
-    ``runs[(label, i)]`` is the SimResult of controller ``label`` at vertex i of
-    ``vertices``; ``plot(name, ax=None)`` redraws one figure of
-    :mod:`suspension.figures` (e.g. ``"fig4"``) in a notebook.
-    """
-
-    config: dict[str, Any]
-    car: QuarterCar
-    actuator: HydraulicActuator
-    uncertainty: Uncertainty
-    vertices: list[tuple[float, float]]
-    designs: list[DesignEntry]
-    primary: Optional[DesignEntry]
-    runs: dict[tuple[str, int], SimResult]
-    published: dict[str, Any]
-    adaptation: Optional[SimResult]
-    delay_sweep: dict[str, Any]
-    report: dict[str, Any] = field(default_factory=dict)
-
-    def plot(self, name: str, ax: Any = None) -> Any:
-        """Redraw one figure of :data:`suspension.reproduction.figures.FIGURES` (e.g. ``"fig4"``); returns the figure."""
-        from .figures import FIGURES
-
-        return FIGURES[name][1](self, ax=ax)
-
-    def run(self, label: str, vertex: int) -> SimResult:
-        """The run of controller ``label`` at vertex ``vertex``."""
-        return self.runs[(label, vertex)]
-
-    @property
-    def labels(self) -> list[str]:
-        """The controller labels, in the order they ran."""
-        seen = []
-        for lab, _ in self.runs:
-            if lab not in seen:
-                seen.append(lab)
-        return seen
-
-
-def _design(car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg: dict[str, Any], method: str,
-            delay: float, search_delay: bool = True) -> MasterDesign:
-    return design_master(car, act, unc, delay=delay, zmax=cfg["zmax"], umax=cfg["umax"], eps=cfg["eps"],
-                         method=method, grid=cfg["verify_grid"], search_delay=search_delay)
-
-
-def _certified_gamma_curves(car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg: dict[str, Any],
-                            bar: Callable[..., Any]) -> dict[str, Any]:
+def _certified_gamma_curves(
+    car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg: dict[str, Any], bar: Callable[..., Any]
+) -> dict[str, Any]:
     """Certified gamma against delay: each method re-solved at each delay of the
     grid (analysis.gamma_vs_delay). The LMI certificate is kept only where its
     blocks, rebuilt in numpy, are negative definite (synthesis does that check);
@@ -138,18 +79,32 @@ def _certified_gamma_curves(car: QuarterCar, act: HydraulicActuator, unc: Uncert
     out = {}
     with bar(len(methods) * n, "certified gamma") as b:
         for m in methods:
+
             def g(t, m=m):
                 try:
-                    return design_master(car, act, unc, delay=float(t), zmax=cfg["zmax"], umax=cfg["umax"],
-                                         eps=cfg["eps"], method=m, verify=False, search_delay=False).gamma
+                    return design_master(
+                        car,
+                        act,
+                        unc,
+                        delay=float(t),
+                        zmax=cfg["zmax"],
+                        umax=cfg["umax"],
+                        eps=cfg["eps"],
+                        method=m,
+                        verify=False,
+                        search_delay=False,
+                    ).gamma
                 except SolverError:
                     return None
                 finally:
                     b.update(1)
 
             c = an.gamma_vs_delay(g, delays, refine=0)
-            out[m] = {"delays": [float(v) for v in c.delays], "gamma": [finite_or_none(v) for v in c.gammas],
-                      "largest_certified_delay_on_grid": float(c.largest_delay)}
+            out[m] = {
+                "delays": [float(v) for v in c.delays],
+                "gamma": [finite_or_none(v) for v in c.gammas],
+                "largest_certified_delay_on_grid": float(c.largest_delay),
+            }
     return out
 
 
@@ -162,25 +117,38 @@ def _outcome(method: str, delay: float, fn: Callable) -> tuple[Any, dict]:
         out.update(certified=False, status="infeasible", message=str(e), largest_certified_delay=e.largest_delay)
         d = None
     except DesignVerificationError as e:
-        out.update(certified=False, status="verification failed", message=str(e).splitlines()[0],
-                   verification=verification_dict(e.report))
+        out.update(
+            certified=False,
+            status="verification failed",
+            message=str(e).splitlines()[0],
+            verification=verification_dict(e.report),
+        )
         d = None
     except SolverError as e:
         out.update(certified=False, status="solver error", message=str(e))
         d = None
     else:
-        out.update(certified=bool(d.certificate and d.verification is not None and d.verification.passed),
-                   verified=bool(d.verification is not None and d.verification.passed),
-                   status=d.status, gamma=d.gamma, K=d.K, certificate=d.certificate,
-                   verification=verification_dict(d.verification), solve_time=d.solve_time, notes=d.notes)
+        out.update(
+            certified=bool(d.certificate and d.verification is not None and d.verification.passed),
+            verified=bool(d.verification is not None and d.verification.passed),
+            status=d.status,
+            gamma=d.gamma,
+            K=d.K,
+            certificate=d.certificate,
+            verification=verification_dict(d.verification),
+            solve_time=d.solve_time,
+            notes=d.notes,
+        )
     out["seconds"] = time.perf_counter() - t0
     return d, out
 
 
-def _sweep(car, act, verts, Ks: dict, delays: np.ndarray, points: int, bar) -> dict:
+def _sweep(
+    car: QuarterCar, act: HydraulicActuator, verts: list, Ks: dict[str, Any], delays: np.ndarray, points: int, bar: Any
+) -> dict[str, Any]:
     """Max over the vertices of the rightmost root and the swept Hinf norm of each gain, per delay."""
     models = [an.linear_model(car, act, ms, mu) for ms, mu in verts]
-    out = {"delays": delays}
+    out: dict[str, Any] = {"delays": delays}
     for name, K in Ks.items():
         k = np.asarray(K, float).reshape(1, -1)
         roots, norms = [], []
@@ -203,17 +171,15 @@ def _sweep(car, act, verts, Ks: dict, delays: np.ndarray, points: int, bar) -> d
     return out
 
 
-def settle_time(t: np.ndarray, y: np.ndarray, target: float, rel: float = 0.02) -> Optional[float]:
-    """First time after which |y - target| <= rel*|target| for good; None if never."""
-    bad = np.abs(y - target) > rel * abs(target)
-    if not bad.any():
-        return float(t[0])
-    i = int(np.nonzero(bad)[0][-1])
-    return float(t[i + 1]) if i + 1 < len(t) else None
-
-
-def _seed_at_largest(car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg: dict[str, Any],
-                     spec: dict[str, Any], say: Callable[[str], None], n_stages: int) -> tuple[list, list]:
+def _seed_at_largest(
+    car: QuarterCar,
+    act: HydraulicActuator,
+    unc: Uncertainty,
+    cfg: dict[str, Any],
+    spec: dict[str, Any],
+    say: Callable[[str], None],
+    n_stages: int,
+) -> tuple[list, list]:
     """The seed method at its largest certified delay; the delay search is a coarse bisection at a loose
     gamma, so when the full design there fails, step down (at most 4 times, 5 % each) and say so."""
     designs: list[DesignEntry] = []
@@ -224,26 +190,37 @@ def _seed_at_largest(car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, 
         if d_cert <= 0:
             break
         say(f"[2/{n_stages}] seed method at its largest certified delay {d_cert * 1e3:g} ms")
-        d2, o2 = _outcome("seed", d_cert, lambda: _design(car, act, unc, cfg, "seed", d_cert, search_delay=False))
+        d2, o2 = _outcome("seed", d_cert, lambda d=d_cert: _design(car, act, unc, cfg, "seed", d, search_delay=False))
         other.append(o2)
         if d2 is not None and o2.get("verified"):
-            designs.append(DesignEntry(f"seed@{d_cert * 1e3:.4g}ms", "seed", d2, d_cert,
-                                       "seed method at its largest certified delay"))
+            designs.append(
+                DesignEntry(
+                    f"seed@{d_cert * 1e3:.4g}ms", "seed", d2, d_cert, "seed method at its largest certified delay"
+                )
+            )
             spec["largest_designed_delay"] = d_cert
             break
         d_cert = floor_delay(0.95 * d_cert, cfg["dt"])
     return designs, other
 
 
-def _design_stage(car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg: dict[str, Any],
-                  say: Callable[[str], None], n_stages: int,
-                  timing: dict[str, float]) -> tuple[dict, list, list, Optional[DesignEntry]]:
+def _design_stage(
+    car: QuarterCar,
+    act: HydraulicActuator,
+    unc: Uncertainty,
+    cfg: dict[str, Any],
+    say: Callable[[str], None],
+    n_stages: int,
+    timing: dict[str, float],
+) -> tuple[dict, list, list, DesignEntry | None]:
     """Stages 1-2: the seed's method at the spec, then the certified designs and the primary one."""
     t0 = time.perf_counter()
     tau = cfg["delay"]
     tau_run = floor_delay(tau, cfg["dt"])
-    say(f"[1/{n_stages}] synthesis at the seed spec: method seed, delay {tau * 1e3:g} ms, "
-        f"mass box +-{unc.ms:g}/+-{unc.mu:g} kg")
+    say(
+        f"[1/{n_stages}] synthesis at the seed spec: method seed, delay {tau * 1e3:g} ms, "
+        f"mass box +-{unc.ms:g}/+-{unc.mu:g} kg"
+    )
     seed_d, spec = _outcome("seed", tau, lambda: _design(car, act, unc, cfg, "seed", tau))
     timing["synthesis_spec"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -260,11 +237,18 @@ def _design_stage(car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg
         o4["role"] = "check"
         other.append(o4)
         if d4 is not None and o4.get("verified"):
-            designs.append(DesignEntry(f"seed@{d_chk * 1e3:.4g}ms", "seed", d4, d_chk,
-                                       "seed method at the check delay (compare with the published K)"))
+            designs.append(
+                DesignEntry(
+                    f"seed@{d_chk * 1e3:.4g}ms",
+                    "seed",
+                    d4,
+                    d_chk,
+                    "seed method at the check delay (compare with the published K)",
+                )
+            )
     for m in cfg["methods"]:
         say(f"[2/{n_stages}] method {m} at the spec delay {tau * 1e3:g} ms")
-        d3, o3 = _outcome(m, tau, lambda: _design(car, act, unc, cfg, m, tau, search_delay=False))
+        d3, o3 = _outcome(m, tau, lambda m=m: _design(car, act, unc, cfg, m, tau, search_delay=False))
         other.append(o3)
         if d3 is not None and o3.get("verified"):
             designs.append(DesignEntry(m, m, d3, tau_run, f"{m} method at the spec delay"))
@@ -275,9 +259,17 @@ def _design_stage(car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg
     return spec, other, designs, primary
 
 
-def _bump_stage(car: QuarterCar, act: HydraulicActuator, verts: list, cfg: dict[str, Any], designs: list,
-                primary: Optional[DesignEntry], bar: Callable[..., Any], say: Callable[[str], None],
-                n_stages: int) -> tuple[dict, Optional[SimResult]]:
+def _bump_stage(
+    car: QuarterCar,
+    act: HydraulicActuator,
+    verts: list,
+    cfg: dict[str, Any],
+    designs: list,
+    primary: DesignEntry | None,
+    bar: Callable[..., Any],
+    say: Callable[[str], None],
+    n_stages: int,
+) -> tuple[dict, SimResult | None]:
     """Stage 3: the seed's bump at every vertex for every controller, and the adaptation run."""
     dt = cfg["dt"]
     road = bump(cfg["bump_height"], cfg["bump_frequency"], cfg["speed_kmh"] * KMH)
@@ -289,30 +281,59 @@ def _bump_stage(car: QuarterCar, act: HydraulicActuator, verts: list, cfg: dict[
     jobs += [(CLOSED, i, ValveCommand(0.0), 0.0) for i in range(len(verts))]
     pub_ctl = MasterSlave(SEED_K, h1=cfg["h1"], gamma_tau=cfg["gamma_tau"])
     jobs += [(PUBLISHED, i, pub_ctl, floor_delay(cfg["delay"], dt)) for i in range(len(verts))]
-    say(f"[3/{n_stages}] bump runs: {len(jobs)} runs of {cfg['t_end']:g} s at dt {dt:g} s "
-        f"(4 vertices x {len(designs)} design(s) + passive + closed valve + published K)")
+    say(
+        f"[3/{n_stages}] bump runs: {len(jobs)} runs of {cfg['t_end']:g} s at dt {dt:g} s "
+        f"(4 vertices x {len(designs)} design(s) + passive + closed valve + published K)"
+    )
     runs: dict[tuple[str, int], SimResult] = {}
     adaptation = None
     with bar(len(jobs) + 1, "bump runs") as b:
         for lab, i, ctl, d in jobs:
             ms, mu = verts[i]
-            runs[(lab, i)] = simulate(car.replace(ms=ms, mu=mu), act, ctl, road, t_end=cfg["t_end"], dt=dt,
-                                      delay=d, decimate=cfg["decimate"], zmax=cfg["zmax"])
+            runs[(lab, i)] = simulate(
+                car.replace(ms=ms, mu=mu),
+                act,
+                ctl,
+                road,
+                t_end=cfg["t_end"],
+                dt=dt,
+                delay=d,
+                decimate=cfg["decimate"],
+                zmax=cfg["zmax"],
+            )
             b.update(1)
         if primary is not None:
             ctl = MasterSlave(primary.K, h1=cfg["h1"], gamma_tau=cfg["gamma_tau"], tau_hat0=1.0 / 30.0)
-            adaptation = simulate(car, act.replace(tau=cfg["true_valve_tau"]), ctl, road, t_end=cfg["t_end"],
-                                  dt=dt, delay=primary.run_delay, decimate=cfg["decimate"], zmax=cfg["zmax"])
+            adaptation = simulate(
+                car,
+                act.replace(tau=cfg["true_valve_tau"]),
+                ctl,
+                road,
+                t_end=cfg["t_end"],
+                dt=dt,
+                delay=primary.run_delay,
+                decimate=cfg["decimate"],
+                zmax=cfg["zmax"],
+            )
         b.update(1)
     return runs, adaptation
 
 
-def _analysis_stage(car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, verts: list, cfg: dict[str, Any],
-                    designs: list, runs: dict, bar: Callable[..., Any]) -> tuple[dict, dict]:
+def _analysis_stage(
+    car: QuarterCar,
+    act: HydraulicActuator,
+    unc: Uncertainty,
+    verts: list,
+    cfg: dict[str, Any],
+    designs: list,
+    runs: dict,
+    bar: Callable[..., Any],
+) -> tuple[dict, dict]:
     """Stage 4: the published K's verdict, gamma and rightmost root against delay, certified gamma curves."""
     tau = cfg["delay"]
-    pub_rep = an.verify(SEED_K, car, act, unc, tau, SEED_CLAIMS["gamma_min"], grid=cfg["verify_grid"],
-                        raise_on_fail=False)
+    pub_rep = an.verify(
+        SEED_K, car, act, unc, tau, SEED_CLAIMS["gamma_min"], grid=cfg["verify_grid"], raise_on_fail=False
+    )
     pub_runs = [runs[(PUBLISHED, i)] for i in range(len(verts))]
     published = {
         "K": SEED_K,
@@ -334,8 +355,9 @@ def _analysis_stage(car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, v
     return published, sweep
 
 
-def run_reproduction(out_dir: Optional[str] = None, *, log: Optional[Callable[[str], None]] = None,
-                     progress: bool = False, **overrides: Any) -> Reproduction:
+def run_reproduction(
+    out_dir: str | None = None, *, log: Callable[[str], None] | None = None, progress: bool = False, **overrides: Any
+) -> Reproduction:
     """Run the steps of the reproduction and write its report and figures.
 
     Parameters
@@ -354,8 +376,6 @@ def run_reproduction(out_dir: Optional[str] = None, *, log: Optional[Callable[[s
     Reproduction
     """
     from tqdm.auto import tqdm
-
-    from .report import build_report, write_report
 
     cfg = check_config(overrides)
     say = log or (lambda s: None)
@@ -376,8 +396,9 @@ def run_reproduction(out_dir: Optional[str] = None, *, log: Optional[Callable[[s
         runs, adaptation = _bump_stage(car, act, verts, cfg, designs, primary, bar, say, n_stages)
         timing["bump_runs"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        say(f"[4/{n_stages}] analysis: published K at {cfg['delay'] * 1e3:g} ms, gamma and rightmost root "
-            f"against delay")
+        say(
+            f"[4/{n_stages}] analysis: published K at {cfg['delay'] * 1e3:g} ms, gamma and rightmost root against delay"
+        )
         published, sweep = _analysis_stage(car, act, unc, verts, cfg, designs, runs, bar)
         timing["analysis"] = time.perf_counter() - t0
     rep = Reproduction(cfg, car, act, unc, verts, designs, primary, runs, published, adaptation, sweep)
@@ -397,7 +418,7 @@ def run_reproduction(out_dir: Optional[str] = None, *, log: Optional[Callable[[s
     return rep
 
 
-def reproduce(out_dir: Optional[str] = "results", **overrides: Any) -> dict[str, Any]:
+def reproduce(out_dir: str | None = "results", **overrides: Any) -> dict[str, Any]:
     """Redo the seed's section IV and write report.md, report.json and figures to ``out_dir``.
 
     Parameters

@@ -8,14 +8,27 @@ definite. ``lib`` is :class:`NumpyOps` (the rebuild of the verification) or
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Optional, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from .scaling import Plant
 
-__all__ = ["NumpyOps", "CvxpyOps", "peak_blocks", "seed_blocks", "brl_blocks", "wirtinger_blocks", "BUILDERS",
-           "make_variables", "gain_from_variables", "delay_scalars", "default_eps_d", "lmi_margin"]
+__all__ = [
+    "NumpyOps",
+    "CvxpyOps",
+    "peak_blocks",
+    "seed_blocks",
+    "brl_blocks",
+    "wirtinger_blocks",
+    "BUILDERS",
+    "make_variables",
+    "gain_from_variables",
+    "delay_scalars",
+    "default_eps_d",
+    "lmi_margin",
+]
 
 
 class NumpyOps:
@@ -40,7 +53,7 @@ class CvxpyOps(NumpyOps):
         return self.cp.bmat(rows)
 
 
-def peak_blocks(P_like, K_bar, plants: Sequence[Plant], umax: Optional[float], eps: float, lib, tag: str, X_like=None):
+def peak_blocks(P_like, K_bar, plants: Sequence[Plant], umax: float | None, eps: float, lib, tag: str, X_like=None):
     """Seed (28) corrected with C2j P_bar and (29) with K_bar (docs/synthesis.md, sec. 3).
 
     [-1, sqrt(eps) C2j P_bar; *, -P_bar] < 0  <=>  eps C2j' C2j < P
@@ -57,7 +70,12 @@ def peak_blocks(P_like, K_bar, plants: Sequence[Plant], umax: Optional[float], e
             if key in seen:
                 continue  # rows that do not depend on the vertex are imposed once
             seen.add(key)
-            out.append((f"peak z2[{j}] vertex {k}{tag}", lib.bmat([[-np.eye(1), se * (row @ X_like)], [se * (row @ X_like).T, -P_like]])))
+            out.append(
+                (
+                    f"peak z2[{j}] vertex {k}{tag}",
+                    lib.bmat([[-np.eye(1), se * (row @ X_like)], [se * (row @ X_like).T, -P_like]]),
+                )
+            )
     if umax is not None:
         out.append((f"input bound{tag}", lib.bmat([[-np.eye(1), se * K_bar], [se * K_bar.T, -(umax**2) * P_like]])))
     return out
@@ -132,6 +150,85 @@ def brl_blocks(V, plants, sc, delta, umax, eps, lib):
     return out
 
 
+def _wirtinger_linear_terms(P: Any, X: Any, Kb: Any, p: Plant, h: Any, eps_d: Any, n: int) -> dict:
+    """The blocks (i, j) of sym(Pi1' P Pi2) and of the descriptor term, before symmetrisation.
+
+    Pi1 = [e1; h e4], Pi2 = [e2; e1 - e3] (V1 = eta' P eta, eta' = [x, x - x_h]), so over
+    (e1, e2, e3, e4): Pi1' P Pi2 = e1' (P11 e2 + P12 (e1 - e3)) + h e4' (P12' e2 + P22 (e1 - e3));
+    the descriptor adds (e1 + eps_d e2)' (-X e2 + A X e1 + B Kb e3 + B1 e5).
+    """
+    P11, P12, P22 = P[:n, :n], P[:n, n:], P[n:, n:]
+    T: dict = {}
+
+    def add(i: int, j: int, Mx: Any) -> None:
+        T[(i, j)] = T.get((i, j), 0) + Mx
+
+    add(0, 1, P11)
+    add(0, 0, P12)
+    add(0, 2, -P12)
+    add(3, 1, h * P12.T)
+    add(3, 0, h * P22)
+    add(3, 2, -h * P22)
+    rhs = {1: -X, 0: p.A @ X, 2: p.B @ Kb, 4: p.B1}
+    for j, Mx in rhs.items():
+        add(0, j, Mx)
+        add(1, j, eps_d * Mx)
+    return T
+
+
+def _wirtinger_quadratic_terms(S: Any, R: Any, h2: Any, delta: Any, nw: int) -> dict:
+    """The symmetric blocks: int x' S x, h^2 x'' R x'' and the Wirtinger bound
+    -(e1 - e3)' R (e1 - e3) - 3 (e1 + e3 - 2 e4)' R (e1 + e3 - 2 e4), and -delta w' w."""
+    Q: dict = {}
+
+    def addq(i: int, j: int, Mx: Any) -> None:
+        Q[(i, j)] = Q.get((i, j), 0) + Mx
+
+    addq(0, 0, S)
+    addq(2, 2, -S)
+    addq(1, 1, h2 * R)
+    for i, si in ((0, 1.0), (2, -1.0)):
+        for j, sj in ((0, 1.0), (2, -1.0)):
+            addq(i, j, -si * sj * R)
+    coef = ((0, 1.0), (2, 1.0), (3, -2.0))
+    for i, si in coef:
+        for j, sj in coef:
+            addq(i, j, -3.0 * si * sj * R)
+    addq(4, 4, -delta * np.eye(nw))
+    return Q
+
+
+def _wirtinger_vertex(V: dict, p: Plant, k: int, sc: dict, delta: Any, lib: Any) -> Any:
+    """The Wirtinger LMI of vertex k (zeta = [x, x', x(t-h), (1/h) int x, w], then the z1 Schur column)."""
+    X, Kb = V["X"], V["K"]
+    n = X.shape[0]
+    nz, nw = p.C1.shape[0], p.B1.shape[1]
+    T = _wirtinger_linear_terms(V[f"P_{k}"], X, Kb, p, sc["h"], sc["eps_d"], n)
+    Q = _wirtinger_quadratic_terms(V[f"S_{k}"], V[f"R_{k}"], sc["h2"], delta, nw)
+    dims = [n, n, n, n, nw]
+    rows = []
+    for i in range(5):
+        row = []
+        for j in range(5):
+            a, b = T.get((i, j), None), T.get((j, i), None)
+            v: Any = 0
+            if a is not None:
+                v = v + a
+            if b is not None:
+                v = v + b.T
+            v = v + Q[(i, j)] if (i, j) in Q else v
+            if isinstance(v, int) and v == 0:
+                v = np.zeros((dims[i], dims[j]))
+            row.append(v)
+        rows.append(row)
+    # z1 = C1 x + D1 K x_h -> Schur column [ (C1 X)'; 0; (D1 Kb)'; 0; 0 ]
+    zc = [(p.C1 @ X).T, np.zeros((n, nz)), (p.D1 @ Kb).T, np.zeros((n, nz)), np.zeros((nw, nz))]
+    for i in range(5):
+        rows[i].append(zc[i])
+    rows.append([zc[i].T for i in range(5)] + [-np.eye(nz)])
+    return lib.bmat(rows)
+
+
 def wirtinger_blocks(V, plants, sc, delta, umax, eps, lib):
     """Wirtinger-based LKF with a descriptor slack (docs/synthesis.md, sec. 5).
 
@@ -139,84 +236,15 @@ def wirtinger_blocks(V, plants, sc, delta, umax, eps, lib):
     non-symmetric), V_k = eta' P_k eta + int x' S_k x + h int int x'' R_k x',
     eta = [x; int x].  The descriptor term 2 (x + eps_d x')' X^-T (-x' + A x + B K x_h + B1 w) = 0
     makes everything affine in X and K_bar = K X, so P_k, S_k, R_k can depend on the vertex.
+    ``sc`` holds h = tau, h2 = tau^2 and the descriptor slack eps_d (cvxpy Parameters when solving).
     """
     X, Kb, W = V["X"], V["K"], V["W"]
     n = X.shape[0]
-    h, h2, eps_d = sc["h"], sc["h2"], sc["eps_d"]  # tau, tau^2, descriptor slack (Parameters when solving)
     out = []
-    I = np.eye(n)
-    Zn = np.zeros((n, n))
     for k, p in enumerate(plants):
-        A, B, B1, C1, D1 = p.A, p.B, p.B1, p.C1, p.D1
-        nz, nw = C1.shape[0], B1.shape[1]
         P, S, R = V[f"P_{k}"], V[f"S_{k}"], V[f"R_{k}"]
         P11, P12, P22 = P[:n, :n], P[:n, n:], P[n:, n:]
-        # sym(Pi1' P Pi2), Pi1 = [e1; h e4], Pi2 = [e2; e1 - e3]  (V1 = eta' P eta, eta' = [x, x - x_h])
-        # blocks over (e1, e2, e3, e4): Pi1' P Pi2 =
-        #   e1' (P11 e2 + P12 (e1 - e3)) + h e4' (P12' e2 + P22 (e1 - e3))
-        T = {}
-
-        def add(i, j, Mx):
-            T[(i, j)] = T.get((i, j), 0) + Mx
-
-        add(0, 1, P11)
-        add(0, 0, P12)
-        add(0, 2, -P12)
-        add(3, 1, h * P12.T)
-        add(3, 0, h * P22)
-        add(3, 2, -h * P22)
-        # descriptor: (e1 + eps_d e2)' (-X e2 + A X e1 + B Kb e3 + B1 e5)
-        rhs = {1: -X, 0: A @ X, 2: B @ Kb, 4: B1}
-        for j, Mx in rhs.items():
-            add(0, j, Mx)
-            add(1, j, eps_d * Mx)
-        dims = [n, n, n, n, nw]
-
-        def blockval(i, j):
-            a = T.get((i, j), None)
-            b = T.get((j, i), None)
-            val = 0
-            if a is not None:
-                val = val + a
-            if b is not None:
-                val = val + b.T
-            return val
-
-        # quadratic terms (already symmetric)
-        Q = {}
-
-        def addq(i, j, Mx):
-            Q[(i, j)] = Q.get((i, j), 0) + Mx
-
-        addq(0, 0, S)
-        addq(2, 2, -S)
-        addq(1, 1, h2 * R)
-        # -(e1 - e3)' R (e1 - e3)
-        for (i, si) in ((0, 1.0), (2, -1.0)):
-            for (j, sj) in ((0, 1.0), (2, -1.0)):
-                addq(i, j, -si * sj * R)
-        # -3 (e1 + e3 - 2 e4)' R (e1 + e3 - 2 e4)
-        coef = ((0, 1.0), (2, 1.0), (3, -2.0))
-        for (i, si) in coef:
-            for (j, sj) in coef:
-                addq(i, j, -3.0 * si * sj * R)
-        addq(4, 4, -delta * np.eye(nw))
-        rows = []
-        for i in range(5):
-            row = []
-            for j in range(5):
-                v = blockval(i, j)
-                v = v + Q[(i, j)] if (i, j) in Q else v
-                if isinstance(v, int) and v == 0:
-                    v = np.zeros((dims[i], dims[j]))
-                row.append(v)
-            rows.append(row)
-        # z1 = C1 x + D1 K x_h -> Schur column [ (C1 X)'; 0; (D1 Kb)'; 0; 0 ]
-        zc = [(C1 @ X).T, np.zeros((n, nz)), (D1 @ Kb).T, np.zeros((n, nz)), np.zeros((nw, nz))]
-        for i in range(5):
-            rows[i].append(zc[i])
-        rows.append([zc[i].T for i in range(5)] + [-np.eye(nz)])
-        out.append((f"Wirtinger vertex {k}", lib.bmat(rows)))
+        out.append((f"Wirtinger vertex {k}", _wirtinger_vertex(V, p, k, sc, delta, lib)))
         out.append((f"P_{k} > 0", -P))
         out.append((f"S_{k} > 0", -S))
         out.append((f"R_{k} > 0", -R))
@@ -250,7 +278,11 @@ def make_variables(cp, method: str, n: int, m: int, nw: int, r: int) -> dict:
     return V
 
 
-BUILDERS: dict[str, Callable[..., list[tuple[str, Any]]]] = {"seed": seed_blocks, "brl": brl_blocks, "wirtinger": wirtinger_blocks}
+BUILDERS: dict[str, Callable[..., list[tuple[str, Any]]]] = {
+    "seed": seed_blocks,
+    "brl": brl_blocks,
+    "wirtinger": wirtinger_blocks,
+}
 
 
 def gain_from_variables(method: str, V: dict) -> np.ndarray:
@@ -259,7 +291,7 @@ def gain_from_variables(method: str, V: dict) -> np.ndarray:
     return np.linalg.solve(M.T, V["K"].T).T
 
 
-def delay_scalars(method: str, tau: float, eps_d: Optional[float] = None) -> dict:
+def delay_scalars(method: str, tau: float, eps_d: float | None = None) -> dict:
     """The delay-dependent scalars of the blocks (seed: sqrt(tau); Wirtinger: tau, tau^2, eps_d)."""
     if method == "wirtinger":
         return {"h": float(tau), "h2": float(tau) ** 2, "eps_d": float(default_eps_d(tau) if eps_d is None else eps_d)}
@@ -267,11 +299,16 @@ def delay_scalars(method: str, tau: float, eps_d: Optional[float] = None) -> dic
 
 
 def default_eps_d(delay: float) -> float:
-    """Descriptor slack of "wirtinger": 3 tau (a scan at the seed's spec, docs/synthesis.md: gamma is flat for 2..4 tau)."""
+    """Descriptor slack of "wirtinger": 3 tau.
+
+    A scan at the seed's spec (docs/synthesis.md) found gamma flat for 2..4 tau.
+    """
     return 3.0 * delay if delay > 0 else 1e-3
 
 
-def lmi_margin(method: str, V: dict, plants: Sequence[Plant], tau: float, delta: float, umax, eps, eps_d=None, **opts) -> tuple[float, str]:
+def lmi_margin(
+    method: str, V: dict, plants: Sequence[Plant], tau: float, delta: float, umax, eps, eps_d=None, **opts
+) -> tuple[float, str]:
     """Worst (largest) eigenvalue over the LMI blocks rebuilt in numpy from V (all must be < 0), and its block."""
     worst, where = -math.inf, ""
     for name, M in BUILDERS[method](V, plants, delay_scalars(method, tau, eps_d), delta, umax, eps, NumpyOps, **opts):

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from dataclasses import replace as _replace
-from typing import Any, Optional, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -69,17 +70,21 @@ class MasterDesign:
     solver: str
     status: str
     solve_time: float
-    verification: Optional[an.VerificationReport]
+    verification: an.VerificationReport | None
     certificate: bool
     delay: float
     spec: dict[str, Any] = field(default_factory=dict)
-    scaling: Optional[Scaling] = None
-    lmi_margin: Optional[float] = None
+    scaling: Scaling | None = None
+    lmi_margin: float | None = None
     notes: str = ""
 
     def summary(self) -> str:
         """One readable paragraph: method, gamma, K, solver, then the verification."""
-        cert = "LMI certificate" if self.certificate else "no Lyapunov certificate: direct search, verified by analysis only"
+        cert = (
+            "LMI certificate"
+            if self.certificate
+            else "no Lyapunov certificate: direct search, verified by analysis only"
+        )
         s = (
             f"method {self.method} ({cert}), "
             f"delay {self.delay * 1e3:.4g} ms, gamma {self.gamma:.5g}, K = {np.array2string(self.K, precision=5)}, "
@@ -89,7 +94,7 @@ class MasterDesign:
             s += "\n" + self.verification.summary()
         return s
 
-    def plot(self, ax: Any = None, delay: Optional[float] = None) -> Any:
+    def plot(self, ax: Any = None, delay: float | None = None) -> Any:
         """Swept |G(jw)| from dxr/dt to z1 of the delayed loop at each vertex, against gamma.
 
         Parameters
@@ -123,8 +128,16 @@ class MasterDesign:
         return ax
 
 
-def check_spec(uncertainty: Uncertainty, car: QuarterCar, delay: float, zmax: float, umax: Optional[float],
-               eps: float, fmax: Optional[float], method: str) -> None:
+def check_spec(
+    uncertainty: Uncertainty,
+    car: QuarterCar,
+    delay: float,
+    zmax: float,
+    umax: float | None,
+    eps: float,
+    fmax: float | None,
+    method: str,
+) -> None:
     """Raise ValueError naming the first bad entry of a design specification (units as in :func:`design_master`)."""
     check_nonnegative("delay", delay)
     check_positive("zmax", zmax)
@@ -141,8 +154,19 @@ def check_spec(uncertainty: Uncertainty, car: QuarterCar, delay: float, zmax: fl
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
 
 
-def _lmi_branch(method: str, plants: list[Any], sc: Scaling, delay: float, umax_s: Optional[float], eps: float,
-                solver: str, gamma_hi: float, rtol: float, search_delay: bool, opts: dict[str, Any]) -> dict[str, Any]:
+def _lmi_branch(
+    method: str,
+    plants: list[Any],
+    sc: Scaling,
+    delay: float,
+    umax_s: float | None,
+    eps: float,
+    solver: str,
+    gamma_hi: float,
+    rtol: float,
+    search_delay: bool,
+    opts: dict[str, Any],
+) -> dict[str, Any]:
     """The LMI methods: gamma bisection, or InfeasibleDesignError naming the largest certified delay."""
     if method != "brl" and delay == 0:
         raise ValueError(f"method {method!r} needs delay > 0; use method='brl' for delay 0")
@@ -156,8 +180,19 @@ def _lmi_branch(method: str, plants: list[Any], sc: Scaling, delay: float, umax_
     else:
         eps_d = None if eps_d is None else float(eps_d) / sc.t0  # seconds -> scaled time
     try:
-        res = lmi_design(plants, delay_s, method=method, umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi,
-                         rtol=rtol, eps_d=eps_d, problem=prob, **opts)
+        res = lmi_design(
+            plants,
+            delay_s,
+            method=method,
+            umax=umax_s,
+            eps=eps,
+            solver=solver,
+            gamma_hi=gamma_hi,
+            rtol=rtol,
+            eps_d=eps_d,
+            problem=prob,
+            **opts,
+        )
     except InfeasibleDesignError:
         if prob.statuses and all(st == "solver_error" for st in prob.statuses):
             raise SolverError(
@@ -168,30 +203,64 @@ def _lmi_branch(method: str, plants: list[Any], sc: Scaling, delay: float, umax_
                 solver=solver,
             ) from None
         counts = {st: prob.statuses.count(st) for st in dict.fromkeys(prob.statuses)}
-        largest = (largest_certified_delay(prob, delay_s, gamma_hi) * sc.t0
-                   if (search_delay and method != "brl") else None)
+        largest = (
+            largest_certified_delay(prob, delay_s, gamma_hi) * sc.t0 if (search_delay and method != "brl") else None
+        )
         msg = f"method {method!r}: no certificate at delay {delay * 1e3:.4g} ms"
         if largest is not None:
             msg += f"; largest certified delay {largest * 1e3:.3g} ms"
         msg += f" (searched gamma <= {gamma_hi:g}, solver {solver}, statuses {counts})"
         raise InfeasibleDesignError(msg, largest_delay=largest, method=method) from None
-    notes = ("brl certifies the delay-free loop only; verified at the requested delay"
-             if method == "brl" and delay > 0 else "")
-    return dict(K=sc.unscale_gain(res["K"]), gamma=res["gamma"], variables=res["variables"], status=res["status"],
-                certificate=True, notes=notes, solver=solver, eps_d=eps_d)
+    notes = (
+        "brl certifies the delay-free loop only; verified at the requested delay"
+        if method == "brl" and delay > 0
+        else ""
+    )
+    return dict(
+        K=sc.unscale_gain(res["K"]),
+        gamma=res["gamma"],
+        variables=res["variables"],
+        status=res["status"],
+        certificate=True,
+        notes=notes,
+        solver=solver,
+        eps_d=eps_d,
+    )
 
 
-def _direct_branch(car: QuarterCar, actuator: HydraulicActuator, uncertainty: Uncertainty, plants: list[Any],
-                   sc: Scaling, delay: float, zmax: float, umax_s: Optional[float], eps: float, fmax: Optional[float],
-                   solver: str, gamma_hi: float, direct_start: Optional[Sequence[float]], direct_margin: float,
-                   direct_maxiter: int, grid: int) -> dict[str, Any]:
+def _direct_branch(
+    car: QuarterCar,
+    actuator: HydraulicActuator,
+    uncertainty: Uncertainty,
+    plants: list[Any],
+    sc: Scaling,
+    delay: float,
+    zmax: float,
+    umax_s: float | None,
+    eps: float,
+    fmax: float | None,
+    solver: str,
+    gamma_hi: float,
+    direct_start: Sequence[float] | None,
+    direct_margin: float,
+    direct_maxiter: int,
+    grid: int,
+) -> dict[str, Any]:
     """The direct search, started from an LMI design (or ``direct_start``); not a certificate."""
     if direct_start is None:
         K0 = None
         for mth in ("wirtinger", "seed"):
             try:
-                r0 = lmi_design(plants, max(delay, 1e-4) / sc.t0, method=mth, umax=umax_s, eps=eps, solver=solver,
-                                gamma_hi=gamma_hi, rtol=1e-2)
+                r0 = lmi_design(
+                    plants,
+                    max(delay, 1e-4) / sc.t0,
+                    method=mth,
+                    umax=umax_s,
+                    eps=eps,
+                    solver=solver,
+                    gamma_hi=gamma_hi,
+                    rtol=1e-2,
+                )
                 K0 = sc.unscale_gain(r0["K"])
                 break
             except (InfeasibleDesignError, SolverError):
@@ -205,16 +274,25 @@ def _direct_branch(car: QuarterCar, actuator: HydraulicActuator, uncertainty: Un
     grid_models = an.vertex_models(car, actuator, uncertainty, grid=max(grid, 2), zmax=zmax, fmax=fmax)
     K, hmax, r = direct_search(grid_models, K0, delay, sc, direct_margin, direct_maxiter, 600)
     if not math.isfinite(hmax) or hmax >= 1e3:
-        raise InfeasibleDesignError(f"direct search found no K with rightmost root <= -{direct_margin} at delay "
-                                    f"{delay * 1e3:.4g} ms", method="direct")
+        raise InfeasibleDesignError(
+            f"direct search found no K with rightmost root <= -{direct_margin} at delay {delay * 1e3:.4g} ms",
+            method="direct",
+        )
     # gamma := the dense swept norm (3000 points + refinement) over the grid, i.e. what verify measures
     gamma = max(an.hinf_norm_dde(m.A, m.B @ K.reshape(1, -1), m.B1, m.C1, delay)[0] for m in grid_models) * (1 + 1e-6)
     if not math.isfinite(gamma):
-        raise InfeasibleDesignError(f"direct search ended on a gain unstable at delay {delay * 1e3:.4g} ms",
-                                    method="direct")
-    return dict(K=K, gamma=gamma, variables={}, status=("converged" if r.success else f"stopped: {r.message}"),
-                certificate=False, solver="scipy Nelder-Mead",
-                notes="direct search: not a Lyapunov certificate; peak bounds (z2, umax) are not enforced")
+        raise InfeasibleDesignError(
+            f"direct search ended on a gain unstable at delay {delay * 1e3:.4g} ms", method="direct"
+        )
+    return dict(
+        K=K,
+        gamma=gamma,
+        variables={},
+        status=("converged" if r.success else f"stopped: {r.message}"),
+        certificate=False,
+        solver="scipy Nelder-Mead",
+        notes="direct search: not a Lyapunov certificate; peak bounds (z2, umax) are not enforced",
+    )
 
 
 def design_master(
@@ -223,17 +301,17 @@ def design_master(
     uncertainty: Uncertainty = Uncertainty(),
     delay: float = defaults.DELAY,
     zmax: float = defaults.ZMAX,
-    umax: Optional[float] = defaults.UMAX,
+    umax: float | None = defaults.UMAX,
     eps: float = defaults.EPS,
     method: str = "seed",
-    fmax: Optional[float] = None,
+    fmax: float | None = None,
     solver: str = "CLARABEL",
     verify: bool = True,
     *,
     gamma_hi: float = 1e3,
     rtol: float = 1e-3,
     search_delay: bool = True,
-    direct_start: Optional[Sequence[float]] = None,
+    direct_start: Sequence[float] | None = None,
     direct_margin: float = 0.5,
     direct_maxiter: int = 400,
     grid: int = 3,
@@ -305,20 +383,48 @@ def design_master(
     sc = Scaling.for_plants(models, umax, t0=delay if delay > 0 else 0.005)
     plants = [sc.plant(m) for m in models]
     umax_s = None if umax is None else float(umax) / sc.su  # |v| <= umax <=> |v_s| <= umax / su
-    spec = dict(car=car, actuator=actuator, uncertainty=uncertainty, delay=delay, zmax=zmax, umax=umax, eps=eps,
-                fmax=fmax)
+    spec = dict(
+        car=car, actuator=actuator, uncertainty=uncertainty, delay=delay, zmax=zmax, umax=umax, eps=eps, fmax=fmax
+    )
     t0 = time.perf_counter()
     if method == "direct":
-        out = _direct_branch(car, actuator, uncertainty, plants, sc, delay, zmax, umax_s, eps, fmax, solver,
-                             gamma_hi, direct_start, direct_margin, direct_maxiter, grid)
+        out = _direct_branch(
+            car,
+            actuator,
+            uncertainty,
+            plants,
+            sc,
+            delay,
+            zmax,
+            umax_s,
+            eps,
+            fmax,
+            solver,
+            gamma_hi,
+            direct_start,
+            direct_margin,
+            direct_maxiter,
+            grid,
+        )
     else:
         out = _lmi_branch(method, plants, sc, delay, umax_s, eps, solver, gamma_hi, rtol, search_delay, opts)
         spec["eps_d"], spec["opts"] = out["eps_d"], dict(opts)
     design = MasterDesign(
-        K=np.asarray(out["K"], float).ravel(), gamma=float(out["gamma"]), variables=out["variables"],
-        vertices=verts, method=method, solver=out["solver"], status=out["status"],
-        solve_time=time.perf_counter() - t0, verification=None, certificate=out["certificate"], delay=delay,
-        spec=spec, scaling=sc, lmi_margin=None, notes=out["notes"],
+        K=np.asarray(out["K"], float).ravel(),
+        gamma=float(out["gamma"]),
+        variables=out["variables"],
+        vertices=verts,
+        method=method,
+        solver=out["solver"],
+        status=out["status"],
+        solve_time=time.perf_counter() - t0,
+        verification=None,
+        certificate=out["certificate"],
+        delay=delay,
+        spec=spec,
+        scaling=sc,
+        lmi_margin=None,
+        notes=out["notes"],
     )
     if verify:
         # check 1 (LMI blocks rebuilt in numpy from the returned variables) + checks 2-4
@@ -340,18 +446,42 @@ def verify_design(design: MasterDesign, *, grid: int = 3, raise_on_fail: bool = 
     extra = []
     if design.certificate and design.variables:
         sc = design.scaling
+        assert sc is not None  # an LMI design carries its scaling
         spec = design.spec
-        models = [an.linear_model(spec["car"], spec["actuator"], ms, mu, zmax=spec["zmax"], fmax=spec["fmax"]) for ms, mu in design.vertices]
+        models = [
+            an.linear_model(spec["car"], spec["actuator"], ms, mu, zmax=spec["zmax"], fmax=spec["fmax"])
+            for ms, mu in design.vertices
+        ]
         plants = [sc.plant(m) for m in models]
         umax_s = None if spec["umax"] is None else spec["umax"] / sc.su
         tau_s = 0.0 if design.method == "brl" else design.delay / sc.t0
         eps_d = spec.get("eps_d")
-        lmi_m, where = lmi_margin(design.method, design.variables, plants, tau_s, design.gamma**2, umax_s, spec["eps"], eps_d=eps_d, **spec.get("opts", {}))
+        lmi_m, where = lmi_margin(
+            design.method,
+            design.variables,
+            plants,
+            tau_s,
+            design.gamma**2,
+            umax_s,
+            spec["eps"],
+            eps_d=eps_d,
+            **spec.get("opts", {}),
+        )
         K_impl = sc.unscale_gain(gain_from_variables(design.method, design.variables))
         if not np.allclose(K_impl, design.K, rtol=1e-6, atol=1e-9 * max(1.0, float(np.abs(K_impl).max()))):
             extra.append(f"K {design.K} differs from the gain of the LMI variables {K_impl}")
     spec = design.spec
-    rep = an.verify(design.K, spec["car"], spec["actuator"], spec["uncertainty"], design.delay, design.gamma, grid=grid, lmi_margin=lmi_m, raise_on_fail=False)
+    rep = an.verify(
+        design.K,
+        spec["car"],
+        spec["actuator"],
+        spec["uncertainty"],
+        design.delay,
+        design.gamma,
+        grid=grid,
+        lmi_margin=lmi_m,
+        raise_on_fail=False,
+    )
     if extra:
         rep = _replace(rep, failures=rep.failures + tuple(extra), checks={**rep.checks, "gain": False})
     if raise_on_fail and not rep.passed:

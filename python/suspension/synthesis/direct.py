@@ -6,9 +6,6 @@ loop subject to a spectral-abscissa margin. Not a Lyapunov certificate.
 
 from __future__ import annotations
 
-import math
-from typing import Any
-
 import numpy as np
 
 from .. import analysis as an
@@ -38,5 +35,7 @@ def direct_search(models, K0: np.ndarray, delay: float, scaling: Scaling, margin
         )
 
     x0 = scaling.scale_gain(K0)
-    res = minimize(cost, x0, method="Nelder-Mead", options={"maxiter": maxiter, "xatol": 1e-5, "fatol": 1e-5, "adaptive": True})
+    res = minimize(
+        cost, x0, method="Nelder-Mead", options={"maxiter": maxiter, "xatol": 1e-5, "fatol": 1e-5, "adaptive": True}
+    )
     return scaling.unscale_gain(res.x), float(res.fun), res

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -13,13 +13,20 @@ from ..errors import InfeasibleDesignError, SolverError
 from .blocks import BUILDERS, CvxpyOps, delay_scalars, gain_from_variables, lmi_margin, make_variables
 from .scaling import Plant
 
-__all__ = ["import_cvxpy", "check_solver", "LMIProblem", "bisect_gamma", "lmi_design", "search_eps_d",
-           "largest_certified_delay"]
+__all__ = [
+    "import_cvxpy",
+    "check_solver",
+    "LMIProblem",
+    "bisect_gamma",
+    "lmi_design",
+    "search_eps_d",
+    "largest_certified_delay",
+]
 
 
 def import_cvxpy():
     try:
-        import cvxpy as cp  # type: ignore
+        import cvxpy as cp
     except ImportError as exc:  # pragma: no cover - depends on the machine
         raise SolverError("the LMI methods need cvxpy and the clarabel SDP solver: pip install cvxpy clarabel") from exc
     return cp
@@ -27,7 +34,11 @@ def import_cvxpy():
 
 def check_solver(cp, solver: str) -> None:
     if solver.upper() not in cp.installed_solvers():
-        hint = "pip install clarabel" if solver.upper() == "CLARABEL" else f"install the {solver} solver or use solver='CLARABEL' (pip install clarabel)"
+        hint = (
+            "pip install clarabel"
+            if solver.upper() == "CLARABEL"
+            else f"install the {solver} solver or use solver='CLARABEL' (pip install clarabel)"
+        )
         raise SolverError(f"SDP solver {solver!r} is not installed: {hint}", solver=solver)
 
 
@@ -45,7 +56,15 @@ class LMIProblem:
     def __init__(self, method: str, plants: Sequence[Plant], umax, eps: float, solver: str, margin: float, **opts):
         cp = import_cvxpy()
         check_solver(cp, solver)
-        self.cp, self.method, self.plants, self.umax, self.eps, self.solver, self.opts = cp, method, plants, umax, eps, solver, opts
+        self.cp, self.method, self.plants, self.umax, self.eps, self.solver, self.opts = (
+            cp,
+            method,
+            plants,
+            umax,
+            eps,
+            solver,
+            opts,
+        )
         p0 = plants[0]
         n, m, nw = p0.A.shape[0], p0.B.shape[1], p0.B1.shape[1]
         self.V = make_variables(cp, method, n, m, nw, len(plants))
@@ -54,7 +73,7 @@ class LMIProblem:
         keys = ("h", "h2", "eps_d") if method == "wirtinger" else ("st",)
         self.par = {k: cp.Parameter(nonneg=True, name=k) for k in keys}
         cons = [self.delta >= self.delta_lb]
-        for name, M in BUILDERS[method](self.V, plants, self.par, self.delta, umax, eps, CvxpyOps(cp), **opts):
+        for _name, M in BUILDERS[method](self.V, plants, self.par, self.delta, umax, eps, CvxpyOps(cp), **opts):
             cons.append(0.5 * (M + M.T) << -margin * np.eye(M.shape[0]))
         self.problem = cp.Problem(cp.Minimize(self.delta), cons)
         self.solves = 0
@@ -64,7 +83,7 @@ class LMIProblem:
     def values(self) -> dict:
         return {k: np.array(v.value, float) for k, v in self.V.items()}
 
-    def _solve(self, delta_lb: float, tau: float, eps_d: Optional[float]) -> str:
+    def _solve(self, delta_lb: float, tau: float, eps_d: float | None) -> str:
         self.delta_lb.value = float(delta_lb)
         for k, v in delay_scalars(self.method, tau, eps_d).items():
             self.par[k].value = v
@@ -82,7 +101,7 @@ class LMIProblem:
         self.statuses.append(status)
         return status
 
-    def guess(self, tau: float, eps_d: Optional[float] = None) -> Optional[float]:
+    def guess(self, tau: float, eps_d: float | None = None) -> float | None:
         """Direct min of delta (delta_lb = 0): a starting guess only."""
         status = self._solve(0.0, tau, eps_d)
         d = self.delta.value
@@ -90,7 +109,7 @@ class LMIProblem:
             return float(d)
         return None
 
-    def check(self, delta: float, tau: float, eps_d: Optional[float] = None) -> tuple[bool, str, Optional[dict], float]:
+    def check(self, delta: float, tau: float, eps_d: float | None = None) -> tuple[bool, str, dict | None, float]:
         """Is gamma^2 = delta certified at delay tau?  Feasible only if the rebuilt blocks are negative definite.
 
         A solver status is never trusted alone: 'optimal' points are checked in
@@ -102,13 +121,28 @@ class LMIProblem:
             return False, status, None, math.nan
         d = self.delta.value
         V = self.values()
-        if d is None or not np.isfinite(d) or d > delta * (1 + 1e-7) or any(not np.all(np.isfinite(v)) for v in V.values()):
+        if (
+            d is None
+            or not np.isfinite(d)
+            or d > delta * (1 + 1e-7)
+            or any(not np.all(np.isfinite(v)) for v in V.values())
+        ):
             return False, status, None, math.nan
-        marg, _ = lmi_margin(self.method, V, self.plants, tau, float(delta), self.umax, self.eps, eps_d=eps_d, **self.opts)
+        marg, _ = lmi_margin(
+            self.method, V, self.plants, tau, float(delta), self.umax, self.eps, eps_d=eps_d, **self.opts
+        )
         return marg < 0, status, V, marg
 
 
-def bisect_gamma(prob: LMIProblem, tau: float, gamma_hi: float = 1e3, rtol: float = 1e-3, guess: Optional[float] = None, eps_d=None, max_iter: int = 40):
+def bisect_gamma(
+    prob: LMIProblem,
+    tau: float,
+    gamma_hi: float = 1e3,
+    rtol: float = 1e-3,
+    guess: float | None = None,
+    eps_d=None,
+    max_iter: int = 40,
+):
     """Smallest feasible gamma (relative tolerance rtol) by bisection on log(gamma) over feasibility problems.
 
     With a ``guess`` (from a direct min-delta solve) the bracket starts at
@@ -151,15 +185,15 @@ def lmi_design(
     delay: float = 0.0,
     *,
     method: str = "seed",
-    umax: Optional[float] = None,
+    umax: float | None = None,
     eps: float = 1.0,
     solver: str = "CLARABEL",
     gamma_hi: float = 1e3,
     rtol: float = 1e-3,
     margin: float = 1e-8,
-    eps_d: Optional[float] = None,
+    eps_d: float | None = None,
     guess: bool = True,
-    problem: Optional[LMIProblem] = None,
+    problem: LMIProblem | None = None,
     **opts,
 ) -> dict:
     """Minimum-gamma LMI design for generic vertex plants (already scaled by the caller).
@@ -182,7 +216,8 @@ def lmi_design(
     gamma, status, V, marg = bisect_gamma(prob, tau, gamma_hi, rtol, g0, eps_d)
     if gamma is None:
         raise InfeasibleDesignError(
-            f"method {method!r}: no certificate at delay {tau * 1e3:.4g} ms even for gamma = {gamma_hi:g} (last status {status})",
+            f"method {method!r}: no certificate at delay {tau * 1e3:.4g} ms even for gamma = {gamma_hi:g} "
+            f"(last status {status})",
             method=method,
         )
     return {
@@ -198,7 +233,7 @@ def lmi_design(
     }
 
 
-def search_eps_d(prob: LMIProblem, tau_s: float, lo: float = 0.5, hi: float = 10.0, iters: int = 8) -> Optional[float]:
+def search_eps_d(prob: LMIProblem, tau_s: float, lo: float = 0.5, hi: float = 10.0, iters: int = 8) -> float | None:
     """Golden-section search of the Wirtinger slack eps_d in [lo, hi] * tau on log scale, by the min-delta value.
 
     Returns eps_d in scaled time (None: the default rule, if no trial was feasible).
@@ -221,12 +256,15 @@ def search_eps_d(prob: LMIProblem, tau_s: float, lo: float = 0.5, hi: float = 10
         else:
             a, c = c, d
             d = a + g * (b - a)
-    best = min(cache, key=cache.get)
+    best = min(cache, key=lambda le: cache[le])
     return math.exp(best) * tau_s if math.isfinite(cache[best]) else None
 
 
 def largest_certified_delay(prob: LMIProblem, delay: float, gamma_hi: float, eps_d=None, steps: int = 7) -> float:
-    """Bisection on the delay of feasibility at gamma_hi (effort capped at ``steps`` solves; eps_d follows the default rule)."""
+    """Bisection on the delay of feasibility at gamma_hi.
+
+    The effort is capped at ``steps`` solves; eps_d follows the default rule.
+    """
     lo, hi = 0.0, float(delay)
     for _ in range(steps):
         mid = 0.5 * (lo + hi)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence
 
 import numpy as np
 import scipy.linalg as sla
@@ -24,13 +23,17 @@ class Plant:
     C2: np.ndarray
 
     @staticmethod
-    def make(A, B, B1, C1, D1=None, C2=None) -> "Plant":
+    def make(A, B, B1, C1, D1=None, C2=None) -> Plant:
         A = np.atleast_2d(np.asarray(A, float))
         n = A.shape[0]
         B = np.asarray(B, float).reshape(n, -1)
         B1 = np.asarray(B1, float).reshape(n, -1)
         C1 = np.atleast_2d(np.asarray(C1, float))
-        D1 = np.zeros((C1.shape[0], B.shape[1])) if D1 is None else np.asarray(D1, float).reshape(C1.shape[0], B.shape[1])
+        D1 = (
+            np.zeros((C1.shape[0], B.shape[1]))
+            if D1 is None
+            else np.asarray(D1, float).reshape(C1.shape[0], B.shape[1])
+        )
         C2 = np.zeros((0, n)) if C2 is None else np.atleast_2d(np.asarray(C2, float)).reshape(-1, n)
         return Plant(A, B, B1, C1, D1, C2)
 
@@ -44,7 +47,7 @@ class Scaling:
     t0: float = 1.0  # time unit [s]: t = t0 t_s (delay_s = delay / t0)
 
     @staticmethod
-    def for_plants(models, umax: Optional[float] = None, t0: float = 1.0) -> "Scaling":
+    def for_plants(models, umax: float | None = None, t0: float = 1.0) -> Scaling:
         """T from scipy.linalg.matrix_balance of sum_k |A_k| (power-of-2 diagonal); su = umax.
 
         With su = umax the input bound (29) reads |v_s| <= 1; su = 1/|T^-1 B|
@@ -72,7 +75,7 @@ class Scaling:
         )
 
     def unscale_gain(self, Ks: np.ndarray) -> np.ndarray:
-        return (self.su * np.asarray(Ks, float).reshape(-1) / self.T)
+        return self.su * np.asarray(Ks, float).reshape(-1) / self.T
 
     def scale_gain(self, K: np.ndarray) -> np.ndarray:
         return np.asarray(K, float).reshape(-1) * self.T / self.su

@@ -1,0 +1,176 @@
+"""report.md: the report dict as markdown."""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["markdown"]
+
+
+def _fmt(v: Any, unit: str = "") -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _cell(s: Any) -> str:
+    return str(s).replace("|", "\\|").replace("\n", " ")
+
+
+def _synthesis(r: dict[str, Any]) -> list[str]:
+    """Section 1. the seed's method at the spec."""
+    cfg = r["config"]
+    L: list[str] = []
+    s = r["spec_synthesis"]
+    L += ["## 1. Synthesis at the seed's spec", ""]
+    if s.get("certified"):
+        L.append(f"The seed's method certifies {cfg['delay'] * 1e3:g} ms with γ = {s['gamma']:.5g}.")
+    else:
+        lc = s.get("largest_certified_delay")
+        L.append(
+            f"**The seed's method (Theorem 2, corrected) cannot certify {cfg['delay'] * 1e3:g} ms** "
+            f"({s.get('status')}: {s.get('message')}). "
+            + (f"The largest certified delay is **{lc * 1e3:.4g} ms**" if lc else "No delay was certified")
+            + (
+                f"; the largest delay at which the full design (γ bisection and verification) succeeded, on the "
+                f"dt grid, is **{s['largest_designed_delay'] * 1e3:.4g} ms**."
+                if s.get("largest_designed_delay")
+                else "."
+            )
+        )
+    return L
+
+
+def _claims(r: dict[str, Any]) -> list[str]:
+    """Section 2. the claims table."""
+    L: list[str] = []
+    L += [
+        "",
+        "## 2. Claims of the seed beside this run",
+        "",
+        "| claim | seed | ours | agrees | why not / note |",
+        "|---|---|---|---|---|",
+    ]
+    for c in r["claims"]:
+        ours = _fmt(c["ours"]) + (f" ({c['ours_text']})" if c.get("ours_text") else "")
+        L.append(
+            f"| {_cell(c['claim'])} | {_cell(_fmt(c['seed']))} | {_cell(ours)} | {'yes' if c['agrees'] else 'no'} | "
+            f"{_cell(c['why'] or '–')} |"
+        )
+    return L
+
+
+def _designs(r: dict[str, Any]) -> list[str]:
+    """Section 3. the designs and the certified gamma curve."""
+    L: list[str] = []
+    L += [
+        "",
+        "## 3. Designs and their verification",
+        "",
+        "| design | method | delay [ms] | γ | K | certificate | verification |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for d in r["designs"]:
+        v = d["verification"] or {}
+        vt = ("passed" if v.get("passed") else "FAILED") + (
+            f": worst root {_fmt(v.get('worst_root'))} 1/s, swept H∞ {_fmt(v.get('max_hinf'))}, "
+            f"delay margin {_fmt((v.get('delay_margin') or 0) * 1e3)} ms, LMI margin {_fmt(v.get('lmi_margin'))}"
+        )
+        L.append(
+            f"| {d['name']} ({d['role']}) | {d['method']} | {d['design_delay'] * 1e3:.4g} | {_fmt(d['gamma'])} | "
+            f"{_fmt(d['K'])} | {'LMI' if d['certificate'] else 'none (direct search)'} | {vt} |"
+        )
+    for o in r["other_syntheses"]:
+        if not o.get("verified"):
+            L.append(
+                f"| – | {o['method']} | {o['delay'] * 1e3:.4g} | – | – | – | {o.get('status')}: {o.get('message')} |"
+            )
+    cg = (r.get("delay_sweep") or {}).get("certified_gamma") or {}
+    if cg:
+        ms_list = next(iter(cg.values()))["delays"]
+        L += [
+            "",
+            "Certified γ against delay (each method re-solved at each delay; – = no certificate):",
+            "",
+            "| method | " + " | ".join(f"{d * 1e3:.3g} ms" for d in ms_list) + " |",
+            "|---|" + "---|" * len(ms_list),
+        ]
+        for m, c in cg.items():
+            L.append(f"| {m} | " + " | ".join("–" if g is None else f"{g:.4g}" for g in c["gamma"]) + " |")
+    return L
+
+
+def _published_and_runs(r: dict[str, Any]) -> list[str]:
+    """Section 4-5. the published K and the bump runs."""
+    L: list[str] = []
+    p = r["published_k"]
+    L += [
+        "",
+        "## 4. The published K",
+        "",
+        f"K = {_fmt(p['K'])} at {p['delay'] * 1e3:g} ms: **{p['verdict']}** (rightmost root Re "
+        f"{_fmt(p['verification']['worst_root'])} 1/s over the mass box; "
+        f"delay margin {p['delay_margin'] * 1e3:.4g} ms). "
+        "Bump runs: "
+        + ", ".join(("diverged at %.3g s" % t) if t is not None else "bounded" for t in p["diverged_at"])
+        + ".",
+        "",
+        "## 5. Bump runs",
+        "",
+        "| controller | vertex (ms, mu) [kg] | delay [ms] | peak acc [m/s²] | RMS acc [m/s²] | max defl [m] | "
+        "max tire ratio | max force [N] | max valve [m] | final τ̂ [s] | diverged at [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for ru in r["runs"]:
+        m = ru["metrics"]
+        L.append(
+            f"| {ru['controller']} | ({ru['vertex'][0]:g}, {ru['vertex'][1]:g}) | {ru['delay'] * 1e3:.3g} | "
+            f"{_fmt(m['peak_acc'])} | {_fmt(m['rms_acc'])} | {_fmt(m['max_deflection'])} | "
+            f"{_fmt(m['max_tire_ratio'])} | "
+            f"{_fmt(m['max_force'])} | {_fmt(m['max_valve'])} | {_fmt(m['final_tau_hat'])} | {_fmt(m['diverged_at'])} |"
+        )
+    return L
+
+
+def _adaptation_and_figures(r: dict[str, Any]) -> list[str]:
+    """Section 6-7. adaptation, figures, timing."""
+    L: list[str] = []
+    a = r["adaptation"]
+    if a:
+        L += [
+            "",
+            "## 6. Adaptation",
+            "",
+            f"True valve time constant {a['true_valve_tau']:g} s, τ̂(0) = {a['tau_hat0']:.4g} s, design {a['design']}, "
+            f"nominal masses: final τ̂ = {_fmt(a['final_tau_hat'])} s, within 2 % of the true value from "
+            f"t = {_fmt(a['settle_time_2pct'])} s{' (diverged)' if a['diverged'] else ''}.",
+        ]
+    if r.get("figures"):
+        L += ["", "## 7. Figures", ""] + [f"![{f}]({f})" for f in r["figures"]]
+    t = r.get("timing", {})
+    if t:
+        L += ["", "Timing [s]: " + ", ".join(f"{k} {v:.1f}" for k, v in t.items())]
+    return L
+
+
+def markdown(r: dict[str, Any]) -> str:
+    """report.md from the report dict."""
+    cfg = r["config"]
+    L = [
+        "# Reproduction of the seed's section IV",
+        "",
+        f"suspension {r['version']}; what the numbers mean: docs/reproduce.md. "
+        f"Spec: delay {cfg['delay'] * 1e3:g} ms, mass box ±{cfg['ms_uncertainty']:g} / ±{cfg['mu_uncertainty']:g} kg, "
+        f"zmax {cfg['zmax']:g} m, umax {cfg['umax']:g} m·√Pa, ε {cfg['eps']:g}; bump {cfg['bump_height'] * 1e3:g} mm, "
+        f"{cfg['bump_frequency']:g} Hz, {cfg['speed_kmh']:g} km/h; runs {cfg['t_end']:g} s at dt {cfg['dt']:g} s.",
+        "",
+    ]
+    for section in (_synthesis, _claims, _designs, _published_and_runs, _adaptation_and_figures):
+        L += section(r)
+    return "\n".join(L) + "\n"

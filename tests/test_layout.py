@@ -1,0 +1,181 @@
+"""The house rules of docs/architecture.md, checked on the source: imports only run
+downward, no module reaches into another's private names, library code never
+imports the CLI, ``analysis`` never imports ``synthesis``, and modules and
+functions stay short enough to read. The package source is parsed, not imported."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PKG = Path(__file__).resolve().parents[1] / "python" / "suspension"
+
+#: Layers from the bottom: a module may import a module of another group only from a lower layer.
+LAYERS = [
+    {"_core", "defaults", "errors", "validation", "serialize", "threads", "plotting"},
+    {"params"},
+    {"roads", "controllers"},
+    {"simulation"},
+    {"analysis"},
+    {"synthesis"},
+    {"montecarlo"},
+    {"reproduction"},
+    {"cli"},
+    {"__main__"},
+]
+LAYER = {g: i for i, groups in enumerate(LAYERS) for g in groups}
+
+MAX_MODULE_LINES = 500
+MAX_FUNCTION_LINES = 80  # body lines, docstring excluded
+LONG_OK = "# long:"  # a comment on the def line that says why a function may be longer
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for p in sorted(PKG.rglob("*.py")):
+        rel = p.relative_to(PKG).with_suffix("")
+        parts = list(rel.parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(["suspension", *parts])] = p
+    return out
+
+
+MODULES = _modules()
+
+
+def _group(mod: str) -> str:
+    parts = mod.split(".")
+    return parts[1] if len(parts) > 1 else "__init__"
+
+
+def _resolve(mod: str, node: ast.ImportFrom) -> str:
+    if node.level == 0:
+        return node.module or ""
+    is_pkg = MODULES[mod].name == "__init__.py"
+    base = mod.split(".")
+    base = base if is_pkg else base[:-1]
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _imports(mod: str) -> list[tuple[str, list[str], int]]:
+    """(imported module, names taken from it, line) for every import of the package, at any depth."""
+    tree = ast.parse(MODULES[mod].read_text())
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(a.name, [], node.lineno) for a in node.names if a.name.startswith("suspension")]
+        elif isinstance(node, ast.ImportFrom):
+            target = _resolve(mod, node)
+            if not target.startswith("suspension"):
+                continue
+            names = [a.name for a in node.names]
+            # "from . import roads": the names are modules
+            subs = [f"{target}.{n}" for n in names if f"{target}.{n}" in MODULES or n == "_core"]
+            if subs:
+                out += [(s, [], node.lineno) for s in subs]
+                names = [n for n in names if f"{target}.{n}" not in subs]
+            if names:
+                out.append((target, names, node.lineno))
+    return out
+
+
+def test_every_module_has_a_layer():
+    missing = sorted({_group(m) for m in MODULES if _group(m) != "__init__"} - set(LAYER))
+    assert not missing, f"modules with no layer in tests/test_layout.py: {missing}"
+
+
+@pytest.mark.parametrize("mod", sorted(MODULES))
+def test_imports_run_downward(mod):
+    g = _group(mod)
+    bad = []
+    for target, _names, line in _imports(mod):
+        tg = _group(target)
+        if g == "__init__" or tg == g or tg == "__init__" and target == "suspension" and not _names:
+            continue
+        if tg == "__init__":
+            # "from .. import __version__" is fine; anything else from the facade is not
+            continue
+        if LAYER[tg] >= LAYER[g]:
+            bad.append(f"line {line}: {mod} ({g}, layer {LAYER[g]}) imports {target} ({tg}, layer {LAYER[tg]})")
+    assert not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("mod", sorted(MODULES))
+def test_no_private_names_of_other_modules(mod):
+    bad = []
+    for target, names, line in _imports(mod):
+        for n in names:
+            if n.startswith("_") and not n.startswith("__"):
+                bad.append(f"line {line}: from {target} import {n}")
+    tree = ast.parse(MODULES[mod].read_text())
+    aliases = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and _resolve(mod, node).startswith("suspension"):
+            for a in node.names:
+                aliases[a.asname or a.name] = a.name
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in aliases
+            and node.attr.startswith("_")
+            and not node.attr.startswith("__")
+        ):
+            bad.append(f"line {node.lineno}: {node.value.id}.{node.attr}")
+    assert not bad, "\n".join(bad)
+
+
+def test_library_never_imports_the_cli_and_analysis_never_synthesis():
+    bad = []
+    for mod in MODULES:
+        for target, _n, line in _imports(mod):
+            if _group(target) == "cli" and _group(mod) not in ("cli", "__main__"):
+                bad.append(f"{mod} line {line} imports {target}")
+            if _group(mod) == "analysis" and _group(target) == "synthesis":
+                bad.append(f"{mod} line {line} imports {target}")
+    assert not bad, "\n".join(bad)
+
+
+def test_no_import_cycles():
+    graph = {m: {t for t, _n, _l in _imports(m) if t in MODULES and t != m} for m in MODULES}
+    # the package facade loads its names lazily (PEP 562), so its edges are not module-load edges
+    graph["suspension"] = set()
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(m: str) -> None:
+        state[m] = 1
+        path.append(m)
+        for t in graph[m]:
+            # importing a submodule first runs its package's __init__: an edge to a package is an edge to it
+            if state.get(t) == 1:
+                raise AssertionError("import cycle: " + " -> ".join(path[path.index(t) :] + [t]))
+            if t not in state:
+                visit(t)
+        path.pop()
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+
+
+@pytest.mark.parametrize("mod", sorted(MODULES))
+def test_modules_and_functions_are_short(mod):
+    src = MODULES[mod].read_text()
+    lines = src.splitlines()
+    assert len(lines) <= MAX_MODULE_LINES, f"{mod}: {len(lines)} lines (> {MAX_MODULE_LINES})"
+    long = []
+    for node in ast.walk(ast.parse(src)):
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        body = node.body
+        start = body[0].end_lineno + 1 if ast.get_docstring(node) and len(body) > 1 else body[0].lineno
+        n = node.end_lineno - start + 1
+        if n > MAX_FUNCTION_LINES and LONG_OK not in lines[node.lineno - 1]:
+            long.append(f"{node.name} (line {node.lineno}): {n} lines")
+    assert not long, f"{mod}: functions over {MAX_FUNCTION_LINES} lines: {long}"
