@@ -1,4 +1,4 @@
-//! Criterion bench of `simulate_batch` (issue 5; figures in benches/README.md,
+//! Criterion bench of `simulate_batch` (figures in benches/README.md,
 //! "Monte Carlo"). The target is 10,000 bump runs of 3 s at dt = 1e-4; to keep
 //! a criterion sample short each iteration runs a documented sample of
 //! `RUNS` of them (rows 0..RUNS of the 10k sweep) and the README scales the

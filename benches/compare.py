@@ -1,4 +1,4 @@
-"""The project's core against what a user would write instead (issue 6).
+"""The project's core against what a user would write instead (numpy, numba and solve_ivp peers).
 
 The same closed loop everywhere: the seed's quarter car and actuator
 (suspension.QuarterCar(), HydraulicActuator()), the master-slave law
@@ -25,8 +25,8 @@ First every peer is checked against the core's trajectory (stated tolerance),
 then all are timed in this one process, and the ratios are printed, per
 trajectory and for a batch on both cores.
 
-Run from outside the source tree (so that the installed package is imported):
-    cd /tmp && python /work/main/benches/compare.py [--quick]
+Run from the root of the checkout, with the package installed (``pip install .``):
+    python benches/compare.py [--quick]
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Ride comfort on ISO 8608 random roads: passive vs closed valve vs master-slave (issue 5).
+"""Ride comfort on ISO 8608 random roads: passive vs closed valve vs master-slave on a design.
 
 For each road class, --n cars (masses uniform in the seed's box) drive at
 --speed on an independently generated ISO 8608 road (run i of the batch uses

@@ -1,4 +1,4 @@
-"""Mass-and-delay robustness sweep of a master gain (issue 5).
+"""Mass-and-delay robustness sweep of a master gain over the mass box.
 
 How often does the design break a constraint when the car's sprung and
 unsprung masses vary over the seed's box (973 +- 195 kg, 114 +- 25 kg), the

@@ -1,7 +1,7 @@
-"""Bad input (issue 2): each is a ValueError whose message names the parameter and
+"""Bad input: each is a ValueError whose message names the parameter and
 the value; nothing may crash (no PanicException, no TypeError/OverflowError, no abort).
 
-Run from outside the source tree:  cd /tmp && python -m pytest /work/main/tests/test_bad_inputs.py
+Run from the root of the checkout, with the package installed: python -m pytest tests/test_bad_inputs.py
 """
 
 from __future__ import annotations

@@ -179,3 +179,27 @@ def test_modules_and_functions_are_short(mod):
         if n > MAX_FUNCTION_LINES and LONG_OK not in lines[node.lineno - 1]:
             long.append(f"{node.name} (line {node.lineno}): {n} lines")
     assert not long, f"{mod}: functions over {MAX_FUNCTION_LINES} lines: {long}"
+
+
+def test_import_and_help_load_no_heavy_module():
+    """``import suspension`` and ``suspension --help`` load neither numpy nor the solvers nor matplotlib
+    (the time they take is a benchmark, benches/README.md; this is the structure that makes them fast)."""
+    import subprocess
+    import sys
+
+    heavy = ("numpy", "scipy", "cvxpy", "matplotlib", "clarabel", "tqdm")
+    code = (
+        "import sys, io, contextlib\n"
+        "import suspension\n"
+        f"a = sorted(m for m in {heavy!r} if m in sys.modules)\n"
+        "from suspension.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    try:\n"
+        "        main(['--help'])\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        f"b = sorted(m for m in {heavy!r} if m in sys.modules)\n"
+        "print(a, b)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[] []", out

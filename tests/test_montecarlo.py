@@ -1,4 +1,4 @@
-"""Monte-Carlo engine (issue 5): determinism, equality with single runs,
+"""Monte-Carlo engine: determinism, equality with single runs,
 resumable chunk stores, executors, summary statistics, bad input, examples."""
 
 from __future__ import annotations

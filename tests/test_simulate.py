@@ -1,15 +1,14 @@
-"""Tests of the compiled simulator (issue 2), each against an independent reference.
+"""Tests of the compiled simulator, each against an independent reference.
 
 References used here, never the simulator itself:
 * scipy.integrate.solve_ivp (DOP853, tight tolerances) on a right-hand side written
-  out below from the model equations (docs/model.md M1-M6, issue 2),
+  out below from the model equations (docs/model.md M1-M6),
 * the exact discretisation of the linear passive model with a piecewise-linear road
   (matrix exponential of an augmented matrix, scipy.linalg.expm),
 * scipy.signal.lsim of the seed's linear 5-state A (eq. 7) for the closed valve,
 * closed-form facts: e(t) = e0 exp(-h1 t), u_desired = K x(t - tau), rest, bounds.
 
-Run from outside the source tree so that the installed package is imported:
-    cd /tmp && python -m pytest /work/main/tests/test_simulate.py
+Run from the root of the checkout, with the package installed: python -m pytest tests/test_simulate.py
 """
 
 from __future__ import annotations
@@ -39,7 +38,7 @@ def _sgn(v: float) -> float:
 
 
 def make_rhs(car, act, xr_dot):
-    """x' = f(t, x; u) of the 6-state hydraulic quarter car (issue 2, 'The model')."""
+    """x' = f(t, x; u) of the 6-state hydraulic quarter car (docs/model.md sec. 2)."""
     ms, mu, ks, kt, cs, ct = car.ms, car.mu, car.ks, car.kt, car.cs, car.ct
     S, eta, alpha, beta, sigma, tau, Ps = act.area, act.eta, act.alpha, act.beta, act.sigma, act.tau, act.ps
 
@@ -270,7 +269,7 @@ def test_closed_valve_is_linear_hydraulic_spring():
     peak = np.abs(r.pressure).max() / ACT.ps
     peak_ref = np.abs(x_ref[:, 4] / ACT.eta).max() / ACT.ps
     assert abs(peak - peak_ref) < 1e-6
-    assert 1.45 < peak < 1.65  # issue 2: "about 1.6 Ps"; measured 1.514
+    assert 1.45 < peak < 1.65  # about 1.6 Ps (docs/model.md sec. 3); measured 1.514
     assert r.w0_floor_steps == 0
     assert not r.diverged
 
@@ -446,7 +445,7 @@ def test_decimate_keeps_every_kth_sample(k):
     "K,delay", [(s.SEED_K, 5e-3), (np.array([0, 0, 0, 0, 10.0]), 0.0)], ids=["seed_K_5ms", "positive_feedback_x5"]
 )
 def test_unstable_loop_reports_divergence(K, delay):
-    """SEED_K at 5 ms delay is unstable (synthesis issue); u = +10 x5 is positive
+    """SEED_K at 5 ms delay is unstable (docs/model.md erratum 11); u = +10 x5 is positive
     feedback on the pressure (growth rate eta varsigma K5 ~ 1.5e3 /s).
     The run returns with diverged=True and a time, and what was recorded is finite."""
     T = 1.0

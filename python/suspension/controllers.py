@@ -42,6 +42,7 @@ def as_gain(K: Any, name: str = "MasterSlave.K") -> np.ndarray:
     Returns
     -------
     numpy.ndarray
+        The gains, shape (5,), float, read-only (a gain shared by controllers cannot change under them).
 
     Raises
     ------
@@ -63,12 +64,35 @@ def as_gain(K: Any, name: str = "MasterSlave.K") -> np.ndarray:
 
 @dataclass(frozen=True)
 class Passive:
-    """A conventional suspension: spring and damper only, no actuator force."""
+    """A conventional suspension: spring and damper only, no actuator force.
+
+    The actuator is absent: x5 = x6 = 0 and the rows M5-M6 are dropped (docs/model.md sec. 2).
+
+    Attributes
+    ----------
+    kind : str
+        "passive" (class constant).
+    """
 
     kind: ClassVar[str] = "passive"
 
     def core_controller(self, n_steps: int, dt: float) -> tuple[Any, dict[str, Any]]:
-        """The core's controller kind and its keyword arguments for a run of ``n_steps`` steps."""
+        """The core's controller kind and its keyword arguments for a run of ``n_steps`` steps.
+
+        Parameters
+        ----------
+        n_steps : int
+            Steps of the run [-].
+        dt : float
+            Integration step [s].
+
+        Returns
+        -------
+        kind : suspension._core.ControllerKind
+            ``ControllerKind.PASSIVE``.
+        kwargs : dict
+            Empty: the passive car needs nothing more.
+        """
         return _core.ControllerKind.PASSIVE, {}
 
 
@@ -80,7 +104,13 @@ class ValveCommand:
     ----------
     u : float, array_like or callable
         A constant [m], an array with one sample per step (at least
-        ``n_steps`` long), or a callable ``u(t)`` evaluated at t_k = k dt [s].
+        ``n_steps`` long) [m], or a callable ``u(t)`` of the times t_k = k dt [s]
+        returning u [m].
+
+    Attributes
+    ----------
+    kind : str
+        "valve" (class constant).
     """
 
     u: float | np.ndarray | Callable[[np.ndarray], Any] = 0.0
@@ -93,7 +123,26 @@ class ValveCommand:
         return not callable(self.u) and np.ndim(self.u) == 0 and float(np.asarray(self.u)) == 0.0
 
     def samples(self, n_steps: int, dt: float) -> np.ndarray:
-        """u at t_k = k dt, k = 0..n_steps [m], checked finite."""
+        """u at t_k = k dt, k = 0..n_steps [m], checked finite.
+
+        Parameters
+        ----------
+        n_steps : int
+            Steps of the run [-].
+        dt : float
+            Integration step [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            Valve inputs [m], contiguous float: n_steps + 1 samples for a constant (or a callable
+            returning one number), otherwise the samples as given (at least n_steps of them).
+
+        Raises
+        ------
+        ValueError
+            If the samples are not real, too few, or not finite (naming the first bad one).
+        """
         t = np.arange(n_steps + 1) * dt
         if callable(self.u):
             v = real_array("ValveCommand.u(t)", self.u(t))
@@ -114,7 +163,27 @@ class ValveCommand:
         return np.ascontiguousarray(v, dtype=float)
 
     def core_controller(self, n_steps: int, dt: float) -> tuple[Any, dict[str, Any]]:
-        """The core's controller kind and its keyword arguments for a run of ``n_steps`` steps."""
+        """The core's controller kind and its keyword arguments for a run of ``n_steps`` steps.
+
+        Parameters
+        ----------
+        n_steps : int
+            Steps of the run [-].
+        dt : float
+            Integration step [s].
+
+        Returns
+        -------
+        kind : suspension._core.ControllerKind
+            ``ControllerKind.VALVE_COMMAND``.
+        kwargs : dict
+            ``{"valve": samples}``, the valve inputs [m] of :meth:`samples`.
+
+        Raises
+        ------
+        ValueError
+            If the samples are bad (see :meth:`samples`).
+        """
         return _core.ControllerKind.VALVE_COMMAND, {"valve": self.samples(n_steps, dt)}
 
 
@@ -131,13 +200,25 @@ class MasterSlave:
         Master gain on x1..x5, shape (5,): u_hat = K x in m*sqrt(Pa) (the
         virtual flow x6*w0).
     h1 : float
-        Error decay rate [1/s] (seed eq. 32).
+        Error decay rate [1/s] (seed eq. 32; M12): e decays as exp(-h1 t) when tau_hat is right.
     gamma_tau : float
-        Adaptation gain of tau_hat [-] (seed eq. 33).
+        Adaptation gain of tau_hat [s/(m^2 Pa)] (seed eq. 33; M14: d tau_hat/dt = -gamma_tau e nu,
+        e in m*sqrt(Pa), nu in m*sqrt(Pa)/s); 0 freezes tau_hat.
     tau_hat0 : float
-        Initial estimate of the valve time constant [s].
+        Initial estimate of the valve time constant [s], inside ``tau_bounds``.
     tau_bounds : (float, float)
         (min, max) of the projection that keeps tau_hat [s].
+
+    Attributes
+    ----------
+    kind : str
+        "master_slave" (class constant).
+
+    Raises
+    ------
+    ValueError
+        If K is not five finite numbers, h1 or tau_hat0 is not > 0, gamma_tau is not >= 0,
+        or the bounds are not 0 < min <= max with tau_hat0 between them.
     """
 
     K: Any
@@ -166,7 +247,22 @@ class MasterSlave:
         object.__setattr__(self, "tau_bounds", (lo, hi))
 
     def core_controller(self, n_steps: int, dt: float) -> tuple[Any, dict[str, Any]]:
-        """The core's controller kind and its keyword arguments for a run of ``n_steps`` steps."""
+        """The core's controller kind and its keyword arguments for a run of ``n_steps`` steps.
+
+        Parameters
+        ----------
+        n_steps : int
+            Steps of the run [-].
+        dt : float
+            Integration step [s].
+
+        Returns
+        -------
+        kind : suspension._core.ControllerKind
+            ``ControllerKind.MASTER_SLAVE``.
+        kwargs : dict
+            ``{"slave": self}``: the core reads K, h1, gamma_tau, tau_hat0 and tau_bounds from it.
+        """
         return _core.ControllerKind.MASTER_SLAVE, {"slave": self}
 
 

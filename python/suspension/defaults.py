@@ -23,7 +23,8 @@ VALVE_TAU = 1.0 / 30.0
 # ---------------------------------------------------------------- slave law (docs/model.md sec. 6.3)
 #: Slave error decay rate h1 [1/s].
 SLAVE_H1 = 200.0
-#: Adaptation gain gamma_tau of tau_hat [-].
+#: Adaptation gain gamma_tau of tau_hat [s/(m^2 Pa)]: d tau_hat/dt = -gamma_tau e nu (M14), with the tracking
+#: error e in m*sqrt(Pa) and nu in m*sqrt(Pa)/s, so gamma_tau e nu is dimensionless.
 SLAVE_GAMMA_TAU = 0.05
 #: Initial estimate tau_hat(0) of the valve time constant [s].
 SLAVE_TAU_HAT0 = VALVE_TAU

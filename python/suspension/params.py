@@ -44,7 +44,15 @@ class _Validated:
 
         Returns
         -------
-        Same type as ``self``.
+        QuarterCar, HydraulicActuator or Uncertainty
+            A new object of the same type as ``self``.
+
+        Raises
+        ------
+        ValueError
+            If a new value fails the field's check.
+        TypeError
+            If a name is not a field.
         """
         return replace(self, **changes)  # type: ignore[type-var]
 
@@ -69,6 +77,11 @@ class QuarterCar(_Validated):
         Tire damping [N s/m] (>= 0).
     g : float
         Gravity [m/s^2], used only in the tire-load ratio.
+
+    Raises
+    ------
+    ValueError
+        If a field is not a finite number, or is <= 0 (< 0 for ``cs`` and ``ct``).
     """
 
     ms: float = 973.0
@@ -104,14 +117,20 @@ class HydraulicActuator(_Validated):
     beta : float
         alpha * C_tp, leakage [1/s] (>= 0).
     sigma : float
-        Valve gain alpha * Cd * w * sqrt(1/rho), the seed's varsigma.
+        Valve gain alpha * Cd * w * sqrt(1/rho), the seed's varsigma [sqrt(Pa)/(m s)]:
+        the load pressure rises at sigma * x6 * w0 [Pa/s] (docs/model.md M5).
     tau : float
         Valve time constant tau-bar [s] (seed Fig. 8: 0.0333 s).
     xv_max : float or None
-        Valve travel limit [m]; None = off.
+        Valve travel limit [m] (> 0); None = off.
     w0_floor : float
         Floor of w0 = sqrt(Ps - sgn(x6) P_L) [sqrt(Pa)] where the square
         root's argument is <= 0 (no flow, docs/model.md sec. 3).
+
+    Raises
+    ------
+    ValueError
+        If a field is not a finite number, or is <= 0 (< 0 for ``beta``; ``xv_max`` may be None).
     """
 
     ps: float = 10342500.0
@@ -145,6 +164,11 @@ class Uncertainty(_Validated):
         Half-width of the sprung-mass box [kg] (>= 0).
     mu : float
         Half-width of the unsprung-mass box [kg] (>= 0).
+
+    Raises
+    ------
+    ValueError
+        If a half-width is not a finite number >= 0.
     """
 
     ms: float = defaults.MS_UNCERTAINTY
@@ -163,6 +187,7 @@ class Uncertainty(_Validated):
         Returns
         -------
         list of (float, float)
+            The four (ms, mu) pairs [kg].
 
         Raises
         ------
@@ -183,11 +208,17 @@ class Uncertainty(_Validated):
         car : QuarterCar
             The nominal car (the centre of the box).
         n : int
-            Points per axis.
+            Points per axis [-].
 
         Returns
         -------
         list of (float, float)
+            The n * n (ms, mu) pairs [kg].
+
+        Raises
+        ------
+        ValueError
+            If the box reaches a zero or negative mass.
         """
         import numpy as np
 
@@ -204,12 +235,17 @@ class Uncertainty(_Validated):
         car : QuarterCar
             The nominal car (the centre of the box).
         grid : int
-            Mesh size; below 2 the vertices alone.
+            Mesh size [-]; below 2 the vertices alone.
 
         Returns
         -------
         list of (float, float)
             (ms, mu) pairs [kg].
+
+        Raises
+        ------
+        ValueError
+            If the box reaches a zero or negative mass.
         """
         pts = list(self.vertices(car))
         if grid and grid >= 2:

@@ -26,7 +26,7 @@ LABELS = {
 
 
 def pyplot() -> Any:
-    """``matplotlib.pyplot``, with the Agg backend when no display is set."""
+    """``matplotlib.pyplot``, with the Agg backend when no display is set (so a headless run can save figures)."""
     import matplotlib
 
     if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
@@ -53,7 +53,8 @@ def plot_result(res: Any, ax: Any = None, quantities: Sequence[str] = ("body_acc
 
     Returns
     -------
-    The axes.
+    matplotlib axes or array of axes
+        ``ax`` as given, or the (len(quantities), 1) array of axes of the new figure.
     """
     import numpy as np
 

@@ -41,24 +41,69 @@ CoreRoad = tuple[Any, list[float], Any | None]
 
 
 class Road:
-    """Base class of the roads.
+    """Base class of the roads: what the compiled core and the Monte-Carlo manifest need of each.
 
-    ``core_road(n_steps, dt)`` gives the compiled core's road of a single run,
-    ``spec()`` a JSON-safe description (the Monte-Carlo manifest hashes it).
+    Attributes
+    ----------
+    kind : str
+        The road's name in :meth:`spec` (class constant of each road).
     """
 
     kind: ClassVar[str] = "flat"
 
     def core_road(self, n_steps: int, dt: float) -> CoreRoad:  # pragma: no cover - every road overrides it
+        """What the compiled core needs of this road for a run of ``n_steps`` steps.
+
+        Parameters
+        ----------
+        n_steps : int
+            Steps of the run [-].
+        dt : float
+            Integration step [s].
+
+        Returns
+        -------
+        kind : suspension._core.RoadKind
+            FLAT, BUMP, SINE, PROFILE or ISO8608.
+        params : list of float
+            Flat and Profile: []; Bump: [height m, frequency Hz, start s] (the speed only sets
+            the length); Sine: [amplitude m, frequency Hz, phase rad]; Iso8608: [class index
+            0..7, speed m/s, cutoff cycles/m] (seed and run index are passed separately).
+        profile : numpy.ndarray or None
+            The heights [m] of a :class:`Profile`; None for the others (the core generates
+            an ISO 8608 road itself).
+
+        Raises
+        ------
+        ValueError
+            For a :class:`Profile` that does not fit the run (see :meth:`Profile.check_run`).
+        """
         raise NotImplementedError
 
     def spec(self) -> dict[str, Any]:  # pragma: no cover - every road overrides it
+        """A JSON-safe description of the road (``kind`` and its fields, in their units).
+
+        Returns
+        -------
+        dict
+            The Monte-Carlo manifest hashes it, so two runs on the same road share a hash.
+            Flat: kind only; Bump: height [m], frequency [Hz], speed [m/s], start [s]; Sine:
+            amplitude [m], frequency [Hz], phase [rad]; Profile: dt [s] and the SHA-256 of the
+            heights' bytes (the manifest stays small); Iso8608: road_class, speed [m/s], cutoff
+            [cycles/m], not the seed and run index, which a batch sets per run.
+        """
         raise NotImplementedError
 
 
 @dataclass(frozen=True)
 class Flat(Road):
-    """A flat road: x_r = 0."""
+    """A flat road: x_r = 0.
+
+    Attributes
+    ----------
+    kind : str
+        "flat" (class constant).
+    """
 
     kind: ClassVar[str] = "flat"
 
@@ -84,7 +129,12 @@ class Bump(Road):
     speed : float
         Vehicle speed [m/s] (seed: 45 km/h); sets the bump length L = speed / f.
     start : float
-        Start time t0 [s].
+        Start time t0 [s] (>= 0).
+
+    Raises
+    ------
+    ValueError
+        If the height is not finite, the frequency or speed not > 0, or the start not >= 0.
     """
 
     height: float = defaults.BUMP_HEIGHT
@@ -124,12 +174,13 @@ class Sine(Road):
 
     Parameters
     ----------
-    amplitude : float
-        a [m].
-    frequency : float
-        f [Hz].
-    phase : float
-        Phase [rad].
+    amplitude, frequency, phase : float
+        a [m], f [Hz] and the phase [rad].
+
+    Raises
+    ------
+    ValueError
+        If the amplitude or phase is not finite, or the frequency not > 0.
     """
 
     amplitude: float = 0.01
@@ -162,6 +213,11 @@ class Profile(Road):
         At least n_steps + 1 finite heights [m].
     dt : float
         Sample step [s]; must equal the simulation's dt.
+
+    Raises
+    ------
+    ValueError
+        If the heights are not real, fewer than 2, or not finite, or dt is not > 0.
     """
 
     heights: Any = None
@@ -184,7 +240,18 @@ class Profile(Road):
         object.__setattr__(self, "dt", check_positive("profile dt", self.dt))
 
     def check_run(self, n_steps: int, dt: float) -> None:
-        """Raise ValueError unless the profile's dt is the run's and it covers n_steps + 1 samples."""
+        """Check that the profile fits a run: the same dt, and n_steps + 1 samples or more.
+
+        Parameters
+        ----------
+        n_steps, dt
+            Steps [-] and integration step [s] of the run.
+
+        Raises
+        ------
+        ValueError
+            If dt differs from the profile's (to 1e-12 relative) or the profile is too short.
+        """
         if abs(self.dt - dt) > 1e-12 * dt:
             raise ValueError(f"profile dt={self.dt!r} must equal the simulation dt={dt!r}")
         if self.heights.size < n_steps + 1:
@@ -222,12 +289,16 @@ class Iso8608(Road):
         One of "A" ... "H".
     speed : float
         Vehicle speed [m/s].
-    seed : int
-        Seed of the generator, in [0, 2**64).
-    run_index : int
-        Run index of the generator, in [0, 2**64).
+    seed, run_index : int
+        Seed and run index of the generator, in [0, 2**64).
     cutoff : float
         Low spatial cut-off n_c [cycles/m].
+
+    Raises
+    ------
+    ValueError
+        If the class is not one of A-H, speed or cutoff is not > 0, or seed or
+        run_index is not an integer in [0, 2**64).
     """
 
     road_class: str = "C"
@@ -262,17 +333,52 @@ class Iso8608(Road):
         return 16e-6 * 4.0**self.class_index
 
     def for_run(self, seed: int, run_index: int) -> Iso8608:
-        """The same road with the generator of run ``run_index`` of a batch seeded ``seed``."""
+        """The same road with the generator of run ``run_index`` of a batch seeded ``seed``.
+
+        Parameters
+        ----------
+        seed, run_index : int
+            Batch seed and run index, in [0, 2**64).
+
+        Returns
+        -------
+        Iso8608
+            Same class, speed and cutoff.
+        """
         return Iso8608(self.road_class, self.speed, seed, run_index, self.cutoff)
 
     def heights(self, n_samples: int, dt: float) -> Any:
-        """``n_samples`` heights [m] at t_k = k dt, from this road's (seed, run_index)."""
+        """``n_samples`` heights at t_k = k dt, from this road's (seed, run_index).
+
+        Parameters
+        ----------
+        n_samples, dt
+            Number of heights [-] and sample step [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            Heights [m], generated in the compiled core (the same as a run on this road sees).
+        """
         return _core.iso8608_profile(
             self.road_class, self.speed, dt, int(n_samples), int(self.seed), int(self.run_index), self.cutoff
         )
 
     def profile(self, n_steps: int, dt: float, seed: int | None = None, run_index: int | None = None) -> Profile:
-        """The sampled profile (n_steps + 1 heights) of (seed, run_index), by default this road's own."""
+        """The sampled profile (n_steps + 1 heights) of (seed, run_index), by default this road's own.
+
+        Parameters
+        ----------
+        n_steps, dt
+            Steps [-] and integration step [s] of the run.
+        seed, run_index : int, optional
+            Batch seed and run index (default: this road's).
+
+        Returns
+        -------
+        Profile
+            The heights [m] at t_k = k dt, k = 0..n_steps.
+        """
         r = self.for_run(self.seed if seed is None else seed, self.run_index if run_index is None else run_index)
         return Profile(r.heights(n_steps + 1, dt), dt)
 
@@ -294,17 +400,47 @@ def bump(
     speed: float = defaults.BUMP_SPEED_KMH * KMH,
     start: float = 0.0,
 ) -> Bump:
-    """The seed's isolated bump (sec. IV): 60 mm, 8 Hz, 45 km/h by default; see :class:`Bump`."""
+    """The seed's isolated bump (sec. IV): 60 mm, 8 Hz, 45 km/h by default; see :class:`Bump`.
+
+    Parameters
+    ----------
+    height, frequency, speed, start : float
+        Height h [m], frequency f [Hz], vehicle speed [m/s] (the length is speed / f), start time t0 [s].
+
+    Returns
+    -------
+    Bump
+    """
     return Bump(height, frequency, speed, start)
 
 
 def sine(amplitude: float = 0.01, frequency: float = 1.0, phase: float = 0.0) -> Sine:
-    """A sine road; see :class:`Sine`."""
+    """A sine road x_r = a sin(2 pi f t + phase); see :class:`Sine`.
+
+    Parameters
+    ----------
+    amplitude, frequency, phase : float
+        a [m], f [Hz] and the phase [rad].
+
+    Returns
+    -------
+    Sine
+    """
     return Sine(amplitude, frequency, phase)
 
 
 def profile(heights: Any, dt: float = defaults.DT) -> Profile:
-    """A sampled height profile at the simulation step dt; see :class:`Profile`."""
+    """A sampled height profile at the simulation step dt; see :class:`Profile`.
+
+    Parameters
+    ----------
+    heights, dt
+        Heights [m] at t_k = k dt, and the sample step dt [s] (the simulation's).
+
+    Returns
+    -------
+    Profile
+    """
     return Profile(heights, dt)
 
 
@@ -315,7 +451,20 @@ def iso8608(
     run_index: int = 0,
     cutoff: float = defaults.ISO8608_CUTOFF,
 ) -> Iso8608:
-    """An ISO 8608 random road (class A-H) at ``speed`` [m/s]; see :class:`Iso8608`."""
+    """An ISO 8608 random road (class A-H) at ``speed``; see :class:`Iso8608`.
+
+    Parameters
+    ----------
+    road_class : str
+        One of "A" ... "H".
+    speed, seed, run_index, cutoff
+        Vehicle speed [m/s], generator seed and run index (integers in [0, 2**64)), low
+        spatial cut-off n_c [cycles/m].
+
+    Returns
+    -------
+    Iso8608
+    """
     return Iso8608(road_class, speed, seed, run_index, cutoff)
 
 
@@ -325,7 +474,7 @@ def from_string(road: Any) -> Road:
     Parameters
     ----------
     road : Road or str
-        A road object is returned as it is.
+        A road object is returned as it is; a name is read case-insensitively.
 
     Returns
     -------

@@ -9,7 +9,21 @@ __all__ = ["to_jsonable", "finite_or_none"]
 
 
 def finite_or_none(x: Any) -> float | None:
-    """A JSON-safe float: None for NaN, inf or anything that is not a number."""
+    """A JSON-safe float: None for NaN, inf or anything that is not a number.
+
+    JSON has no NaN or infinity (``json.dump(..., allow_nan=False)`` refuses them), so a
+    missing or unbounded figure is written as null.
+
+    Parameters
+    ----------
+    x : Any
+        A number (any unit; it is kept) or anything else.
+
+    Returns
+    -------
+    float or None
+        ``float(x)`` if that is finite, else None.
+    """
     try:
         v = float(x)
     except (TypeError, ValueError):
@@ -20,7 +34,18 @@ def finite_or_none(x: Any) -> float | None:
 def to_jsonable(o: Any) -> Any:
     """``o`` with numpy arrays and scalars, tuples and complex numbers turned into JSON types.
 
-    Non-finite floats become None; a complex number becomes [re, im].
+    Parameters
+    ----------
+    o : Any
+        Plain data: dicts, lists, tuples, numpy arrays and scalars, numbers, strings
+        (nested to any depth). Numbers keep their units.
+
+    Returns
+    -------
+    Any
+        The same data with dict keys as str, tuples and arrays as lists, numpy scalars as
+        Python numbers, non-finite floats as None and a complex number as [re, im].
+        Anything else (a str, None, another object) is returned unchanged.
     """
     import numpy as np
 

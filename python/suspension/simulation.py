@@ -90,7 +90,7 @@ class SimResult:
         Sample times [s].
     states : numpy.ndarray
         (M, 6) = [x1 deflection m, x2 tire deflection m, x3 body velocity m/s,
-        x4 wheel velocity m/s, x5 = eta P_L, x6 valve m].
+        x4 wheel velocity m/s, x5 = eta P_L (eta * Pa), x6 valve m].
     u : numpy.ndarray
         Valve input [m].
     u_desired : numpy.ndarray
@@ -109,6 +109,20 @@ class SimResult:
         x1 / zmax and kt x2 / ((ms + mu) g) [-].
     metrics : Metrics
         Figures of the whole run (every step, not only the kept samples).
+    car : QuarterCar
+        The car of the run.
+    actuator : HydraulicActuator
+        The actuator of the run.
+    controller : Passive, ValveCommand or MasterSlave
+        The controller of the run.
+    road : Road
+        The road of the run.
+    dt : float
+        Integration step [s] (the sample spacing is ``decimate`` * dt).
+    delay : float
+        The master's input delay tau [s].
+    zmax : float
+        Deflection bound [m] of ``deflection_ratio``.
     """
 
     t: np.ndarray
@@ -169,9 +183,19 @@ class SimResult:
     ) -> Any:
         """Plot quantities against time; see :func:`suspension.plotting.plot_result`.
 
+        Parameters
+        ----------
+        ax : matplotlib axes or array of axes, optional
+            One axes (all quantities on it) or one per quantity; None makes a figure.
+        quantities : tuple of str
+            Attributes of the result to draw, one panel each.
+        label : str, optional
+            Legend label (default: the controller's class name).
+
         Returns
         -------
         matplotlib axes
+            The axes drawn on (an array of axes for a new figure).
         """
         from .plotting import plot_result
 
@@ -179,12 +203,24 @@ class SimResult:
 
 
 def steps_of(t_end: float, dt: float) -> int:
-    """Number of steps of a run of length ``t_end`` [s] at step ``dt`` [s].
+    """Number of steps of a run of length ``t_end`` at step ``dt``.
+
+    Parameters
+    ----------
+    t_end : float
+        Run length [s].
+    dt : float
+        Integration step [s].
+
+    Returns
+    -------
+    int
+        t_end / dt, rounded (it must be whole to 1e-9 relative).
 
     Raises
     ------
     ValueError
-        Unless t_end is a whole (>= 1) multiple of dt within the step limit.
+        Unless t_end is a whole (>= 1) multiple of dt within the step limit :data:`MAX_STEPS`.
     """
     check_positive("t_end", t_end)
     check_positive("dt", dt)
@@ -198,7 +234,29 @@ def steps_of(t_end: float, dt: float) -> int:
 
 
 def check_delay(delay: float, dt: float) -> float:
-    """``delay`` [s] checked to be >= 0 and a whole multiple of ``dt`` [s]; returned as a float."""
+    """``delay`` checked to be >= 0 and a whole multiple of ``dt``.
+
+    The delay line holds whole steps (docs/model.md sec. 5), so a delay between two
+    multiples of dt is refused rather than rounded.
+
+    Parameters
+    ----------
+    delay : float
+        The master's input delay tau [s].
+    dt : float
+        Integration step [s].
+
+    Returns
+    -------
+    float
+        The delay [s].
+
+    Raises
+    ------
+    ValueError
+        If the delay is not a finite number >= 0, not a whole multiple of dt (to 1e-9
+        relative), or more than :data:`MAX_STEPS` steps.
+    """
     d = check_nonnegative("delay", delay)
     ratio = d / dt
     if not ratio <= MAX_STEPS:
@@ -210,7 +268,30 @@ def check_delay(delay: float, dt: float) -> float:
 
 
 def check_decimate(decimate: Any, n_steps: int, t_end: float, dt: float) -> int:
-    """``decimate`` checked to be an integer in [1, MAX_STEPS] that keeps the record within MAX_RECORDED."""
+    """``decimate`` checked to be an integer in [1, MAX_STEPS] that keeps the record within MAX_RECORDED.
+
+    Parameters
+    ----------
+    decimate : int
+        Keep every n-th sample of the trajectory [-].
+    n_steps : int
+        Steps of the run [-].
+    t_end : float
+        Run length [s], only for the error message.
+    dt : float
+        Integration step [s], only for the error message.
+
+    Returns
+    -------
+    int
+        ``decimate`` as a Python int.
+
+    Raises
+    ------
+    ValueError
+        If decimate is not an integer (a bool is refused) in [1, MAX_STEPS], or the run
+        would record more than :data:`MAX_RECORDED` samples.
+    """
     if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or not 1 <= decimate <= MAX_STEPS:
         raise ValueError(f"decimate must be an integer in [1, {MAX_STEPS:.0e}], got {decimate!r}")
     if n_steps // int(decimate) + 1 > MAX_RECORDED:
@@ -284,7 +365,8 @@ def simulate(
     force_limit : float
         Force scale [N] of the reported force ratio.
     x0 : array_like, optional
-        Initial state (6 numbers; default rest). With Passive, x5 and x6 are taken as 0.
+        Initial state, 6 numbers [x1 m, x2 m, x3 m/s, x4 m/s, x5 = eta P_L (eta * Pa), x6 m];
+        default rest. With Passive, x5 and x6 are taken as 0.
 
     Returns
     -------

@@ -12,6 +12,16 @@ def blas_threads(n: int = 1) -> Any:
 
     The analysis solves many tiny eigenproblems; with threaded OpenBLAS on a
     loaded 2-core machine each one is 10-50x slower.
+
+    Parameters
+    ----------
+    n : int
+        Number of BLAS threads [-].
+
+    Returns
+    -------
+    threadpoolctl.threadpool_limits
+        The context manager; the limit holds inside its ``with`` block.
     """
     from threadpoolctl import threadpool_limits
 

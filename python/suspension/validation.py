@@ -44,7 +44,25 @@ def check_finite(name: str, value: Any) -> float:
 
 
 def check_positive(name: str, value: Any) -> float:
-    """``value`` as a finite float > 0; see :func:`check_finite`."""
+    """``value`` as a finite float > 0.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, used in the error message.
+    value : Any
+        The value to check, in the unit of the parameter it stands for.
+
+    Returns
+    -------
+    float
+        The value.
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is a bool, not a real number, not finite, or <= 0 (see :func:`check_finite`).
+    """
     v = check_finite(name, value)
     if v <= 0.0:
         raise ValueError(f"{name} must be > 0, got {value!r}")
@@ -52,7 +70,25 @@ def check_positive(name: str, value: Any) -> float:
 
 
 def check_nonnegative(name: str, value: Any) -> float:
-    """``value`` as a finite float >= 0; see :func:`check_finite`."""
+    """``value`` as a finite float >= 0.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, used in the error message.
+    value : Any
+        The value to check, in the unit of the parameter it stands for.
+
+    Returns
+    -------
+    float
+        The value.
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is a bool, not a real number, not finite, or < 0 (see :func:`check_finite`).
+    """
     v = check_finite(name, value)
     if v < 0.0:
         raise ValueError(f"{name} must be >= 0, got {value!r}")

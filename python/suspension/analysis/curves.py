@@ -16,7 +16,17 @@ __all__ = ["GammaDelayCurve", "gamma_vs_delay"]
 
 @dataclass(frozen=True)
 class GammaDelayCurve:
-    """Certified gamma per delay of one method; nan where the method found no certificate."""
+    """Certified gamma per delay of one method; nan where the method found no certificate.
+
+    Attributes
+    ----------
+    delays : numpy.ndarray
+        The delays tried [s], sorted.
+    gammas : numpy.ndarray
+        Certified H-infinity level from dxr/dt to z1 [1/s] at each delay; nan where none.
+    largest_delay : float
+        The largest certifiable delay found [s] (bisected; 0 if no delay was feasible).
+    """
 
     delays: np.ndarray
     gammas: np.ndarray
@@ -31,13 +41,26 @@ def gamma_vs_delay(
 ) -> GammaDelayCurve:
     """Run ``design(delay) -> gamma`` over ``delays`` and bisect the largest certifiable delay.
 
-    ``design`` returns the certified gamma, or None / inf / nan, or raises
-    InfeasibleDesignError, when it finds no certificate.  The largest delay is
-    bisected (``refine`` steps) between the last feasible and the first
-    infeasible delay of the (sorted) list; it is the largest feasible delay
-    of the list if no infeasible delay follows it.  Feasibility is assumed
-    monotone in the delay (true of the Lyapunov-Krasovskii conditions here,
-    whose feasible set shrinks as tau grows; docs/synthesis.md).
+    The largest delay is bisected (``refine`` steps) between the last feasible
+    and the first infeasible delay of the (sorted) list; it is the largest
+    feasible delay of the list if no infeasible delay follows it. Feasibility
+    is assumed monotone in the delay (true of the Lyapunov-Krasovskii
+    conditions here, whose feasible set shrinks as tau grows;
+    docs/synthesis.md), which is what makes one bisection enough.
+
+    Parameters
+    ----------
+    design : callable
+        ``design(delay)`` with the delay in [s]: the certified gamma [1/s], or None / inf /
+        nan, or it raises InfeasibleDesignError, when it finds no certificate.
+    delays : array_like
+        Delays to try [s] (any order).
+    refine : int
+        Bisection steps on the delay [-] (each one calls ``design``); 0: the grid only.
+
+    Returns
+    -------
+    GammaDelayCurve
     """
 
     def g(t: float) -> float:

@@ -20,7 +20,33 @@ __all__ = ["frequency_response", "closed_loop_response", "passive_response", "si
 def frequency_response(
     A0: np.ndarray, A1: np.ndarray, Bw: np.ndarray, Cz: np.ndarray, Dk: np.ndarray, tau: float, w: np.ndarray
 ) -> np.ndarray:
-    """G(jw) = (Cz + Dk e^{-jw tau}) (jw I - A0 - A1 e^{-jw tau})^{-1} Bw for an array w."""
+    """G(jw) = (Cz + Dk e^{-jw tau}) (jw I - A0 - A1 e^{-jw tau})^{-1} Bw for an array w.
+
+    The delay enters as the exact factor e^{-jw tau} (no Pade approximation), so the
+    response is right at every frequency, however large w tau is.
+
+    Parameters
+    ----------
+    A0 : numpy.ndarray
+        (n, n) matrix of the current state.
+    A1 : numpy.ndarray
+        (n, n) matrix of the delayed state x(t - tau) (B K for the master loop).
+    Bw : numpy.ndarray
+        (n, m) disturbance input matrix.
+    Cz : numpy.ndarray
+        (p, n) output matrix of the current state.
+    Dk : numpy.ndarray
+        (p, n) output matrix of the delayed state.
+    tau : float
+        Delay [s].
+    w : numpy.ndarray
+        Frequencies [rad/s], 1-D.
+
+    Returns
+    -------
+    numpy.ndarray
+        (len(w), p, m) complex responses, in the unit of z per unit of the disturbance.
+    """
     n = A0.shape[0]
     e = np.exp(-1j * w * tau)[:, None, None]
     M = 1j * w[:, None, None] * np.eye(n)[None] - A0[None] - A1[None] * e
@@ -65,6 +91,7 @@ def passive_response(model: LinearModel, w: np.ndarray) -> np.ndarray:
     Returns
     -------
     numpy.ndarray
+        Magnitudes [1/s], one per frequency.
     """
     A = model.A[:4, :4]
     G = frequency_response(A, np.zeros_like(A), model.B1[:4], model.C1[:, :4], np.zeros((1, 4)), 0.0, w)
@@ -72,6 +99,20 @@ def passive_response(model: LinearModel, w: np.ndarray) -> np.ndarray:
 
 
 def sigma_max(G: np.ndarray) -> np.ndarray:
+    """Largest singular value of each matrix of a stack of frequency responses.
+
+    A single row or column needs no SVD: its largest singular value is its 2-norm.
+
+    Parameters
+    ----------
+    G : numpy.ndarray
+        (k, p, m) responses, as from :func:`frequency_response`.
+
+    Returns
+    -------
+    numpy.ndarray
+        (k,) gains, in the unit of G.
+    """
     if G.shape[1] == 1 or G.shape[2] == 1:
         return np.sqrt(np.sum(np.abs(G) ** 2, axis=(1, 2)))
     return np.linalg.svd(G, compute_uv=False)[:, 0]
@@ -95,8 +136,39 @@ def hinf_norm_dde(
 
     Dense log-spaced sweep (plus ``extra_freqs``, e.g. the imaginary parts of
     the rightmost roots, where lightly damped peaks sit), then bounded scalar
-    refinement in log(w) around the peak.  Returns (norm, peak frequency
-    [rad/s]); (inf, nan) if unstable.
+    refinement in log(w) around the peak. A sweep is a lower bound of the norm;
+    the extra frequencies keep a narrow resonance from falling between points.
+
+    Parameters
+    ----------
+    A0, A1 : numpy.ndarray
+        (n, n) matrices of the current and the delayed state.
+    Bw : numpy.ndarray
+        (n, m) disturbance input matrix.
+    Cz : numpy.ndarray
+        (p, n) output matrix.
+    tau : float
+        Delay [s].
+    Dk : numpy.ndarray, optional
+        (p, n) output matrix of the delayed state (default zero).
+    wmin, wmax : float
+        Sweep range [rad/s] (w = 0 is always added).
+    points : int
+        Log-spaced sweep points [-].
+    check_stability : bool
+        Compute the rightmost root first: an unstable loop has no H-infinity norm, and
+        the root's frequency and the lightly damped mode frequencies join the sweep.
+        Pass False when the caller has checked stability (and give ``extra_freqs``).
+    extra_freqs : sequence of float
+        More frequencies [rad/s] to evaluate (signs ignored; those <= wmin dropped).
+
+    Returns
+    -------
+    norm : float
+        The swept norm, in the unit of z per unit of w ([1/s] from dxr/dt to body
+        acceleration); inf if the loop is unstable.
+    peak : float
+        Frequency of the peak [rad/s]; nan if unstable.
     """
     A0 = np.atleast_2d(np.asarray(A0, float))
     A1 = np.atleast_2d(np.asarray(A1, float))
@@ -134,6 +206,29 @@ def hinf_norm(
     mu: float | None = None,
     **kwargs: Any,
 ) -> tuple[float, float]:
-    """Swept H-infinity norm from dxr/dt to z1 (body acceleration) of the delayed loop; (norm, peak w)."""
+    """Swept H-infinity norm from dxr/dt to z1 (body acceleration) of the delayed loop.
+
+    Parameters
+    ----------
+    car : QuarterCar
+        The car.
+    actuator : HydraulicActuator
+        The actuator.
+    K : array_like
+        Master gain on x1..x5 [m*sqrt(Pa) per state unit].
+    delay : float
+        Input delay tau [s].
+    ms, mu : float, optional
+        Masses [kg] (default: the car's).
+    **kwargs
+        To :func:`hinf_norm_dde` (``points``, ``wmin``, ``wmax``, ...).
+
+    Returns
+    -------
+    norm : float
+        |z1 / dxr/dt| peak [1/s]; inf if the loop is unstable.
+    peak : float
+        Frequency of the peak [rad/s]; nan if unstable.
+    """
     m = linear_model(car, actuator, ms, mu)
     return hinf_norm_dde(m.A, m.loop(K), m.B1, m.C1, delay, m.D1 @ np.asarray(K, float).reshape(1, -1), **kwargs)

@@ -64,7 +64,24 @@ def delay_margin_dde(
     For rank-one A1 = b k (single input) the exact frequency-crossing method is
     used, with the sweep density doubled until the margin changes by < 1e-9
     relative (convergence check).  Otherwise: a scan of the rightmost root on
-    [0, tau_max] with bisection at the first sign change.  0 if unstable at tau = 0.
+    [0, tau_max] with bisection at the first sign change.
+
+    Parameters
+    ----------
+    A0, A1 : numpy.ndarray
+        (n, n) matrices of the current and the delayed state (time in s).
+    points : int
+        First number of log-spaced sweep frequencies of the crossing method [-].
+    wmin, wmax : float
+        Sweep range of the crossing method [rad/s].
+    tau_max : float
+        End of the scan of the general (rank > 1) case [s].
+
+    Returns
+    -------
+    float
+        The margin [s]: 0 if the loop is unstable at tau = 0, inf if no crossing was
+        found (or A1 = 0, or no instability up to ``tau_max`` in the general case).
     """
     A0 = np.atleast_2d(np.asarray(A0, float))
     A1 = np.atleast_2d(np.asarray(A1, float))
@@ -111,7 +128,26 @@ def delay_margin(
 ) -> float:
     """Largest delay [s] keeping the loop stable at every vertex (min over the vertex margins).
 
-    ``vertices`` overrides the (ms, mu) list; with both None the nominal masses are used.
+    Parameters
+    ----------
+    car : QuarterCar
+        The nominal car.
+    actuator : HydraulicActuator
+        The actuator.
+    K : array_like
+        Master gain on x1..x5 [m*sqrt(Pa) per state unit].
+    uncertainty : Uncertainty or None
+        The mass box [kg] whose vertices are checked.
+    vertices : iterable of (float, float), optional
+        (ms, mu) pairs [kg] that override the box's vertices; with both None the
+        nominal masses are used.
+    **kwargs
+        To :func:`delay_margin_dde`.
+
+    Returns
+    -------
+    float
+        The smallest margin over the points [s] (0: unstable without delay; inf: no crossing).
     """
     if vertices is None:
         vertices = uncertainty.vertices(car) if uncertainty is not None else [(car.ms, car.mu)]

@@ -24,9 +24,28 @@ __all__ = ["LinearModel", "linear_model", "vertex_models"]
 class LinearModel:
     """The seed's main linear structure (eq. 9) at one pair of masses.
 
-    dx/dt = A x + B v + B1 w,  z1 = C1 x (+ D1 v, D1 = 0 here),  z2 = C2 x.
-    C2 rows: x1/zmax, kt x2/((ms+mu) g) and, when ``fmax`` was given,
-    S x5/(eta fmax) (the actuator force over its bound).
+    dx/dt = A x + B v + B1 w,  z1 = C1 x (+ D1 v, D1 = 0 here),  z2 = C2 x, with
+    x = [x1 m, x2 m, x3 m/s, x4 m/s, x5 = eta P_L (eta * Pa)], the virtual input
+    v = x6 w0 [m*sqrt(Pa)] and w = dxr/dt [m/s] (docs/model.md M7-M9).
+
+    Attributes
+    ----------
+    A : numpy.ndarray
+        (5, 5) state matrix (M7); entry (i, j) in [unit of dx_i/dt per unit of x_j].
+    B : numpy.ndarray
+        (5, 1) input column [0, 0, 0, 0, eta sigma]: dx5/dt per unit of v.
+    B1 : numpy.ndarray
+        (5, 1) disturbance column [0, -1, 0, ct/mu, 0]: dx/dt per unit of w [m/s].
+    C1 : numpy.ndarray
+        (1, 5) row 3 of A: z1 = body acceleration [m/s^2] (M8).
+    C2 : numpy.ndarray
+        (2, 5) or (3, 5) peak rows, each z2 entry dimensionless [-] (M9): x1/zmax,
+        kt x2/((ms+mu) g) and, when ``fmax`` was given, S x5/(eta fmax) (the actuator
+        force over its bound).
+    D1 : numpy.ndarray
+        (1, 1) zero: v does not enter z1 directly (docs/model.md erratum 2).
+    ms, mu : float
+        The sprung and unsprung masses [kg] of this model.
     """
 
     A: np.ndarray
@@ -54,7 +73,12 @@ class LinearModel:
         Returns
         -------
         numpy.ndarray
-            (n, n).
+            (n, n) = B K; only its last row (dx5/dt) is non-zero.
+
+        Raises
+        ------
+        ValueError
+            If K does not have n entries.
         """
         k = np.asarray(K, dtype=float).reshape(1, -1)
         if k.shape[1] != self.n:
@@ -62,7 +86,18 @@ class LinearModel:
         return self.B @ k
 
     def to_control(self) -> Any:
-        """A ``control.StateSpace`` with inputs [v, w] and outputs [z1; z2]."""
+        """The model as a python-control state space, for that package's tools.
+
+        Returns
+        -------
+        control.StateSpace
+            Inputs [v m*sqrt(Pa), w m/s], outputs [z1 m/s^2; z2 -], delay-free.
+
+        Raises
+        ------
+        ImportError
+            If the ``control`` package is not installed.
+        """
         try:
             import control
         except ImportError as exc:  # pragma: no cover - depends on the machine
@@ -86,7 +121,31 @@ def linear_model(
     """Matrices of the seed's eq. (7)-(9) at masses ``ms``, ``mu`` (default: the car's).
 
     z1 is the body acceleration, i.e. row 3 of A (so D1 = 0, unlike the seed's
-    printed D1 = 1/ms which belongs to a force input; see docs/synthesis.md).
+    printed D1 = 1/ms which belongs to a force input; docs/model.md M8 and erratum 2).
+
+    Parameters
+    ----------
+    car : QuarterCar
+        Stiffnesses, dampings and gravity; its masses unless ``ms``/``mu`` are given.
+    actuator : HydraulicActuator
+        S, eta, alpha, beta and sigma (A's x5 row, B and the force row).
+    ms : float, optional
+        Sprung mass [kg] (default ``car.ms``).
+    mu : float, optional
+        Unsprung mass [kg] (default ``car.mu``).
+    zmax : float
+        Deflection bound [m] of the first z2 row.
+    fmax : float, optional
+        Force bound [N]; adds the z2 row S x5/(eta fmax).
+
+    Returns
+    -------
+    LinearModel
+
+    Raises
+    ------
+    ValueError
+        If ms, mu, zmax or fmax (when given) is not finite and > 0.
     """
     ms = car.ms if ms is None else float(ms)
     mu = car.mu if mu is None else float(mu)
@@ -146,6 +205,13 @@ def vertex_models(
     Returns
     -------
     list of LinearModel
+        The vertex models in the order (-,-), (-,+), (+,-), (+,+) of ``Uncertainty.vertices``,
+        or the mesh models row-major in ms.
+
+    Raises
+    ------
+    ValueError
+        If the box reaches a zero or negative mass, or a bound is not > 0.
     """
     pts = uncertainty.grid(car, grid) if grid and grid >= 2 else uncertainty.vertices(car)
     return [linear_model(car, actuator, a, b, zmax=zmax, fmax=fmax) for a, b in pts]

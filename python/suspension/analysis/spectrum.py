@@ -48,6 +48,17 @@ def balance(A0: np.ndarray, A1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     The suspension's A spans 1e-3..1e5 (condition ~3e6, docs/synthesis.md), so
     balancing keeps the collocation eigenproblem well conditioned.
+
+    Parameters
+    ----------
+    A0, A1 : numpy.ndarray
+        (n, n) matrices of the current and the delayed state (time in s).
+
+    Returns
+    -------
+    A0b, A1b : numpy.ndarray
+        D^-1 A0 D and D^-1 A1 D, with D the diagonal of ``scipy.linalg.matrix_balance``
+        of |A0| + |A1| (no permutation).
     """
     _, (scale, _perm) = sla.matrix_balance(np.abs(A0) + np.abs(A1), permute=False, separate=True)
     d = scale.astype(float)
@@ -74,7 +85,29 @@ def _igd_matrix(A0: np.ndarray, A1: np.ndarray, tau: float, N: int) -> np.ndarra
 def refine_root(A0: np.ndarray, A1: np.ndarray, tau: float, lam: complex, maxit: int = 40) -> tuple[complex, bool]:
     """A root of det(l I - A0 - A1 e^{-l tau}) near ``lam`` and whether Newton converged.
 
-    Newton on f(l) = det(l I - A0 - A1 e^{-l tau}); f'/f = tr(Delta^-1 (I + tau A1 e^{-l tau}))."""
+    Newton on f(l) = det(l I - A0 - A1 e^{-l tau}); f'/f = tr(Delta^-1 (I + tau A1 e^{-l tau})),
+    so each step is one linear solve and no determinant is ever formed.
+
+    Parameters
+    ----------
+    A0, A1 : numpy.ndarray
+        (n, n) matrices of the current and the delayed state (time in s).
+    tau : float
+        Delay [s].
+    lam : complex
+        Starting point [1/s], e.g. a collocation eigenvalue.
+    maxit : int
+        Most Newton steps [-].
+
+    Returns
+    -------
+    root : complex
+        The refined root [1/s]; ``lam`` itself when Newton did not converge (or wandered
+        further than 0.5 (1 + |lam|) from it).
+    converged : bool
+        True if the step fell below 1e-13 (1 + |root|) or the smallest singular value of
+        the characteristic matrix at the root is negligible.
+    """
     n = A0.shape[0]
     I = np.eye(n)
     lam0 = complex(lam)
@@ -105,6 +138,26 @@ def characteristic_roots_dde(A0: np.ndarray, A1: np.ndarray, tau: float, N: int 
 
     Only roots with |lambda| tau well below N are accurate; they are returned
     sorted by decreasing real part, without Newton refinement.
+
+    Parameters
+    ----------
+    A0, A1 : numpy.ndarray
+        (n, n) matrices of the current and the delayed state (time in s).
+    tau : float
+        Delay [s]; 0 gives the eigenvalues of A0 + A1.
+    N : int
+        Collocation degree [-] (N + 1 Chebyshev nodes on [-tau, 0]).
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex roots [1/s], by decreasing real part; eigenvalues with |lambda| tau > N^2 / 4
+        (unresolved by the collocation) are dropped.
+
+    Raises
+    ------
+    ValueError
+        If tau is negative or not finite.
     """
     A0 = np.atleast_2d(np.asarray(A0, dtype=float))
     A1 = np.atleast_2d(np.asarray(A1, dtype=float))
@@ -133,8 +186,35 @@ def rightmost_root_dde(
 
     Collocation with N = n_nodes, 1.5 N, ... nodes until the rightmost root
     (after Newton refinement of the ``candidates`` rightmost collocation
-    eigenvalues) moves by less than ``tol`` (1 + |lambda|) between two N;
-    raises RuntimeError if that does not happen by ``max_nodes``.
+    eigenvalues) moves by less than ``tol`` (1 + |lambda|) between two N: one
+    collocation alone does not say whether it has resolved the root.
+
+    Parameters
+    ----------
+    A0, A1 : numpy.ndarray
+        (n, n) matrices of the current and the delayed state (time in s).
+    tau : float
+        Delay [s]; with tau = 0 (or A1 = 0) the rightmost eigenvalue of A0 + A1.
+    n_nodes : int
+        First collocation degree N [-].
+    max_nodes : int
+        Largest N tried [-].
+    tol : float
+        Relative convergence tolerance [-].
+    candidates : int
+        Rightmost collocation eigenvalues refined by Newton at each N [-].
+
+    Returns
+    -------
+    complex
+        The root [1/s]; of a conjugate pair, the one with Im >= 0.
+
+    Raises
+    ------
+    ValueError
+        If tau is negative or not finite.
+    RuntimeError
+        If the root has not converged by ``max_nodes``.
     """
     A0 = np.atleast_2d(np.asarray(A0, dtype=float))
     A1 = np.atleast_2d(np.asarray(A1, dtype=float))
@@ -172,14 +252,52 @@ def rightmost_root(
     mu: float | None = None,
     **kwargs: Any,
 ) -> complex:
-    """Rightmost root of the delayed closed loop dx/dt = A x + B K x(t - delay) at masses ms, mu."""
+    """Rightmost root of the delayed closed loop dx/dt = A x + B K x(t - delay) at masses ms, mu.
+
+    Parameters
+    ----------
+    car : QuarterCar
+        The car.
+    actuator : HydraulicActuator
+        The actuator.
+    K : array_like
+        Master gain on x1..x5 [m*sqrt(Pa) per state unit].
+    delay : float
+        Input delay tau [s].
+    ms, mu : float, optional
+        Masses [kg] (default: the car's).
+    **kwargs
+        To :func:`rightmost_root_dde`.
+
+    Returns
+    -------
+    complex
+        The root [1/s] (Im >= 0); the loop is stable if its real part is < 0.
+    """
     m = linear_model(car, actuator, ms, mu)
     return rightmost_root_dde(m.A, m.loop(K), delay, **kwargs)
 
 
 def mode_frequencies(A0: np.ndarray, A1: np.ndarray, tau: float, k: int = 12, N: int = 24) -> list[float]:
     """|Im| of the k rightmost characteristic roots: the frequencies of the lightly damped peaks,
-    added to every sweep so that a narrow resonance cannot fall between grid points."""
+    added to every sweep so that a narrow resonance cannot fall between grid points.
+
+    Parameters
+    ----------
+    A0, A1 : numpy.ndarray
+        (n, n) matrices of the current and the delayed state (time in s).
+    tau : float
+        Delay [s].
+    k : int
+        Root pairs kept [-] (the 2 k rightmost collocation roots).
+    N : int
+        Collocation degree [-] (one collocation, no refinement).
+
+    Returns
+    -------
+    list of float
+        Distinct non-zero |Im| [rad/s] (rounded to 1e-9), sorted.
+    """
     ev = characteristic_roots_dde(A0, A1, tau, N)[: 2 * k]
     return sorted({round(abs(float(z.imag)), 9) for z in ev if abs(z.imag) > 0})
 
@@ -191,6 +309,23 @@ def quick_abscissa(A0: np.ndarray, A1: np.ndarray, tau: float, N: int = 12) -> t
 
     No convergence loop (speed); the final gain is checked by analysis.verify,
     which has one.
+
+    Parameters
+    ----------
+    A0, A1 : numpy.ndarray
+        (n, n) matrices of the current and the delayed state (time in s).
+    tau : float
+        Delay [s]; 0 uses the eigenvalues of A0 + A1.
+    N : int
+        Collocation degree [-].
+
+    Returns
+    -------
+    abscissa : float
+        Largest real part of the refined roots [1/s].
+    freqs : list of float
+        Distinct non-zero |Im| [rad/s] of the 24 rightmost collocation roots (all the
+        eigenvalues when tau = 0).
     """
     if tau == 0:
         ev = np.linalg.eigvals(A0 + A1)

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from .. import defaults
 from ..errors import DesignVerificationError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from .frequency import hinf_norm_dde
@@ -28,9 +29,35 @@ __all__ = ["VerificationReport", "verify"]
 class VerificationReport:
     """Numbers of the independent checks of one gain (docs/synthesis.md, 'Verification').
 
-    ``roots``: rightmost root per checked (ms, mu); ``hinf``: swept norm per
-    point; ``lmi_margin``: worst eigenvalue margin of the rebuilt LMI blocks
-    (filled in by the synthesis; None here); ``passed`` is the conjunction.
+    ``passed`` is the conjunction of the checks.
+
+    Attributes
+    ----------
+    delay : float
+        The delay checked [s].
+    gamma : float or None
+        The level the swept norm was checked against [1/s]; None: not checked.
+    points : tuple of (float, float)
+        The checked (ms, mu) pairs [kg]: the vertices, then the grid points.
+    roots : tuple of complex
+        Rightmost root [1/s] per point.
+    hinf : tuple of float
+        Swept H-infinity norm from dxr/dt to z1 [1/s] per point (inf where unstable).
+    peak_freq : tuple of float
+        Frequency of each norm's peak [rad/s] (nan where unstable).
+    delay_margin : float
+        Smallest delay margin over the vertices [s].
+    worst_root : float
+        Largest real part of ``roots`` [1/s].
+    max_hinf : float
+        Largest of ``hinf`` [1/s].
+    lmi_margin : float or None
+        Worst (largest) eigenvalue of the LMI blocks rebuilt in numpy, in the scaled
+        coordinates of the synthesis [-] (filled in by the synthesis; None here).
+    failures : tuple of str
+        One readable line per failed check.
+    checks : dict of str to bool
+        "stability", "hinf", "delay_margin", "lmi" (and "gain" from the synthesis): passed or not.
     """
 
     delay: float
@@ -86,7 +113,7 @@ def verify(
     car: QuarterCar = QuarterCar(),
     actuator: HydraulicActuator = HydraulicActuator(),
     uncertainty: Uncertainty = Uncertainty(),
-    delay: float = 0.005,
+    delay: float = defaults.DELAY,
     gamma: float | None = None,
     *,
     grid: int = 3,
@@ -98,10 +125,40 @@ def verify(
 
     Stability and the norm are checked at the four vertices and on a
     ``grid`` x ``grid`` mesh of the mass box (grid < 2: vertices only); the
-    delay margin at the vertices.  ``lmi_margin`` (computed by the caller from
-    rebuilt LMI blocks) fails the report if >= 0.  Raises
-    DesignVerificationError with the numbers when a check fails and
-    ``raise_on_fail``.
+    delay margin at the vertices.
+
+    Parameters
+    ----------
+    K : array_like
+        Master gain on x1..x5 [m*sqrt(Pa) per state unit].
+    car : QuarterCar
+        The nominal car.
+    actuator : HydraulicActuator
+        The actuator.
+    uncertainty : Uncertainty
+        The mass box [kg].
+    delay : float
+        Input delay tau [s].
+    gamma : float, optional
+        The claimed H-infinity level [1/s]; None: the norm is reported, not checked.
+    grid : int
+        Mesh size n (n x n) of the stability and norm checks [-].
+    hinf_rtol : float
+        Relative slack of the norm check: it passes if max norm <= gamma (1 + hinf_rtol) [-].
+    lmi_margin : float, optional
+        Worst eigenvalue of the caller's rebuilt LMI blocks [-]; the report fails if it is >= 0.
+    raise_on_fail : bool
+        Raise when a check fails (else return the failed report).
+
+    Returns
+    -------
+    VerificationReport
+
+    Raises
+    ------
+    DesignVerificationError
+        If K is not finite (whatever ``raise_on_fail``), or if a check fails and
+        ``raise_on_fail`` (the error's ``report`` is then the report).
     """
     K = np.asarray(K, float).ravel()
     if not np.all(np.isfinite(K)):

@@ -39,12 +39,38 @@ class Parser(argparse.ArgumentParser):
     """argparse with a one-line error (no usage dump) and exit status 2."""
 
     def error(self, message: str) -> NoReturn:
+        """Stop parsing with a one-line error (``main`` prints it and exits with status 2).
+
+        Parameters
+        ----------
+        message : str
+            What argparse found wrong.
+
+        Raises
+        ------
+        UsageError
+            Always, with "<prog>: error: <message>".
+        """
         raise UsageError(f"{self.prog}: error: {message}")
 
 
 @dataclass(frozen=True)
 class Command:
-    """One subcommand: ``add_arguments(parser)`` declares its options, ``run(args) -> exit status``."""
+    """One subcommand: ``add_arguments(parser)`` declares its options, ``run(args) -> exit status``.
+
+    Parameters
+    ----------
+    name : str
+        The subcommand's name on the command line.
+    help : str
+        One line for the top-level ``--help``.
+    add_arguments : callable
+        ``add_arguments(parser)`` declares the subcommand's options on its subparser.
+    run : callable
+        ``run(args)`` does the work and returns the exit status (0 ok, 1 failed design or run).
+    description : str
+        Longer text of the subcommand's ``--help`` (default: ``help``).
+    """
 
     name: str
     help: str
@@ -64,6 +90,22 @@ def _number(text: str, what: str) -> float:
 
 
 def nonneg_float(text: str) -> float:
+    """An option value that must be a finite number >= 0 (argparse ``type=``).
+
+    Parameters
+    ----------
+    text : str
+        The option's text.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        Unless it is a finite number >= 0; argparse reports it as a usage error.
+    """
     v = _number(text, ">= 0")
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
@@ -71,6 +113,22 @@ def nonneg_float(text: str) -> float:
 
 
 def pos_float(text: str) -> float:
+    """An option value that must be a finite number > 0 (argparse ``type=``).
+
+    Parameters
+    ----------
+    text : str
+        The option's text.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        Unless it is a finite number > 0; argparse reports it as a usage error.
+    """
     v = _number(text, "> 0")
     if v <= 0:
         raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
@@ -88,14 +146,63 @@ def _int_at_least(text: str, lo: int) -> int:
 
 
 def pos_int(text: str) -> int:
+    """An option value that must be an integer >= 1 (argparse ``type=``).
+
+    Parameters
+    ----------
+    text : str
+        The option's text.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        Unless it is an integer >= 1.
+    """
     return _int_at_least(text, 1)
 
 
 def nonneg_int(text: str) -> int:
+    """An option value that must be an integer >= 0 (argparse ``type=``).
+
+    Parameters
+    ----------
+    text : str
+        The option's text.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        Unless it is an integer >= 0.
+    """
     return _int_at_least(text, 0)
 
 
 def gain(text: str) -> list[float]:
+    """A master gain from "K1,K2,K3,K4,K5" (argparse ``type=``), on x1..x5 [m*sqrt(Pa) per state unit].
+
+    Parameters
+    ----------
+    text : str
+        Five comma-separated finite numbers (spaces are ignored).
+
+    Returns
+    -------
+    list of float
+        The five gains.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        Unless there are exactly five finite numbers.
+    """
     parts = [p for p in str(text).replace(" ", "").split(",") if p]
     if len(parts) != 5:
         raise argparse.ArgumentTypeError(f"expected 5 comma-separated gains on x1..x5, got {text!r}")
@@ -113,11 +220,47 @@ def _probe_write(d: str, what: str) -> None:
 
 
 def writable_dir(path: str) -> str:
+    """An output directory, created if needed and checked writable before any work starts.
+
+    A long run that can only fail at the end, when it writes, is refused at the start instead.
+
+    Parameters
+    ----------
+    path : str
+        The directory.
+
+    Returns
+    -------
+    str
+        ``path``.
+
+    Raises
+    ------
+    UsageError
+        If the directory cannot be created or written to.
+    """
     _probe_write(path, f"to output directory {path!r}")
     return path
 
 
 def writable_file(path: str) -> str:
+    """An output file whose folder is created if needed and checked writable before any work starts.
+
+    Parameters
+    ----------
+    path : str
+        The file.
+
+    Returns
+    -------
+    str
+        ``path``.
+
+    Raises
+    ------
+    UsageError
+        If the path is a directory, or its folder cannot be created or written to.
+    """
     if os.path.isdir(path):
         raise UsageError(f"{PROG}: error: output file {path!r} is a directory")
     _probe_write(os.path.dirname(os.path.abspath(path)), f"output file {path!r}")
@@ -125,14 +268,31 @@ def writable_file(path: str) -> str:
 
 
 def stage(args: argparse.Namespace) -> Callable[[str], None]:
-    """A function printing one stage line on stderr (nothing with --quiet)."""
+    """A function printing one stage line on stderr (nothing with --quiet).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options (``command`` and ``quiet`` are read).
+
+    Returns
+    -------
+    callable
+        ``say(line)``: prints "suspension <command>: <line>" on stderr.
+    """
     if getattr(args, "quiet", False):
         return lambda s: None
     return lambda s: print(f"{PROG} {args.command}: {s}", file=sys.stderr, flush=True)
 
 
 def add_common(p: argparse.ArgumentParser) -> None:
-    """--config and --quiet, on every subcommand."""
+    """--config and --quiet, on every subcommand.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     p.add_argument(
         "--config",
         metavar="FILE",

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from .. import defaults
 from .common import PROG, Command, UsageError, add_common, nonneg_float, nonneg_int, pos_float, stage, writable_file
 
 __all__ = ["COMMAND"]
@@ -19,12 +20,14 @@ def _design_args(p: argparse.ArgumentParser) -> None:
         help="synthesis method: seed (Theorem 2, corrected), wirtinger (less conservative LMI), "
         "direct (structured search, no certificate), brl (delay-free) (default: seed)",
     )
-    p.add_argument("--delay", type=nonneg_float, default=0.005, metavar="S", help="input delay tau [s] (seed: 0.005)")
+    p.add_argument(
+        "--delay", type=nonneg_float, default=defaults.DELAY, metavar="S", help="input delay tau [s] (seed: 0.005)"
+    )
     p.add_argument(
         "--ms-uncertainty",
         dest="ms_uncertainty",
         type=nonneg_float,
-        default=195.0,
+        default=defaults.MS_UNCERTAINTY,
         metavar="KG",
         help="half-width of the sprung-mass box [kg] (seed: 195)",
     )
@@ -32,15 +35,17 @@ def _design_args(p: argparse.ArgumentParser) -> None:
         "--mu-uncertainty",
         dest="mu_uncertainty",
         type=nonneg_float,
-        default=25.0,
+        default=defaults.MU_UNCERTAINTY,
         metavar="KG",
         help="half-width of the unsprung-mass box [kg] (seed: 25)",
     )
-    p.add_argument("--zmax", type=pos_float, default=0.08, metavar="M", help="deflection bound [m] (seed: 0.08)")
+    p.add_argument(
+        "--zmax", type=pos_float, default=defaults.ZMAX, metavar="M", help="deflection bound [m] (seed: 0.08)"
+    )
     p.add_argument(
         "--umax",
         type=pos_float,
-        default=1500.0,
+        default=defaults.UMAX,
         metavar="M_SQRT_PA",
         help="bound on |K x| [m*sqrt(Pa)] (seed: 1500, printed as N; docs/model.md erratum 13)",
     )

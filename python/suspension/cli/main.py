@@ -32,7 +32,20 @@ COMMANDS: list[Command] = [reproduce.COMMAND, design.COMMAND, simulate.COMMAND, 
 
 
 def build_parser(commands: list[Command] | None = None) -> tuple[argparse.ArgumentParser, dict[str, Any]]:
-    """The top-level parser and, per subcommand name, (Command, its subparser)."""
+    """The top-level parser and, per subcommand name, (Command, its subparser).
+
+    Parameters
+    ----------
+    commands : list of Command, optional
+        The subcommands (default :data:`COMMANDS`).
+
+    Returns
+    -------
+    parser : argparse.ArgumentParser
+        The top-level parser.
+    subparsers : dict of str to (Command, argparse.ArgumentParser)
+        Per subcommand name, the command and its subparser.
+    """
     from .. import __version__
 
     parser = Parser(
@@ -106,7 +119,21 @@ def _config_defaults(path: str, name: str, sp: argparse.ArgumentParser) -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit status (0 ok, 1 failed design/run, 2 bad usage)."""
+    """Entry point of the console script.
+
+    A usage error, a ValueError of a library check, a broken pipe or Ctrl-C becomes an
+    exit status and one line on stderr rather than a traceback.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 ok, 1 failed design or run, 2 bad usage, 130 interrupted.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         parser, subs = build_parser()

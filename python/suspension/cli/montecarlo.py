@@ -6,6 +6,7 @@ import argparse
 import math
 from typing import Any
 
+from .. import defaults
 from .common import Command, add_common, gain, nonneg_float, pos_float, pos_int, stage
 
 __all__ = ["COMMAND"]
@@ -65,7 +66,7 @@ def _sample_options(p: argparse.ArgumentParser) -> None:
         "--ms-uncertainty",
         dest="ms_uncertainty",
         type=nonneg_float,
-        default=195.0,
+        default=defaults.MS_UNCERTAINTY,
         metavar="KG",
         help="sprung mass box half-width [kg] (seed: 195)",
     )
@@ -73,7 +74,7 @@ def _sample_options(p: argparse.ArgumentParser) -> None:
         "--mu-uncertainty",
         dest="mu_uncertainty",
         type=nonneg_float,
-        default=25.0,
+        default=defaults.MU_UNCERTAINTY,
         metavar="KG",
         help="unsprung mass box half-width [kg] (seed: 25)",
     )
@@ -143,7 +144,7 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         "mu": Uniform(car.mu - unc.mu, car.mu + unc.mu),
     }
     if args.tau_spread:
-        dists["tau"] = Uniform((1 - args.tau_spread) / 30.0, (1 + args.tau_spread) / 30.0)
+        dists["tau"] = Uniform((1 - args.tau_spread) * defaults.VALVE_TAU, (1 + args.tau_spread) * defaults.VALVE_TAU)
     if args.delay_max is not None:
         k = int(math.floor(args.delay_max / args.delay_step + 1e-9))
         dists["delay"] = Choice([round(i * args.delay_step / args.dt) * args.dt for i in range(k + 1)])

@@ -4,43 +4,14 @@ from __future__ import annotations
 
 import argparse
 
+from .. import defaults
 from .common import PROG, Command, UsageError, add_common, gain, nonneg_float, pos_float, pos_int, stage, writable_file
 
 __all__ = ["COMMAND"]
 
 
-def _simulate_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--controller",
-        default="master-slave",
-        choices=["master-slave", "passive", "closed-valve"],
-        help="master-slave (gain --gain, delay --delay), passive (no actuator) or closed-valve "
-        "(u = 0, the seed's open loop) (default: master-slave)",
-    )
-    p.add_argument(
-        "--gain",
-        type=gain,
-        default=None,
-        metavar="K1,..,K5",
-        help="master gain on x1..x5 [m*sqrt(Pa) per state unit] (default: the seed's published K)",
-    )
-    p.add_argument(
-        "--delay",
-        type=nonneg_float,
-        default=0.005,
-        metavar="S",
-        help="input delay of the master [s], a multiple of --dt (seed: 0.005)",
-    )
-    p.add_argument("--ms", type=pos_float, default=None, metavar="KG", help="sprung mass [kg] (default 973)")
-    p.add_argument("--mu", type=pos_float, default=None, metavar="KG", help="unsprung mass [kg] (default 114)")
-    p.add_argument(
-        "--valve-tau",
-        dest="valve_tau",
-        type=pos_float,
-        default=1.0 / 30.0,
-        metavar="S",
-        help="true valve time constant [s] (default 1/30)",
-    )
+def _road_options(p: argparse.ArgumentParser) -> None:
+    """The seed's bump and the speed it is driven at."""
     p.add_argument(
         "--bump-height",
         dest="bump_height",
@@ -65,16 +36,55 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         metavar="KMH",
         help="vehicle speed [km/h] (seed: 45)",
     )
+
+
+def _simulate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--controller",
+        default="master-slave",
+        choices=["master-slave", "passive", "closed-valve"],
+        help="master-slave (gain --gain, delay --delay), passive (no actuator) or closed-valve "
+        "(u = 0, the seed's open loop) (default: master-slave)",
+    )
+    p.add_argument(
+        "--gain",
+        type=gain,
+        default=None,
+        metavar="K1,..,K5",
+        help="master gain on x1..x5 [m*sqrt(Pa) per state unit] (default: the seed's published K)",
+    )
+    p.add_argument(
+        "--delay",
+        type=nonneg_float,
+        default=defaults.DELAY,
+        metavar="S",
+        help="input delay of the master [s], a multiple of --dt (seed: 0.005)",
+    )
+    p.add_argument("--ms", type=pos_float, default=None, metavar="KG", help="sprung mass [kg] (default 973)")
+    p.add_argument("--mu", type=pos_float, default=None, metavar="KG", help="unsprung mass [kg] (default 114)")
+    p.add_argument(
+        "--valve-tau",
+        dest="valve_tau",
+        type=pos_float,
+        default=defaults.VALVE_TAU,
+        metavar="S",
+        help="true valve time constant [s] (default 1/30)",
+    )
+    _road_options(p)
     p.add_argument("--t-end", dest="t_end", type=pos_float, default=3.0, metavar="S", help="run length [s] (default 3)")
     p.add_argument("--dt", type=pos_float, default=1e-4, metavar="S", help="integration step [s] (default 1e-4)")
     p.add_argument(
-        "--h1", type=pos_float, default=200.0, metavar="PER_S", help="slave error decay rate [1/s] (default 200)"
+        "--h1",
+        type=pos_float,
+        default=defaults.SLAVE_H1,
+        metavar="PER_S",
+        help="slave error decay rate [1/s] (default 200)",
     )
     p.add_argument(
         "--gamma-tau",
         dest="gamma_tau",
         type=nonneg_float,
-        default=0.05,
+        default=defaults.SLAVE_GAMMA_TAU,
         metavar="GAIN",
         help="slave adaptation gain [-] (default 0.05)",
     )

@@ -24,12 +24,35 @@ FLOAT_PARAMS = tuple(p for p in PARAMETERS if p != "road_class")
 
 
 def car_list(car: QuarterCar) -> list[float]:
-    """The car's fields in order (as the manifest stores them)."""
+    """The car's fields in order (as the manifest stores them).
+
+    Parameters
+    ----------
+    car : QuarterCar
+        The car.
+
+    Returns
+    -------
+    list of float
+        [ms kg, mu kg, ks N/m, kt N/m, cs N s/m, ct N s/m, g m/s^2].
+    """
     return [car.ms, car.mu, car.ks, car.kt, car.cs, car.ct, car.g]
 
 
 def actuator_list(a: HydraulicActuator) -> list[float]:
-    """The actuator's fields in order, xv_max None as inf (as the manifest stores them)."""
+    """The actuator's fields in order, xv_max None as inf (as the manifest stores them).
+
+    Parameters
+    ----------
+    a : HydraulicActuator
+        The actuator.
+
+    Returns
+    -------
+    list of float
+        [ps Pa, area m^2, eta -, alpha N/m^5, beta 1/s, sigma sqrt(Pa)/(m s), tau s,
+        xv_max m (inf: no limit), w0_floor sqrt(Pa)].
+    """
     return [
         a.ps,
         a.area,
@@ -57,11 +80,21 @@ def controller_of(
     design_or_K : MasterDesign, array_like, MasterSlave, Passive, ValveCommand(0.0) or str
         What ``monte_carlo`` was given.
     h1, gamma_tau, tau_hat0, tau_bounds : optional
-        The slave's constants when a bare gain is given (default: the package's, docs/model.md sec. 6.3).
+        The slave's constants when a bare gain is given (default: the package's, docs/model.md sec. 6.3):
+        h1 [1/s], gamma_tau [s/(m^2 Pa)], tau_hat0 [s], tau_bounds (min, max) [s].
+        Ignored when a MasterSlave is given.
 
     Returns
     -------
-    (str, MasterSlave or None)
+    kind : str
+        "passive", "closed_valve" or "master_slave".
+    controller : MasterSlave or None
+        The master-slave controller; None for the other kinds.
+
+    Raises
+    ------
+    ValueError
+        For a ValveCommand other than ValveCommand(0.0), or a bad gain or slave constant.
     """
     if isinstance(design_or_K, Passive) or (isinstance(design_or_K, str) and design_or_K == "passive"):
         return "passive", None
@@ -195,6 +228,8 @@ def full_inputs(
     Returns
     -------
     dict of numpy.ndarray
+        One float column per name of :data:`FLOAT_PARAMS` (nan where a value does not
+        apply, e.g. h1 without a slave) and the "road_class" column (str).
 
     Raises
     ------
@@ -219,7 +254,22 @@ def full_inputs(
 
 
 def config_hash(config: Mapping[str, Any], inputs: Mapping[str, np.ndarray]) -> str:
-    """SHA-256 over the configuration (JSON, sorted keys) and every input column (dtype and bytes)."""
+    """SHA-256 over the configuration (JSON, sorted keys) and every input column (dtype and bytes).
+
+    It ties a results directory to one run: a resume with any other input is refused.
+
+    Parameters
+    ----------
+    config : mapping
+        JSON-serialisable settings of the run (controller, car, actuator, road, ...).
+    inputs : mapping of str to numpy.ndarray
+        The full input columns (:func:`full_inputs`).
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
     h = hashlib.sha256(json.dumps(config, sort_keys=True).encode())
     for k in sorted(inputs):
         a = np.ascontiguousarray(inputs[k])

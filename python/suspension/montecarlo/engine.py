@@ -282,7 +282,8 @@ def monte_carlo(
         default mass-box sampler; None: the ``seed`` of an Iso8608 road, else 0. (An Iso8608
         road's ``run_index`` is ignored: run i is always run i.)
     h1, gamma_tau, tau_hat0, tau_bounds : optional
-        The slave's constants when a bare gain is given.
+        The slave's constants when a bare gain is given: h1 [1/s], gamma_tau [s/(m^2 Pa)],
+        tau_hat0 [s], tau_bounds (min, max) [s] (default: the package's, docs/model.md sec. 6.3).
     zmax, force_limit, valve_limit : float
         Constraint scales: deflection [m], force [N], valve travel [m] (only in ``summary``).
     chunk_size : int

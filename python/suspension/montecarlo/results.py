@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from .. import defaults
+
 __all__ = ["METRICS", "MonteCarloResult", "Summary", "wilson_interval", "clopper_pearson_interval"]
 
 #: Per-run metrics, as in ``suspension.Metrics``.
@@ -41,21 +43,67 @@ def _interval(k: int, n: int, level: float, method: str) -> tuple[float, float]:
 
 
 def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k/n (``scipy.stats.binomtest``); (nan, nan) for n = 0."""
+    """Wilson score interval of a binomial proportion k/n (``scipy.stats.binomtest``); (nan, nan) for n = 0.
+
+    Parameters
+    ----------
+    k : int
+        Successes (here: violating runs).
+    n : int
+        Trials (runs).
+    level : float
+        Confidence level in (0, 1).
+
+    Returns
+    -------
+    (float, float)
+        The interval's (low, high) bounds on the proportion [-].
+    """
     return _interval(k, n, level, "wilson")
 
 
 def clopper_pearson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     """Exact (Clopper-Pearson) interval of a binomial proportion k/n (``scipy.stats.binomtest``).
 
-    (nan, nan) for n = 0.
+    (nan, nan) for n = 0. Exact means its coverage is at least ``level`` for every true
+    proportion, which matters for the rare violations a robustness study looks for.
+
+    Parameters
+    ----------
+    k : int
+        Successes (here: violating runs).
+    n : int
+        Trials (runs).
+    level : float
+        Confidence level in (0, 1).
+
+    Returns
+    -------
+    (float, float)
+        The interval's (low, high) bounds on the proportion [-].
     """
     return _interval(k, n, level, "exact")
 
 
 @dataclass
 class Summary:
-    """What ``MonteCarloResult.summary()`` returns; ``str()`` is a readable report."""
+    """What ``MonteCarloResult.summary()`` returns; ``str()`` is a readable report.
+
+    Attributes
+    ----------
+    n : int
+        Runs.
+    level : float
+        Confidence level of the intervals.
+    method : str
+        "clopper-pearson" or "wilson".
+    constraints : dict
+        Constraint name -> {"violations": int, "probability": float, "ci": (low, high),
+        "worst": list of {"index", "value", and the run's parameters}}.
+    percentiles : dict
+        Metric name -> {p: value} over the runs that did not diverge, in the metric's unit
+        (as in :class:`suspension.Metrics`).
+    """
 
     n: int
     level: float
@@ -86,20 +134,37 @@ class Summary:
 
 @dataclass(eq=False)
 class MonteCarloResult:
-    """Inputs (full parameter columns) and per-run metrics as numpy arrays."""
+    """Inputs (full parameter columns) and per-run metrics as numpy arrays.
+
+    Attributes
+    ----------
+    inputs : dict of str to numpy.ndarray
+        The full input columns of :data:`~suspension.montecarlo.sampling.PARAMETERS`, one row
+        per run, in their units (ms, mu [kg], tau, delay [s], ...); nan where not used.
+    metrics : dict of str to numpy.ndarray
+        One column per name of :data:`METRICS`, in the units of :class:`suspension.Metrics`.
+    config : dict
+        The run's settings (controller, K, car, actuator, road, t_end, dt, ...), as hashed.
+    valve_limit : float
+        Valve travel [m] checked by :meth:`violations` (seed Fig. 7: 0.01 m).
+    config_hash : str
+        SHA-256 of the configuration and the inputs (see ``config.config_hash``).
+    """
 
     inputs: dict
     metrics: dict
     config: dict
-    valve_limit: float = 0.01
+    valve_limit: float = defaults.VALVE_LIMIT
     config_hash: str = ""
 
     @property
     def n(self) -> int:
+        """Number of runs."""
         return int(self.metrics["peak_acc"].size)
 
     @property
     def diverged(self) -> np.ndarray:
+        """Boolean mask of the runs whose state blew up (``diverged_at`` is not nan)."""
         return ~np.isnan(self.metrics["diverged_at"])
 
     def __len__(self) -> int:
@@ -117,7 +182,14 @@ class MonteCarloResult:
         return pd.DataFrame(d)
 
     def violations(self) -> dict:
-        """name -> (boolean violation mask, metric behind it). A diverged run violates every constraint."""
+        """name -> (boolean violation mask, metric behind it). A diverged run violates every constraint.
+
+        Returns
+        -------
+        dict of str to (numpy.ndarray, numpy.ndarray)
+            For the deflection, tire-load and force ratios (> 1), the valve travel
+            (> ``valve_limit``) and divergence: the mask and the metric per run.
+        """
         m, dv = self.metrics, self.diverged
         return {
             "deflection ratio > 1": (dv | (m["max_deflection_ratio"] > 1), m["max_deflection_ratio"]),
@@ -145,9 +217,31 @@ class MonteCarloResult:
         worst: int = 3,
         percentiles: Sequence[float] = (5, 50, 95, 99),
     ) -> Summary:
-        """Violation probability of each constraint with a confidence interval
-        (``method``: "clopper-pearson" or "wilson"), metric percentiles over the
-        non-diverged runs, and the ``worst`` runs of each constraint with their parameters."""
+        """Violation probability of each constraint with a confidence interval, percentiles and worst runs.
+
+        The percentiles are over the runs that did not diverge (a diverged run has no
+        meaningful peak); a diverged run still counts as a violation of every constraint.
+
+        Parameters
+        ----------
+        level : float
+            Confidence level of the intervals, in (0, 1).
+        method : str
+            "clopper-pearson" (exact) or "wilson".
+        worst : int
+            Worst runs listed per constraint, with their parameters.
+        percentiles : sequence of float
+            Percentiles of each metric, in [0, 100].
+
+        Returns
+        -------
+        Summary
+
+        Raises
+        ------
+        ValueError
+            For another method, or a level outside (0, 1).
+        """
         if method not in ("clopper-pearson", "wilson"):
             raise ValueError(f"method must be 'clopper-pearson' or 'wilson', got {method!r}")
         if not 0 < level < 1:
@@ -192,8 +286,23 @@ class MonteCarloResult:
         against: Sequence[str] | None = None,
         bins: int = 40,
     ):
-        """Histograms of ``metrics`` (top row) and each metric against each varying
-        parameter (scatter, lower rows). Returns the matplotlib figure."""
+        """Histograms of ``metrics`` (top row) and each metric against each varying parameter (lower rows).
+
+        Diverged runs are left out of the histograms and drawn as red crosses at 0 in the scatters.
+
+        Parameters
+        ----------
+        metrics : sequence of str
+            Names of :data:`METRICS` (unknown names are skipped).
+        against : sequence of str, optional
+            Input columns for the scatter rows (default: every float column that varies).
+        bins : int
+            Histogram bins.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from ..plotting import pyplot
 
         plt = pyplot()

@@ -34,7 +34,18 @@ PARAMETERS = ("ms", "mu", "tau", "delay", "speed", "height", "road_class", "h1",
 
 @dataclass(frozen=True)
 class Uniform:
-    """Uniform on [low, high]."""
+    """Uniform on [low, high].
+
+    Parameters
+    ----------
+    low, high : float
+        The bounds, in the unit of the column it samples (e.g. kg for ms).
+
+    Raises
+    ------
+    ValueError
+        Unless both are finite and low <= high.
+    """
 
     low: float
     high: float
@@ -44,12 +55,42 @@ class Uniform:
             raise ValueError(f"Uniform needs finite low <= high, got ({self.low!r}, {self.high!r})")
 
     def ppf(self, u: np.ndarray) -> np.ndarray:
+        """The inverse CDF: maps points of [0, 1] to values of the distribution.
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            Points of the unit interval (random or quasi-random).
+
+        Returns
+        -------
+        numpy.ndarray
+            low + (high - low) u, in the unit of the bounds.
+        """
         return self.low + (self.high - self.low) * u
 
 
 @dataclass(frozen=True)
 class Normal:
-    """Normal(mean, std), optionally truncated to [low, high] (by inverse CDF)."""
+    """Normal(mean, std), optionally truncated to [low, high] (by inverse CDF).
+
+    Truncating through the inverse CDF keeps one draw per point of the unit cube, so
+    Latin-hypercube and Sobol designs keep their balance (no rejection).
+
+    Parameters
+    ----------
+    mean : float
+        Mean, in the unit of the column it samples.
+    std : float
+        Standard deviation (> 0), same unit.
+    low, high : float
+        Truncation bounds, same unit (default: none).
+
+    Raises
+    ------
+    ValueError
+        Unless mean and std are finite, std > 0 and low < high.
+    """
 
     mean: float
     std: float
@@ -61,6 +102,18 @@ class Normal:
             raise ValueError(f"Normal needs a finite mean, std > 0 and low < high, got {self!r}")
 
     def ppf(self, u: np.ndarray) -> np.ndarray:
+        """The inverse CDF: maps points of [0, 1] to values of the distribution.
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            Points of the unit interval (random or quasi-random).
+
+        Returns
+        -------
+        numpy.ndarray
+            Values in [low, high], in the unit of the mean.
+        """
         from scipy.stats import norm
 
         a, b = norm.cdf((self.low - self.mean) / self.std), norm.cdf((self.high - self.mean) / self.std)
@@ -69,7 +122,18 @@ class Normal:
 
 @dataclass(frozen=True)
 class Choice:
-    """Equally likely values (e.g. delays that are multiples of dt, or road classes)."""
+    """Equally likely values (e.g. delays that are multiples of dt, or road classes).
+
+    Parameters
+    ----------
+    values : sequence
+        The values, numbers (in the unit of the column) or strings (road classes).
+
+    Raises
+    ------
+    ValueError
+        If ``values`` is empty.
+    """
 
     values: tuple
 
@@ -80,6 +144,18 @@ class Choice:
         object.__setattr__(self, "values", v)
 
     def ppf(self, u: np.ndarray) -> np.ndarray:
+        """The inverse CDF: maps points of [0, 1] to values of the distribution.
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            Points of the unit interval (random or quasi-random).
+
+        Returns
+        -------
+        numpy.ndarray
+            values[floor(u n)] of the n values: float, or object for strings.
+        """
         idx = np.minimum((u * len(self.values)).astype(np.int64), len(self.values) - 1)
         return np.asarray(self.values, dtype=object if isinstance(self.values[0], str) else float)[idx]
 
@@ -97,11 +173,34 @@ def sample(
 ) -> dict[str, np.ndarray]:
     """A table of ``n`` rows, one column per entry of ``dists``.
 
-    Each entry is a :class:`Uniform`, :class:`Normal`, :class:`Choice` or a
-    constant. ``method``: ``"random"`` (independent draws, numpy PCG64 seeded
-    ``seed``), ``"lhs"`` (``scipy.stats.qmc.LatinHypercube``) or ``"sobol"``
-    (``scipy.stats.qmc.Sobol``; n a power of 2 keeps its balance). Points of the
-    unit cube are mapped through each distribution's inverse CDF.
+    Points of the unit cube are mapped through each distribution's inverse CDF.
+
+    Parameters
+    ----------
+    n : int
+        Rows (>= 1).
+    dists : mapping of str to Uniform, Normal, Choice, float or str
+        Column name (one of :data:`PARAMETERS`) to its distribution or a constant, in
+        the column's unit: ms, mu [kg], tau, delay, tau_hat0 [s], speed [m/s], height [m],
+        h1 [1/s], gamma_tau [s/(m^2 Pa)], road_class (str).
+    method : str
+        ``"random"`` (independent draws, numpy PCG64 seeded ``seed``), ``"lhs"``
+        (``scipy.stats.qmc.LatinHypercube``; also "latin", "latin_hypercube") or
+        ``"sobol"`` (``scipy.stats.qmc.Sobol``; n a power of 2 keeps its balance).
+    seed : int
+        Seed of the generator.
+    scramble : bool
+        Scramble the Sobol points (``method="sobol"`` only).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        The columns, in the order of ``dists``.
+
+    Raises
+    ------
+    ValueError
+        For a bad n, an unknown column or an unknown method.
     """
     n = check_n(n)
     check_columns(dists)
@@ -138,7 +237,31 @@ def mass_box(
     method: str = "random",
     seed: int = 0,
 ) -> dict[str, np.ndarray]:
-    """``n`` (ms, mu) pairs uniform in the box car.ms +- dms, car.mu +- dmu (seed sec. IV)."""
+    """``n`` (ms, mu) pairs uniform in the box car.ms +- dms, car.mu +- dmu (seed sec. IV).
+
+    Parameters
+    ----------
+    n : int
+        Rows (>= 1).
+    uncertainty : Uncertainty, optional
+        The half-widths dms, dmu [kg] (default: the seed's 195 and 25 kg).
+    car : QuarterCar, optional
+        The nominal masses [kg] (default: the seed's car).
+    method : str
+        As in :func:`sample`.
+    seed : int
+        Seed of the generator.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Columns "ms" and "mu" [kg].
+
+    Raises
+    ------
+    ValueError
+        If the box reaches a zero or negative mass, or n or method is bad.
+    """
     u = uncertainty or Uncertainty()
     c = car or QuarterCar()
     u.vertices(c)  # checks the box stays positive
@@ -148,7 +271,23 @@ def mass_box(
 
 
 def table(data: Any) -> dict[str, np.ndarray]:
-    """A user table: a mapping of columns, a pandas DataFrame or a numpy structured array."""
+    """A user table: a mapping of columns, a pandas DataFrame or a numpy structured array.
+
+    Parameters
+    ----------
+    data : mapping, pandas.DataFrame or numpy structured array
+        Columns named after :data:`PARAMETERS`, in their units (see :func:`sample`).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        The columns.
+
+    Raises
+    ------
+    ValueError
+        For another type, an unknown column, or columns that are not 1-D of one length.
+    """
     if hasattr(data, "to_dict") and hasattr(data, "columns"):  # pandas
         cols = {str(k): np.asarray(data[k]) for k in data.columns}
     elif isinstance(data, np.ndarray) and data.dtype.names:
@@ -168,12 +307,43 @@ def table(data: Any) -> dict[str, np.ndarray]:
 
 
 def check_n(n: Any) -> int:
+    """A number of samples, checked.
+
+    Parameters
+    ----------
+    n : int
+        The number (a bool is refused).
+
+    Returns
+    -------
+    int
+        ``n`` as a Python int.
+
+    Raises
+    ------
+    ValueError
+        Unless n is an integer >= 1.
+    """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"the number of samples must be an integer >= 1, got {n!r}")
     return int(n)
 
 
 def check_columns(cols: Mapping[str, Any]) -> None:
+    """Check that every column name is one of :data:`PARAMETERS`.
+
+    A misspelt column would otherwise be ignored and its default used in silence.
+
+    Parameters
+    ----------
+    cols : mapping
+        The columns (only the names are read).
+
+    Raises
+    ------
+    ValueError
+        Naming the unknown columns and the known ones.
+    """
     bad = [k for k in cols if k not in PARAMETERS]
     if bad:
         raise ValueError(f"unknown sample parameter(s) {bad}: known are {list(PARAMETERS)}")

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import defaults
 from .results import METRICS, MonteCarloResult
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "Store", "load"]
@@ -32,7 +33,28 @@ def _savez(f: Any, arrays: Mapping[str, np.ndarray]) -> None:
 
 
 class Store:
-    """A results directory: manifest.json, inputs.npz and chunk_NNNNNN.npz files."""
+    """A results directory: manifest.json, inputs.npz and chunk_NNNNNN.npz files.
+
+    A new (or empty) directory gets the manifest and the inputs; an existing one is
+    resumed only if its manifest matches this run's.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The directory (created if missing).
+    manifest : dict
+        This run's manifest (format, version, config_hash, n, chunk_size, ...).
+    inputs : mapping of str to numpy.ndarray
+        The full input columns, written to inputs.npz.
+    resume : bool
+        Continue the run of an existing directory (else a non-empty directory is refused).
+
+    Raises
+    ------
+    ValueError
+        If the directory is not empty and has no valid manifest, holds a run and ``resume``
+        is False, or belongs to another run (format version, config hash, n or chunk size).
+    """
 
     def __init__(
         self, path: str | os.PathLike[str], manifest: dict[str, Any], inputs: Mapping[str, np.ndarray], resume: bool
@@ -79,6 +101,18 @@ class Store:
             self._atomic(os.path.join(self.path, "inputs.npz"), lambda f: _savez(f, inputs))
 
     def chunk_path(self, j: int) -> str:
+        """The file of chunk ``j``.
+
+        Parameters
+        ----------
+        j : int
+            Chunk index (from 0).
+
+        Returns
+        -------
+        str
+            ``<path>/chunk_<j, six digits>.npz``.
+        """
         return os.path.join(self.path, f"chunk_{j:06d}.npz")
 
     def _atomic(self, final: str, write: Callable) -> None:
@@ -97,6 +131,27 @@ class Store:
             raise
 
     def load(self, j: int, size: int) -> dict | None:
+        """The metrics of chunk ``j`` if its file exists.
+
+        Parameters
+        ----------
+        j : int
+            Chunk index (from 0).
+        size : int
+            Runs the chunk must hold.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray or None
+            One array per name of :data:`~suspension.montecarlo.results.METRICS`; None if the
+            chunk has not been written.
+
+        Raises
+        ------
+        ValueError
+            If the file is corrupt, of another configuration, or truncated (the message
+            says to delete it so that the chunk is recomputed).
+        """
         p = self.chunk_path(j)
         if not os.path.exists(p):
             return None
@@ -117,14 +172,41 @@ class Store:
         return {k: got[k] for k in METRICS}
 
     def save(self, j: int, metrics: Mapping[str, np.ndarray]) -> None:
+        """Write chunk ``j`` atomically, tagged with the configuration hash.
+
+        Parameters
+        ----------
+        j : int
+            Chunk index (from 0).
+        metrics : mapping of str to numpy.ndarray
+            The chunk's metrics (:func:`~suspension.montecarlo.engine.run_chunk`).
+        """
         self._atomic(
             self.chunk_path(j),
             lambda f: _savez(f, {"config_hash": np.asarray(self.manifest["config_hash"]), **metrics}),
         )
 
 
-def load(path: str | os.PathLike, valve_limit: float = 0.01) -> MonteCarloResult:
-    """Read a complete results directory written with ``out=``."""
+def load(path: str | os.PathLike, valve_limit: float = defaults.VALVE_LIMIT) -> MonteCarloResult:
+    """Read a complete results directory written with ``out=``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The directory.
+    valve_limit : float
+        Valve travel [m] of the result's violation check (the manifest does not store it).
+
+    Returns
+    -------
+    MonteCarloResult
+
+    Raises
+    ------
+    ValueError
+        If the directory is not a readable results directory, a chunk is missing (an
+        interrupted run: resume it) or a chunk file does not match the manifest.
+    """
     path = os.fspath(path)
     try:
         with open(os.path.join(path, "manifest.json")) as f:

@@ -72,7 +72,7 @@ OPTION_HELP: dict[str, str] = {
     "dt": "integration step [s] (default 1e-4); delays are rounded down to a multiple of it",
     "decimate": "keep every n-th sample of the trajectories [-] (default 10)",
     "h1": "slave error decay rate h1 [1/s] (default 200, docs/model.md sec. 6.3)",
-    "gamma_tau": "adaptation gain gamma_tau of the slave [-] (default 0.05, docs/model.md sec. 6.3)",
+    "gamma_tau": "adaptation gain gamma_tau of the slave [s/(m^2 Pa)] (default 0.05, docs/model.md sec. 6.3)",
     "true_valve_tau": "true valve time constant of the adaptation run [s] (default 0.05; nominal 1/30)",
     "delay_sweep_max": "largest delay of the gamma / rightmost-root sweep [s] (default 0.008)",
     "delay_sweep_points": "number of delays in that sweep [-] (default 17)",
@@ -154,7 +154,25 @@ def _as_methods(v: Any) -> list[str]:
 
 
 def check_config(overrides: dict | None = None) -> dict:
-    """DEFAULTS updated with ``overrides``, validated; ValueError names the bad key."""
+    """DEFAULTS updated with ``overrides``, validated.
+
+    Parameters
+    ----------
+    overrides : dict, optional
+        Options to change, keys of :data:`DEFAULTS`, in the units of :data:`OPTION_HELP`
+        (strings such as "0.5", "true" or "wirtinger,direct" are accepted, as from a config file).
+
+    Returns
+    -------
+    dict
+        Every option, converted to its type (float, int, bool, list of method names).
+
+    Raises
+    ------
+    ValueError
+        Naming the bad key: an unknown option, a value of the wrong type or sign, a dt
+        longer than t_end, a delay not shorter than t_end, or a mass box that reaches zero mass.
+    """
     cfg = dict(DEFAULTS)
     for k, v in (overrides or {}).items():
         if k not in DEFAULTS:

@@ -1,9 +1,11 @@
-"""The reproduction's figures (PNG, matplotlib Agg): the seed's Fig. 2-8 and two more.
+"""The reproduction's figures (PNG, matplotlib Agg): the seed's Fig. 2-8 and three more.
 
 Each ``figN(rep, ax=None)`` draws from a :class:`suspension.reproduction.result.Reproduction`
 on ``ax`` (an axes, or an array of axes of the right shape) or on a new figure,
-and returns the figure.  :func:`write_all` saves them all; :data:`FIGURES`
-maps a short name to (file name, function).
+and returns the figure (a ``matplotlib.figure.Figure``).  The shapes: 2 x 1 for
+fig2, fig3, fig10 and fig11, 2 x 2 for fig4-fig6 and fig9, 1 x 2 for fig8, one axes
+for fig7; fewer axes than that put every panel on the first.  :func:`write_all`
+saves them all; :data:`FIGURES` maps a short name to (file name, function).
 """
 
 from __future__ import annotations
@@ -372,7 +374,24 @@ FIGURES = {
 
 
 def write_all(rep, out_dir: str, progress: bool = False, dpi: int = 110) -> list[str]:
-    """Draw and save every figure of :data:`FIGURES` to ``out_dir``; returns the paths."""
+    """Draw and save every figure of :data:`FIGURES` to ``out_dir``.
+
+    Parameters
+    ----------
+    rep : Reproduction
+        What the reproduction computed.
+    out_dir : str
+        An existing directory.
+    progress : bool
+        Show a tqdm bar.
+    dpi : int
+        Resolution of the PNG files [dots per inch].
+
+    Returns
+    -------
+    list of str
+        The paths written, in the order of :data:`FIGURES`.
+    """
     import matplotlib
 
     if "inline" not in matplotlib.get_backend().lower():

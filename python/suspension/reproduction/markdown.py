@@ -160,7 +160,18 @@ def _adaptation_and_figures(r: dict[str, Any]) -> list[str]:
 
 
 def markdown(r: dict[str, Any]) -> str:
-    """report.md from the report dict."""
+    """report.md from the report dict.
+
+    Parameters
+    ----------
+    r : dict
+        The report (:func:`~suspension.reproduction.report.build_report`, or report.json read back).
+
+    Returns
+    -------
+    str
+        The markdown text, ending in a newline.
+    """
     cfg = r["config"]
     L = [
         "# Reproduction of the seed's section IV",

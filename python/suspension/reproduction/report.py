@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import defaults
 from ..controllers import SEED_K
 from ..serialize import to_jsonable
 from .config import SEED_CLAIMS
@@ -395,7 +396,7 @@ def _adaptation_json(rep: Reproduction) -> dict[str, Any] | None:
         return None
     return {
         "true_valve_tau": cfg["true_valve_tau"],
-        "tau_hat0": 1.0 / 30.0,
+        "tau_hat0": defaults.SLAVE_TAU_HAT0,
         "design": P.name,
         "vertex": [car.ms, car.mu],
         "final_tau_hat": ad.metrics.final_tau_hat,
@@ -454,7 +455,20 @@ def build_report(
 
 
 def write_report(report: dict[str, Any], out_dir: str) -> None:
-    """Write report.json and report.md into ``out_dir``."""
+    """Write report.json and report.md into ``out_dir``.
+
+    Parameters
+    ----------
+    report : dict
+        The report, plain JSON data (:func:`build_report`); NaN or inf are refused.
+    out_dir : str
+        An existing directory.
+
+    Raises
+    ------
+    ValueError
+        If the report holds a non-finite float (``json.dump(..., allow_nan=False)``).
+    """
     with open(os.path.join(out_dir, "report.json"), "w", encoding="utf-8") as f:
         json.dump(report, f, indent=1, allow_nan=False)
     with open(os.path.join(out_dir, "report.md"), "w", encoding="utf-8") as f:

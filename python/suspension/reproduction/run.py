@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from .. import analysis as an
+from .. import defaults
 from ..controllers import SEED_K, MasterSlave, Passive, ValveCommand
 from ..errors import DesignVerificationError, InfeasibleDesignError, SolverError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
@@ -303,7 +304,7 @@ def _bump_stage(
             )
             b.update(1)
         if primary is not None:
-            ctl = MasterSlave(primary.K, h1=cfg["h1"], gamma_tau=cfg["gamma_tau"], tau_hat0=1.0 / 30.0)
+            ctl = MasterSlave(primary.K, h1=cfg["h1"], gamma_tau=cfg["gamma_tau"], tau_hat0=defaults.SLAVE_TAU_HAT0)
             adaptation = simulate(
                 car,
                 act.replace(tau=cfg["true_valve_tau"]),

@@ -32,24 +32,45 @@ __all__ = [
 
 
 class NumpyOps:
+    """The array operations (``lib.bmat``, ``lib.zeros``) of the block builders over numpy: the verification's."""
+
     bmat = staticmethod(np.block)
 
     @staticmethod
     def zeros(r, c):
+        """An (r, c) numpy zero matrix."""
         return np.zeros((r, c))
 
     @staticmethod
     def eye(r):
+        """The (r, r) numpy identity."""
         return np.eye(r)
 
 
 class CvxpyOps(NumpyOps):
-    """The same block builders over cvxpy expressions (constants stay numpy)."""
+    """The same block builders over cvxpy expressions (constants stay numpy).
+
+    Parameters
+    ----------
+    cp : module
+        The imported ``cvxpy`` module (imported by the caller, so this module does not need it).
+    """
 
     def __init__(self, cp):
         self.cp = cp
 
     def bmat(self, rows):
+        """``cvxpy.bmat(rows)``: a block matrix of cvxpy expressions and numpy constants.
+
+        Parameters
+        ----------
+        rows : list of list
+            The blocks, row by row, with matching shapes.
+
+        Returns
+        -------
+        cvxpy.Expression
+        """
         return self.cp.bmat(rows)
 
 
@@ -58,6 +79,26 @@ def peak_blocks(P_like, K_bar, plants: Sequence[Plant], umax: float | None, eps:
 
     [-1, sqrt(eps) C2j P_bar; *, -P_bar] < 0  <=>  eps C2j' C2j < P
     [-1, sqrt(eps) K_bar;     *, -umax^2 P_bar] < 0  <=>  eps K' K < umax^2 P
+
+    They give |z2_j| <= 1 and |K x| <= umax (seed (14)-(15)) from rest while gamma^2 ||w||^2 <= eps.
+
+    Parameters
+    ----------
+    P_like, K_bar : matrix
+        (n, n) P_bar (seed, brl) or W_bar (Wirtinger), the Lyapunov matrix of the bounds; (m, n) K P_bar (or K X).
+    plants : sequence of Plant
+        The scaled vertex plants; their C2 rows are bounded (a row shared by every vertex once).
+    umax, eps : float
+        Bound on the scaled input |v_s| [-] (None: no input bound), and the energy level epsilon [-].
+    lib, tag
+        The array operations (:class:`NumpyOps` or :class:`CvxpyOps`) and a suffix of the block names.
+    X_like : matrix, optional
+        The congruence factor of the C2 rows (Wirtinger's X; default ``P_like``).
+
+    Returns
+    -------
+    list of (str, matrix)
+        Named blocks, each of which must be negative definite (symmetrised before use).
     """
     out = []
     X_like = P_like if X_like is None else X_like  # the congruence factor (P_bar, or Wirtinger's X)
@@ -90,6 +131,37 @@ def seed_blocks(V, plants, sc, delta, umax, eps, lib, rho=1.0, qbar="PQP"):
     Gamma block -Q^-1 = -P_bar Q_bar^-1 P_bar <= rho^2 Q_bar - 2 rho P_bar.
     ``qbar="Qinv"`` is the other consistent choice, Q_bar = Q^-1: then the Gamma
     block is -Q_bar and the M block -P_bar Q_bar^-1 P_bar <= rho^2 Q_bar - 2 rho P_bar.
+
+    Parameters
+    ----------
+    V : dict
+        The decision variables of :func:`make_variables` (cvxpy Variables when solving,
+        numpy arrays of their values when checking).
+    plants : sequence of Plant
+        The scaled vertex plants (:meth:`Scaling.plant`).
+    sc : dict
+        The delay scalars of :func:`delay_scalars`, in scaled time (cvxpy Parameters when solving).
+    delta : float or cvxpy.Variable
+        gamma^2, the squared H-infinity level from dxr/dt to z1 [1/s^2] (the scaling leaves it unchanged).
+    umax, eps : float
+        Bound on the scaled input |v_s| = |v| / su [-] (None: no input bound), and the
+        energy level epsilon of the peak bounds [-].
+    lib : NumpyOps or CvxpyOps
+        The array operations.
+    rho : float
+        Scalar of the relaxation -P_bar Q_bar^-1 P_bar <= rho^2 Q_bar - 2 rho P_bar [-] (the seed: 1).
+    qbar : {"PQP", "Qinv"}
+        Which Q_bar (see above).
+
+    Returns
+    -------
+    list of (str, matrix)
+        Named blocks, each of which must be negative definite (symmetrised before use).
+
+    Raises
+    ------
+    ValueError
+        If ``qbar`` is neither "PQP" nor "Qinv".
     """
     if qbar not in ("PQP", "Qinv"):
         raise ValueError(f"qbar must be 'PQP' or 'Qinv', got {qbar!r}")
@@ -129,7 +201,20 @@ def seed_blocks(V, plants, sc, delta, umax, eps, lib, rho=1.0, qbar="PQP"):
 
 
 def brl_blocks(V, plants, sc, delta, umax, eps, lib):
-    """Delay-free state-feedback bounded real lemma (X = P^-1, K_bar = K X), common X over vertices."""
+    """Delay-free state-feedback bounded real lemma (X = P^-1, K_bar = K X), common X over vertices.
+
+    The tau -> 0 limit of the seed's (27) (docs/synthesis.md, sec. 4); the verification measures its delay margin.
+
+    Parameters
+    ----------
+    V, plants, sc, delta, umax, eps, lib
+        As in :func:`seed_blocks`.
+
+    Returns
+    -------
+    list of (str, matrix)
+        Named blocks, each of which must be negative definite (symmetrised before use).
+    """
     P, Kb = V["P"], V["K"]
     out = []
     for k, p in enumerate(plants):
@@ -237,6 +322,16 @@ def wirtinger_blocks(V, plants, sc, delta, umax, eps, lib):
     eta = [x; int x].  The descriptor term 2 (x + eps_d x')' X^-T (-x' + A x + B K x_h + B1 w) = 0
     makes everything affine in X and K_bar = K X, so P_k, S_k, R_k can depend on the vertex.
     ``sc`` holds h = tau, h2 = tau^2 and the descriptor slack eps_d (cvxpy Parameters when solving).
+
+    Parameters
+    ----------
+    V, plants, sc, delta, umax, eps, lib
+        As in :func:`seed_blocks`.
+
+    Returns
+    -------
+    list of (str, matrix)
+        Named blocks, each of which must be negative definite (symmetrised before use).
     """
     X, Kb, W = V["X"], V["K"], V["W"]
     n = X.shape[0]
@@ -256,6 +351,29 @@ def wirtinger_blocks(V, plants, sc, delta, umax, eps, lib):
 
 
 def make_variables(cp, method: str, n: int, m: int, nw: int, r: int) -> dict:
+    """The cvxpy decision variables of a method, named as the block builders read them.
+
+    Parameters
+    ----------
+    cp : module
+        The imported ``cvxpy`` module.
+    method : {"seed", "brl", "wirtinger"}
+        The LMI method.
+    n, m, nw, r : int
+        Numbers of states, inputs, disturbances and vertices [-] (seed: one M1, M2, M3 per
+        vertex; Wirtinger: one P, S, R per vertex).
+
+    Returns
+    -------
+    dict of str to cvxpy.Variable
+        "K" (K_bar, m x n) and, per method: "P", "Q", "M1_k", "M2_k", "M3_k" (seed);
+        "P" (brl); "X", "W", "P_k" (2n x 2n), "S_k", "R_k" (wirtinger).
+
+    Raises
+    ------
+    ValueError
+        For another method.
+    """
     V: dict = {"K": cp.Variable((m, n), name="K_bar")}
     if method == "seed":
         V["P"] = cp.Variable((n, n), symmetric=True, name="P_bar")
@@ -286,13 +404,41 @@ BUILDERS: dict[str, Callable[..., list[tuple[str, Any]]]] = {
 
 
 def gain_from_variables(method: str, V: dict) -> np.ndarray:
-    """K = K_bar P_bar^-1 (seed eq. 30) or K_bar X^-1 (Wirtinger's descriptor slack)."""
+    """K = K_bar P_bar^-1 (seed eq. 30) or K_bar X^-1 (Wirtinger's descriptor slack).
+
+    Parameters
+    ----------
+    method, V
+        The LMI method ("wirtinger" uses X, the others P) and the variables' values (``LMIProblem.values``).
+
+    Returns
+    -------
+    numpy.ndarray
+        (m, n) gain in the scaled coordinates (:meth:`Scaling.unscale_gain` maps it back).
+    """
     M = V["X"] if method == "wirtinger" else V["P"]
     return np.linalg.solve(M.T, V["K"].T).T
 
 
 def delay_scalars(method: str, tau: float, eps_d: float | None = None) -> dict:
-    """The delay-dependent scalars of the blocks (seed: sqrt(tau); Wirtinger: tau, tau^2, eps_d)."""
+    """The delay-dependent scalars of the blocks (seed: sqrt(tau); Wirtinger: tau, tau^2, eps_d).
+
+    They are the only delay-dependent numbers: a compiled problem is re-solved at another delay by setting them.
+
+    Parameters
+    ----------
+    method : str
+        The LMI method.
+    tau : float
+        Delay in scaled time [-] (delay / t0); negative values count as 0 for sqrt(tau).
+    eps_d : float, optional
+        Wirtinger's descriptor slack in scaled time [-] (default :func:`default_eps_d`).
+
+    Returns
+    -------
+    dict of str to float
+        {"h", "h2", "eps_d"} (wirtinger) or {"st"} (the others).
+    """
     if method == "wirtinger":
         return {"h": float(tau), "h2": float(tau) ** 2, "eps_d": float(default_eps_d(tau) if eps_d is None else eps_d)}
     return {"st": math.sqrt(max(float(tau), 0.0))}
@@ -302,6 +448,16 @@ def default_eps_d(delay: float) -> float:
     """Descriptor slack of "wirtinger": 3 tau.
 
     A scan at the seed's spec (docs/synthesis.md) found gamma flat for 2..4 tau.
+
+    Parameters
+    ----------
+    delay : float
+        The delay, in the time unit of the problem (scaled time in the synthesis).
+
+    Returns
+    -------
+    float
+        3 * delay in the same unit, or 1e-3 for a delay <= 0.
     """
     return 3.0 * delay if delay > 0 else 1e-3
 
@@ -309,7 +465,28 @@ def default_eps_d(delay: float) -> float:
 def lmi_margin(
     method: str, V: dict, plants: Sequence[Plant], tau: float, delta: float, umax, eps, eps_d=None, **opts
 ) -> tuple[float, str]:
-    """Worst (largest) eigenvalue over the LMI blocks rebuilt in numpy from V (all must be < 0), and its block."""
+    """Worst (largest) eigenvalue over the LMI blocks rebuilt in numpy from V (all must be < 0), and its block.
+
+    The solve's own builders on the returned values: a solver status alone proves nothing (docs/synthesis.md, sec. 6).
+
+    Parameters
+    ----------
+    method, V
+        The LMI method ("seed", "brl" or "wirtinger") and the numeric values of its variables.
+    plants, delta, umax, eps
+        As in :func:`seed_blocks` (delta = gamma^2 [1/s^2]).
+    tau, eps_d : float
+        Delay and Wirtinger's descriptor slack (None: the default) in scaled time [-].
+    **opts
+        To the builder (``rho``, ``qbar`` of "seed").
+
+    Returns
+    -------
+    worst : float
+        The largest eigenvalue of the symmetrised blocks [-] (scaled units); < 0 is feasible.
+    where : str
+        The name of the block it belongs to.
+    """
     worst, where = -math.inf, ""
     for name, M in BUILDERS[method](V, plants, delay_scalars(method, tau, eps_d), delta, umax, eps, NumpyOps, **opts):
         M = np.asarray(M, float)

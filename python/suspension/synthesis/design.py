@@ -1,9 +1,8 @@
 """``design_master``: the robust H-infinity master over the mass polytope with input delay (seed sec. III.A).
 
-The master gain v = K x (virtual flow v = x6*w0 [m*sqrt(Pa)], seed eq. 7) is
-designed for dx/dt = A_k x + B K x(t - tau) + B1_k w, z1 = C1_k x,
-z2 = C2_k x at the four vertices k of the mass box (seed eqs. 11-12), and
-every result is verified by :func:`verify_design`.
+The master gain v = K x (virtual flow v = x6*w0 [m*sqrt(Pa)], seed eq. 7) is designed for
+dx/dt = A_k x + B K x(t - tau) + B1_k w, z1 = C1_k x, z2 = C2_k x at the four vertices k of
+the mass box (seed eqs. 11-12), and every result is verified by :func:`verify_design`.
 """
 
 from __future__ import annotations
@@ -42,12 +41,11 @@ class MasterDesign:
     K : numpy.ndarray
         Gain (5,), v = K x in m*sqrt(Pa) per state unit (seed eq. 30).
     gamma : float
-        Certified (LMI methods) or verified swept (direct) H-infinity level
-        from dxr/dt to z1 [1/s].
-    variables : dict
-        LMI variables in the *scaled* coordinates of ``scaling`` (x = T x_s, v = su v_s).
-    vertices : tuple
-        The (ms, mu) pairs [kg] designed for.
+        Certified (LMI methods) or verified swept (direct) H-infinity level from dxr/dt to z1 [1/s].
+    variables, scaling : dict, Scaling or None
+        LMI variables in the *scaled* coordinates of ``scaling`` (x = T x_s, v = su v_s, t = t0 t_s).
+    vertices, delay : tuple, float
+        The (ms, mu) pairs [kg] and the delay [s] designed for.
     method, solver, status : str
         How it was obtained.
     solve_time : float
@@ -56,10 +54,11 @@ class MasterDesign:
         The independent checks (``verify_design``).
     certificate : bool
         True for a Lyapunov-Krasovskii/LMI certificate, False for ``method="direct"``.
-    delay : float
-        The delay [s] designed for.
     spec : dict
         The specification (car, actuator, uncertainty, zmax, umax, eps, fmax, ...).
+    lmi_margin, notes : float or None, str
+        Worst eigenvalue of the rebuilt LMI blocks [-] (scaled; < 0 certifies; None before verification or
+        for "direct"), and what the result does not prove.
     """
 
     K: np.ndarray
@@ -95,14 +94,12 @@ class MasterDesign:
         return s
 
     def plot(self, ax: Any = None, delay: float | None = None) -> Any:
-        """Swept |G(jw)| from dxr/dt to z1 of the delayed loop at each vertex, against gamma.
+        """Swept |G(jw)| [1/s] from dxr/dt to z1 of the delayed loop at each vertex, against gamma.
 
         Parameters
         ----------
-        ax : matplotlib axes, optional
-            Where to draw (default: a new figure).
-        delay : float, optional
-            Delay [s] of the loop drawn (default: the design's).
+        ax, delay : optional
+            Where to draw (default: a new figure) and the delay [s] of the loop drawn (default: the design's).
 
         Returns
         -------
@@ -138,7 +135,18 @@ def check_spec(
     fmax: float | None,
     method: str,
 ) -> None:
-    """Raise ValueError naming the first bad entry of a design specification (units as in :func:`design_master`)."""
+    """Check a design specification before any matrix is built.
+
+    Parameters
+    ----------
+    uncertainty, car, delay, zmax, umax, eps, fmax, method
+        As in :func:`design_master` (delay >= 0, the bounds > 0, the box inside the car's masses).
+
+    Raises
+    ------
+    ValueError
+        Naming the first bad entry and its value.
+    """
     check_nonnegative("delay", delay)
     check_positive("zmax", zmax)
     if umax is not None:
@@ -321,14 +329,10 @@ def design_master(
 
     Parameters
     ----------
-    car, actuator : QuarterCar, HydraulicActuator
-        The nominal parameters.
-    uncertainty : Uncertainty
-        The mass box [kg]; the LMIs hold at its four vertices.
-    delay : float
-        Input delay tau [s] (seed: 5 ms).
-    zmax : float
-        Deflection bound [m] of z2 (seed eq. 8).
+    car, actuator, uncertainty : QuarterCar, HydraulicActuator, Uncertainty
+        The nominal parameters and the mass box [kg]; the LMIs hold at its four vertices.
+    delay, zmax : float
+        Input delay tau [s] (seed: 5 ms) and deflection bound [m] of z2 (seed eq. 8).
     umax : float or None
         Bound on |v| = |K x| [m*sqrt(Pa)], as printed in the seed's (10)/(29)
         (the seed calls it a force in N; docs/model.md erratum 13). None: no bound.
@@ -338,25 +342,17 @@ def design_master(
         "seed" (Theorem 2, corrected), "wirtinger" (less conservative), "brl"
         (delay-free bounded real lemma) or "direct" (structured search, no certificate).
     fmax : float, optional
-        Bound on the actuator force |S x5 / eta| [N], an extra z2 row (docs/synthesis.md, sec. 4).
-    solver : str
-        cvxpy SDP solver (default Clarabel).
-    verify : bool
-        Run :func:`verify_design` and raise if it fails.
-    gamma_hi : float
-        Largest gamma searched [1/s].
-    rtol : float
-        Relative tolerance of the gamma bisection.
-    search_delay : bool
-        When infeasible, bisect the largest certified delay for the message.
-    direct_start : array_like, optional
-        Start gain of the direct search (default: an LMI design).
-    direct_margin : float
-        The direct search's rightmost-root margin [1/s].
-    direct_maxiter : int
-        Nelder-Mead iterations of the direct search.
+        Bound on the actuator force |S x5 / eta| [N], an extra z2 row (docs/synthesis.md, sec. 1).
+    solver, verify, search_delay
+        The cvxpy SDP solver (default Clarabel); whether to run :func:`verify_design` and raise if
+        it fails; when infeasible, whether to bisect the largest certified delay for the message.
+    gamma_hi, rtol : float
+        Largest gamma searched [1/s] and relative tolerance of the gamma bisection [-].
+    direct_start, direct_margin, direct_maxiter
+        The direct search's start gain (default: an LMI design), its rightmost-root margin
+        [1/s] and its Nelder-Mead iterations [-].
     grid : int
-        Mass grid n x n of the verification (and of the direct search).
+        Mass grid n x n of the verification (and of the direct search) [-].
     **opts
         To the LMI builder: ``rho``, ``qbar`` for "seed"; ``eps_d`` [s] or "search" for "wirtinger".
 
@@ -436,11 +432,26 @@ def design_master(
 def verify_design(design: MasterDesign, *, grid: int = 3, raise_on_fail: bool = True) -> an.VerificationReport:
     """Re-run the four checks of a design from its returned matrices only.
 
-    1. LMI margins: every block rebuilt in numpy from ``design.variables``
-       (worst eigenvalue must be < 0), and K must equal the gain those variables
-       define (K_bar P_bar^-1 or K_bar X^-1, mapped back through the scaling);
+    1. LMI margins (LMI designs only): every block rebuilt in numpy from ``design.variables``
+       (worst eigenvalue must be < 0), and K must equal the gain those variables define
+       (K_bar P_bar^-1 or K_bar X^-1, mapped back through the scaling);
     2-4. stability on the vertices and a grid, swept H-infinity <= gamma, delay
        margin >= delay (``suspension.analysis.verify``).
+
+    Parameters
+    ----------
+    design, grid, raise_on_fail
+        The design to check; as in :func:`suspension.analysis.verify`, mesh size n (n x n) [-], raise on a failure.
+
+    Returns
+    -------
+    VerificationReport
+        With ``lmi_margin`` set for an LMI design, and a "gain" check when K differs from the variables' gain.
+
+    Raises
+    ------
+    DesignVerificationError
+        If a check fails and ``raise_on_fail``, or K is not finite.
     """
     lmi_m = None
     extra = []

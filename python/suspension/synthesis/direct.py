@@ -16,7 +16,38 @@ __all__ = ["direct_search"]
 
 def direct_search(models, K0: np.ndarray, delay: float, scaling: Scaling, margin: float, maxiter: int, points: int):
     """Nelder-Mead on the scaled gain: minimise max over ``models`` of the swept norm, with a penalty
-    when the spectral abscissa exceeds -margin (a structured, hinfstruct-like search)."""
+    when the spectral abscissa exceeds -margin (a structured, hinfstruct-like search).
+
+    The search runs on the scaled gain K_s (``scaling``) so that the simplex moves all
+    five entries on comparable scales. The result is not a certificate.
+
+    Parameters
+    ----------
+    models : sequence of LinearModel
+        Physical models (not scaled) at the mass points searched over.
+    K0 : numpy.ndarray
+        Start gain on x1..x5 [m*sqrt(Pa) per state unit].
+    delay : float
+        Input delay tau [s].
+    scaling : Scaling
+        Maps the searched K_s to K.
+    margin : float
+        Required distance of the rightmost root from the imaginary axis [1/s].
+    maxiter : int
+        Nelder-Mead iterations [-].
+    points : int
+        Log-spaced points of each objective sweep [-].
+
+    Returns
+    -------
+    K : numpy.ndarray
+        (5,) the best gain [m*sqrt(Pa) per state unit].
+    cost : float
+        Its objective: the max swept norm [1/s], or the penalty 1e3 + 10 (abscissa + margin)
+        (> 1e3) when the root margin is not met.
+    result : scipy.optimize.OptimizeResult
+        The optimiser's result (``success``, ``message``, ...).
+    """
     from scipy.optimize import minimize
 
     pl = [(m.A, m.B, m.B1, m.C1) for m in models]

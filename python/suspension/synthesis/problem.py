@@ -25,6 +25,18 @@ __all__ = [
 
 
 def import_cvxpy():
+    """cvxpy, imported on first use (so that the package imports, and simulates, without it).
+
+    Returns
+    -------
+    module
+        The ``cvxpy`` module.
+
+    Raises
+    ------
+    SolverError
+        If cvxpy is not installed (the message names ``pip install cvxpy clarabel``).
+    """
     try:
         import cvxpy as cp
     except ImportError as exc:  # pragma: no cover - depends on the machine
@@ -33,6 +45,20 @@ def import_cvxpy():
 
 
 def check_solver(cp, solver: str) -> None:
+    """Check that cvxpy has the SDP solver, before a problem is built for it.
+
+    Parameters
+    ----------
+    cp : module
+        The imported ``cvxpy`` module.
+    solver : str
+        The solver's name (case-insensitive), e.g. "CLARABEL" or "SCS".
+
+    Raises
+    ------
+    SolverError
+        If the solver is not installed, with the command that installs it.
+    """
     if solver.upper() not in cp.installed_solvers():
         hint = (
             "pip install clarabel"
@@ -51,6 +77,45 @@ class LMIProblem:
     With delta_lb = delta_c above the optimum the solver stops at delta = delta_c with
     strictly feasible LMIs: a feasibility test at gamma^2 = delta_c that Clarabel
     solves to status optimal (docs/synthesis.md, sec. 6).
+
+    Parameters
+    ----------
+    method : {"seed", "brl", "wirtinger"}
+        The LMI method (:data:`~suspension.synthesis.blocks.BUILDERS`).
+    plants : sequence of Plant
+        The scaled vertex plants.
+    umax : float or None
+        Bound on the scaled input |v_s| [-]; None: no input bound.
+    eps : float
+        Energy level epsilon of the peak bounds [-].
+    solver : str
+        cvxpy SDP solver.
+    margin : float
+        Every block is imposed <= -margin I [-] (scaled units), strictly negative definite.
+    **opts
+        To the block builder (``rho``, ``qbar`` of "seed").
+
+    Attributes
+    ----------
+    problem : cvxpy.Problem
+        The compiled problem.
+    V : dict of str to cvxpy.Variable
+        The decision variables (:func:`~suspension.synthesis.blocks.make_variables`).
+    delta, delta_lb : cvxpy.Variable, cvxpy.Parameter
+        gamma^2 [1/s^2] and its lower bound.
+    par : dict of str to cvxpy.Parameter
+        The delay scalars (:func:`~suspension.synthesis.blocks.delay_scalars`).
+    solves : int
+        Solves so far.
+    solve_time : float
+        Wall time of those solves [s].
+    statuses : list of str
+        The status of each solve ("solver_error" when the solver raised).
+
+    Raises
+    ------
+    SolverError
+        If cvxpy or the solver is missing.
     """
 
     def __init__(self, method: str, plants: Sequence[Plant], umax, eps: float, solver: str, margin: float, **opts):
@@ -81,6 +146,7 @@ class LMIProblem:
         self.statuses: list = []
 
     def values(self) -> dict:
+        """The variables' values of the last solve, as float numpy arrays keyed like ``V``."""
         return {k: np.array(v.value, float) for k, v in self.V.items()}
 
     def _solve(self, delta_lb: float, tau: float, eps_d: float | None) -> str:
@@ -102,7 +168,23 @@ class LMIProblem:
         return status
 
     def guess(self, tau: float, eps_d: float | None = None) -> float | None:
-        """Direct min of delta (delta_lb = 0): a starting guess only."""
+        """Direct min of delta (delta_lb = 0): a starting guess only.
+
+        The LMIs are tight at the minimum, so the solver often stops there at
+        optimal_inaccurate; the value is used to start the bisection, never as a result.
+
+        Parameters
+        ----------
+        tau : float
+            Delay in scaled time [-].
+        eps_d : float, optional
+            Wirtinger's descriptor slack in scaled time [-] (default rule when None).
+
+        Returns
+        -------
+        float or None
+            The minimum of delta = gamma^2 [1/s^2], or None if the solve gave no usable value.
+        """
         status = self._solve(0.0, tau, eps_d)
         d = self.delta.value
         if status in ("optimal", "optimal_inaccurate") and d is not None and np.isfinite(d) and d > 0:
@@ -115,6 +197,27 @@ class LMIProblem:
         A solver status is never trusted alone: 'optimal' points are checked in
         numpy, 'optimal_inaccurate' ones count only if that check passes, and a
         solver failure counts as infeasible (conservative).
+
+        Parameters
+        ----------
+        delta : float
+            gamma^2 to test [1/s^2] (the lower bound delta_lb of the solve).
+        tau : float
+            Delay in scaled time [-].
+        eps_d : float, optional
+            Wirtinger's descriptor slack in scaled time [-] (default rule when None).
+
+        Returns
+        -------
+        feasible : bool
+            True if the solver returned a point with delta <= delta (1 + 1e-7) whose
+            rebuilt blocks are all negative definite.
+        status : str
+            The solver's status.
+        V : dict or None
+            The variables' values (None when the status or the values are unusable).
+        margin : float
+            The worst eigenvalue of the rebuilt blocks [-] (nan without values).
         """
         status = self._solve(delta, tau, eps_d)
         if status not in ("optimal", "optimal_inaccurate"):
@@ -147,6 +250,34 @@ def bisect_gamma(
 
     With a ``guess`` (from a direct min-delta solve) the bracket starts at
     [guess, guess (1 + rtol)] and widens geometrically only if needed.
+
+    Parameters
+    ----------
+    prob : LMIProblem
+        The compiled problem.
+    tau : float
+        Delay in scaled time [-].
+    gamma_hi : float
+        Largest gamma searched [1/s].
+    rtol : float
+        Relative width of the final bracket [-].
+    guess : float, optional
+        A starting gamma [1/s] (the square root of :meth:`LMIProblem.guess`).
+    eps_d : float, optional
+        Wirtinger's descriptor slack in scaled time [-].
+    max_iter : int
+        Most bisection steps [-].
+
+    Returns
+    -------
+    gamma : float or None
+        The smallest certified gamma found [1/s]; None if even ``gamma_hi`` is infeasible.
+    status : str
+        The solver's status at that gamma (or of the failed test at ``gamma_hi``).
+    V : dict or None
+        The variables' values there.
+    margin : float
+        The worst eigenvalue of its rebuilt blocks [-].
     """
     lo, best = 0.0, None
     if guess is not None and 0 < guess < gamma_hi:
@@ -198,9 +329,49 @@ def lmi_design(
 ) -> dict:
     """Minimum-gamma LMI design for generic vertex plants (already scaled by the caller).
 
-    Returns a dict with K (m x n), gamma, variables, status, lmi_margin,
-    solves, solve_time, problem; raises InfeasibleDesignError if even
-    gamma_hi is infeasible.
+    Parameters
+    ----------
+    plants : sequence of Plant
+        The scaled vertex plants.
+    delay : float
+        Delay in scaled time [-] (ignored by "brl").
+    method : {"seed", "brl", "wirtinger"}
+        The LMI method.
+    umax : float, optional
+        Bound on the scaled input |v_s| [-]; None: no input bound.
+    eps : float
+        Energy level epsilon of the peak bounds [-].
+    solver : str
+        cvxpy SDP solver.
+    gamma_hi : float
+        Largest gamma searched [1/s].
+    rtol : float
+        Relative tolerance of the gamma bisection [-].
+    margin : float
+        Strictness of the LMIs, blocks <= -margin I [-].
+    eps_d : float, optional
+        Wirtinger's descriptor slack in scaled time [-] (default 3 tau).
+    guess : bool
+        Start the bisection from a direct min-delta solve.
+    problem : LMIProblem, optional
+        A compiled problem to re-use (its method and plants must be these).
+    **opts
+        To the block builder (``rho``, ``qbar`` of "seed").
+
+    Returns
+    -------
+    dict
+        "K" (m x n, scaled), "gamma" [1/s], "variables", "status", "lmi_margin" [-],
+        "solves", "solve_time" [s], "problem" (the LMIProblem) and "eps_d".
+
+    Raises
+    ------
+    ValueError
+        For an unknown method, or a delay <= 0 with a delay method.
+    InfeasibleDesignError
+        If even ``gamma_hi`` is infeasible.
+    SolverError
+        If cvxpy or the solver is missing.
     """
     if method not in BUILDERS:
         raise ValueError(f"method must be one of {tuple(BUILDERS)}, got {method!r}")
@@ -236,7 +407,24 @@ def lmi_design(
 def search_eps_d(prob: LMIProblem, tau_s: float, lo: float = 0.5, hi: float = 10.0, iters: int = 8) -> float | None:
     """Golden-section search of the Wirtinger slack eps_d in [lo, hi] * tau on log scale, by the min-delta value.
 
-    Returns eps_d in scaled time (None: the default rule, if no trial was feasible).
+    gamma is flat in eps_d over a wide range but rises steeply at its ends
+    (docs/synthesis.md, sec. 5), so a short 1-D search is enough; it assumes one minimum.
+
+    Parameters
+    ----------
+    prob : LMIProblem
+        A compiled "wirtinger" problem.
+    tau_s : float
+        Delay in scaled time [-].
+    lo, hi : float
+        The search range, as multiples of tau [-].
+    iters : int
+        Golden-section steps [-] (one min-delta solve each, cached).
+
+    Returns
+    -------
+    float or None
+        eps_d in scaled time [-] (None: the default rule, if no trial was feasible).
     """
     g = (math.sqrt(5) - 1) / 2
     cache: dict = {}
@@ -260,10 +448,27 @@ def search_eps_d(prob: LMIProblem, tau_s: float, lo: float = 0.5, hi: float = 10
     return math.exp(best) * tau_s if math.isfinite(cache[best]) else None
 
 
-def largest_certified_delay(prob: LMIProblem, delay: float, gamma_hi: float, eps_d=None, steps: int = 7) -> float:
+def largest_certified_delay(prob: LMIProblem, delay: float, gamma_hi: float, steps: int = 7) -> float:
     """Bisection on the delay of feasibility at gamma_hi.
 
     The effort is capped at ``steps`` solves; eps_d follows the default rule.
+    Feasibility is assumed monotone in the delay.
+
+    Parameters
+    ----------
+    prob : LMIProblem
+        The compiled problem.
+    delay : float
+        The upper end of the search, in scaled time [-].
+    gamma_hi : float
+        The gamma at which feasibility is tested [1/s].
+    steps : int
+        Bisection steps [-].
+
+    Returns
+    -------
+    float
+        The largest delay found feasible, in scaled time [-] (0 if none).
     """
     lo, hi = 0.0, float(delay)
     for _ in range(steps):

@@ -13,7 +13,26 @@ __all__ = ["Plant", "Scaling"]
 
 @dataclass(frozen=True, eq=False)
 class Plant:
-    """One vertex: x' = A x + B u(t - tau) + B1 w, z1 = C1 x + D1 u(t - tau), z2 = C2 x (peak rows)."""
+    """One vertex: x' = A x + B u(t - tau) + B1 w, z1 = C1 x + D1 u(t - tau), z2 = C2 x (peak rows).
+
+    The LMI builders read only these six matrices, so a plant may be physical (a
+    :class:`~suspension.analysis.LinearModel`'s) or scaled (:meth:`Scaling.plant`).
+
+    Attributes
+    ----------
+    A : numpy.ndarray
+        (n, n) state matrix.
+    B : numpy.ndarray
+        (n, m) input matrix of the delayed input.
+    B1 : numpy.ndarray
+        (n, nw) disturbance matrix.
+    C1 : numpy.ndarray
+        (nz, n) performance output matrix.
+    D1 : numpy.ndarray
+        (nz, m) feedthrough of the delayed input to z1.
+    C2 : numpy.ndarray
+        (r, n) peak-bounded output rows (r may be 0).
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -24,6 +43,25 @@ class Plant:
 
     @staticmethod
     def make(A, B, B1, C1, D1=None, C2=None) -> Plant:
+        """A Plant from array-likes, reshaped to the shapes of the attributes.
+
+        Parameters
+        ----------
+        A : array_like
+            (n, n) state matrix.
+        B, B1 : array_like
+            Input and disturbance matrices; a flat vector becomes one column.
+        C1 : array_like
+            Performance output matrix; a flat vector becomes one row.
+        D1 : array_like, optional
+            Feedthrough to z1 (default zero).
+        C2 : array_like, optional
+            Peak rows (default none: shape (0, n)).
+
+        Returns
+        -------
+        Plant
+        """
         A = np.atleast_2d(np.asarray(A, float))
         n = A.shape[0]
         B = np.asarray(B, float).reshape(n, -1)
@@ -40,7 +78,20 @@ class Plant:
 
 @dataclass(frozen=True, eq=False)
 class Scaling:
-    """x = T x_s, v = su v_s, t = t0 t_s; K = su K_s T^-1 and gamma is unchanged (see ``plant``)."""
+    """x = T x_s, v = su v_s, t = t0 t_s; K = su K_s T^-1 and gamma is unchanged (see ``plant``).
+
+    The physical problem is badly conditioned (docs/synthesis.md, sec. 6); the LMIs are
+    solved in these scaled coordinates and only K and gamma are mapped back.
+
+    Attributes
+    ----------
+    T : numpy.ndarray
+        (n,) diagonal of the state scaling, x_i = T_i x_s,i, in the unit of x_i.
+    su : float
+        Input scaling v = su v_s [m*sqrt(Pa)].
+    t0 : float
+        Time unit [s]: t = t0 t_s, so the scaled delay is delay / t0.
+    """
 
     T: np.ndarray  # diagonal entries
     su: float
@@ -53,6 +104,19 @@ class Scaling:
         With su = umax the input bound (29) reads |v_s| <= 1; su = 1/|T^-1 B|
         (unit input column) made Clarabel stop at optimal_inaccurate or fail
         much earlier in the gamma bisection (docs/synthesis.md, sec. 6).
+
+        Parameters
+        ----------
+        models : sequence of LinearModel or Plant
+            The physical vertex models (their ``A``).
+        umax : float, optional
+            Bound on |v| [m*sqrt(Pa)]; None gives su = 100.
+        t0 : float
+            Time unit [s] (``design_master`` uses the delay, or 5 ms for a zero delay).
+
+        Returns
+        -------
+        Scaling
         """
         Aabs = sum(np.abs(m.A) for m in models)
         _, (s, _p) = sla.matrix_balance(Aabs, permute=False, separate=True)
@@ -61,9 +125,23 @@ class Scaling:
         return Scaling(T, su, float(t0))
 
     def plant(self, m) -> Plant:
-        """Scaled vertex.  Time t = t0 t_s with w_s = sqrt(t0) w and z1_s = sqrt(t0) z1 keeps
+        """Scaled vertex.
+
+        Time t = t0 t_s with w_s = sqrt(t0) w and z1_s = sqrt(t0) z1 keeps
         ||z1||/||w|| (so gamma), the energy bound of (28)-(29) and K unchanged:
-        A_s = t0 T^-1 A T, B_s = t0 T^-1 B su, B1_s = sqrt(t0) T^-1 B1, C1_s = sqrt(t0) C1 T."""
+        A_s = t0 T^-1 A T, B_s = t0 T^-1 B su, B1_s = sqrt(t0) T^-1 B1, C1_s = sqrt(t0) C1 T,
+        D1_s = sqrt(t0) D1 su and C2_s = C2 T.
+
+        Parameters
+        ----------
+        m : LinearModel or Plant
+            The physical vertex (A, B, B1, C1, D1, C2).
+
+        Returns
+        -------
+        Plant
+            The vertex in the scaled coordinates.
+        """
         T, t0, r = self.T, self.t0, math.sqrt(self.t0)
         return Plant.make(
             t0 * m.A * T[None, :] / T[:, None],
@@ -75,7 +153,31 @@ class Scaling:
         )
 
     def unscale_gain(self, Ks: np.ndarray) -> np.ndarray:
+        """The physical gain K = su K_s T^-1 of a scaled gain (time scaling leaves K unchanged).
+
+        Parameters
+        ----------
+        Ks : numpy.ndarray
+            Gain in the scaled coordinates, n entries [-].
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) gain on x1..x5 [m*sqrt(Pa) per state unit].
+        """
         return self.su * np.asarray(Ks, float).reshape(-1) / self.T
 
     def scale_gain(self, K: np.ndarray) -> np.ndarray:
+        """The scaled gain K_s = K T / su of a physical gain (the inverse of :meth:`unscale_gain`).
+
+        Parameters
+        ----------
+        K : numpy.ndarray
+            Gain on x1..x5 [m*sqrt(Pa) per state unit], n entries.
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) gain in the scaled coordinates [-].
+        """
         return np.asarray(K, float).reshape(-1) * self.T / self.su
