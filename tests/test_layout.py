@@ -15,8 +15,9 @@ PKG = Path(__file__).resolve().parents[1] / "python" / "suspension"
 #: Layers from the bottom: a module may import a module of another group only from a lower layer.
 LAYERS = [
     {"_core", "defaults", "errors", "validation", "serialize", "threads", "plotting"},
-    {"params"},
+    {"params", "files"},
     {"roads", "controllers"},
+    {"stepping"},
     {"simulation"},
     {"analysis"},
     {"synthesis"},

@@ -50,12 +50,10 @@ def as_gain(K: Any, name: str = "MasterSlave.K") -> np.ndarray:
         If K is not five finite real numbers.
     """
     K = getattr(K, "K", K)  # accept a MasterDesign
-    try:
-        k = np.asarray(K, dtype=float).ravel() if np.ndim(K) <= 2 else None
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be 5 real numbers, got {K!r}") from None
-    if k is None or k.shape != (5,) or (np.ndim(K) == 2 and 1 not in np.shape(K)):
+    k = real_array(name, K, ndim=2)
+    if k.size != 5 or (k.ndim == 2 and 1 not in k.shape):
         raise ValueError(f"{name} must have shape (5,) (gains on x1..x5), got shape {np.shape(K)}")
+    k = np.ascontiguousarray(k.ravel())
     if not np.all(np.isfinite(k)):
         raise ValueError(f"{name} must be finite, got {k!r}")
     k.setflags(write=False)

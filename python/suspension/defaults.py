@@ -49,6 +49,9 @@ EPS = 1.0
 BUMP_HEIGHT = 0.06
 BUMP_FREQUENCY = 8.0
 BUMP_SPEED_KMH = 45.0
+#: The same speed [m/s] (45 km/h = 12.5 m/s exactly) and the bump's length [m]: L = v / f = 1.5625 m.
+BUMP_SPEED = 12.5
+BUMP_LENGTH = BUMP_SPEED / BUMP_FREQUENCY
 #: Integration step [s] and run length [s] of a bump run.
 DT = 1e-4
 T_END = 3.0

@@ -1,14 +1,25 @@
-"""Exceptions of the suspension package (master synthesis and its verification).
+"""Exceptions of the suspension package.
 
-They are plain Python classes with no dependency, so that ``suspension.analysis``
-and ``suspension.synthesis`` can both import them without importing each other.
+They are plain Python classes with no dependency, at the bottom of the
+package, so that every module can raise them. Bad input is a ``ValueError``
+(``OutputPathError`` is one); a design without a certificate, a failed
+verification or a failed solver is a ``SuspensionError``; a write that fails
+on the way is a ``WriteError`` (an ``OSError`` too).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["SuspensionError", "InfeasibleDesignError", "DesignVerificationError", "SolverError"]
+__all__ = [
+    "SuspensionError",
+    "InfeasibleDesignError",
+    "DesignVerificationError",
+    "SolverError",
+    "OutputPathError",
+    "WriteError",
+    "ResultsInUseError",
+]
 
 
 class SuspensionError(Exception):
@@ -86,3 +97,42 @@ class SolverError(SuspensionError):
         super().__init__(message)
         self.status = status
         self.solver = solver
+
+
+class OutputPathError(SuspensionError, ValueError):
+    """An output path that cannot be used (a file where a directory is needed, no write permission).
+
+    Raised before any work starts, so that no result is computed only to be lost.
+    """
+
+
+class WriteError(SuspensionError, OSError):
+    """Writing an output file failed on the way (for example a full disk); no partial file is left.
+
+    Parameters
+    ----------
+    message : str
+        Names the file and the reason.
+    path : str, optional
+        The file.
+    """
+
+    def __init__(self, message: str, *, path: str | None = None) -> None:
+        super().__init__(message)
+        self.path = path
+
+
+class ResultsInUseError(SuspensionError, ValueError):
+    """A Monte-Carlo results directory is locked by another process (its PID is in the message).
+
+    Parameters
+    ----------
+    message : str
+        Names the directory and the process that holds it.
+    pid : int, optional
+        The holder's process id, when it could be read.
+    """
+
+    def __init__(self, message: str, *, pid: int | None = None) -> None:
+        super().__init__(message)
+        self.pid = pid

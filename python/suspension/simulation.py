@@ -17,14 +17,10 @@ from . import _core, defaults
 from .controllers import Controller, Passive
 from .params import HydraulicActuator, QuarterCar
 from .roads import Bump, Road
-from .validation import check_nonnegative, check_positive, real_array
+from .stepping import check_decimate, check_delay, check_step, steps_of
+from .validation import check_positive, real_array
 
-__all__ = ["simulate", "SimResult", "Metrics", "steps_of", "check_delay", "check_decimate"]
-
-#: Most steps one run may take (rust/limits.rs).
-MAX_STEPS: int = _core.MAX_STEPS
-#: Most samples a recorded trajectory may keep (rust/limits.rs); use ``decimate`` for longer runs.
-MAX_RECORDED: int = _core.MAX_RECORDED
+__all__ = ["simulate", "SimResult", "Metrics"]
 
 
 @dataclass(frozen=True)
@@ -202,106 +198,6 @@ class SimResult:
         return plot_result(self, ax=ax, quantities=quantities, label=label)
 
 
-def steps_of(t_end: float, dt: float) -> int:
-    """Number of steps of a run of length ``t_end`` at step ``dt``.
-
-    Parameters
-    ----------
-    t_end : float
-        Run length [s].
-    dt : float
-        Integration step [s].
-
-    Returns
-    -------
-    int
-        t_end / dt, rounded (it must be whole to 1e-9 relative).
-
-    Raises
-    ------
-    ValueError
-        Unless t_end is a whole (>= 1) multiple of dt within the step limit :data:`MAX_STEPS`.
-    """
-    check_positive("t_end", t_end)
-    check_positive("dt", dt)
-    ratio = t_end / dt
-    if not ratio < MAX_STEPS + 0.5:
-        raise ValueError(f"t_end={t_end!r} / dt={dt!r} is {ratio:.3g} steps, more than the limit {MAX_STEPS:.0e}")
-    n = round(ratio)
-    if n < 1 or abs(t_end / dt - n) > 1e-9 * max(n, 1):
-        raise ValueError(f"t_end={t_end!r} must be a whole (>= 1) multiple of dt={dt!r}")
-    return int(n)
-
-
-def check_delay(delay: float, dt: float) -> float:
-    """``delay`` checked to be >= 0 and a whole multiple of ``dt``.
-
-    The delay line holds whole steps (docs/model.md sec. 5), so a delay between two
-    multiples of dt is refused rather than rounded.
-
-    Parameters
-    ----------
-    delay : float
-        The master's input delay tau [s].
-    dt : float
-        Integration step [s].
-
-    Returns
-    -------
-    float
-        The delay [s].
-
-    Raises
-    ------
-    ValueError
-        If the delay is not a finite number >= 0, not a whole multiple of dt (to 1e-9
-        relative), or more than :data:`MAX_STEPS` steps.
-    """
-    d = check_nonnegative("delay", delay)
-    ratio = d / dt
-    if not ratio <= MAX_STEPS:
-        raise ValueError(f"delay={delay!r} is {ratio:.3g} steps of dt={dt!r}, more than the limit {MAX_STEPS:.0e}")
-    n = round(ratio)
-    if abs(ratio - n) > 1e-9 * max(n, 1):
-        raise ValueError(f"delay={delay!r} must be a whole multiple of dt={dt!r}")
-    return d
-
-
-def check_decimate(decimate: Any, n_steps: int, t_end: float, dt: float) -> int:
-    """``decimate`` checked to be an integer in [1, MAX_STEPS] that keeps the record within MAX_RECORDED.
-
-    Parameters
-    ----------
-    decimate : int
-        Keep every n-th sample of the trajectory [-].
-    n_steps : int
-        Steps of the run [-].
-    t_end : float
-        Run length [s], only for the error message.
-    dt : float
-        Integration step [s], only for the error message.
-
-    Returns
-    -------
-    int
-        ``decimate`` as a Python int.
-
-    Raises
-    ------
-    ValueError
-        If decimate is not an integer (a bool is refused) in [1, MAX_STEPS], or the run
-        would record more than :data:`MAX_RECORDED` samples.
-    """
-    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or not 1 <= decimate <= MAX_STEPS:
-        raise ValueError(f"decimate must be an integer in [1, {MAX_STEPS:.0e}], got {decimate!r}")
-    if n_steps // int(decimate) + 1 > MAX_RECORDED:
-        raise ValueError(
-            f"t_end={t_end!r} at dt={dt!r} with decimate={decimate!r} would record "
-            f"{n_steps // int(decimate) + 1:.3g} samples, more than {MAX_RECORDED:.0e}; raise decimate"
-        )
-    return int(decimate)
-
-
 def _check_x0(x0: Any) -> list[float] | None:
     if x0 is None:
         return None
@@ -379,6 +275,7 @@ def simulate(
     """
     _check_objects(car, actuator, road, controller)
     n = steps_of(t_end, dt)
+    check_step(dt, car, actuator, controller, road)
     delay = check_delay(delay, dt)
     decimate = check_decimate(decimate, n, t_end, dt)
     check_positive("zmax", zmax)

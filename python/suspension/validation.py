@@ -7,13 +7,27 @@ can use the same rules.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
-__all__ = ["check_finite", "check_positive", "check_nonnegative", "real_array"]
+__all__ = ["check_finite", "check_positive", "check_nonnegative", "check_int", "real_array"]
+
+
+def _is_real_scalar(value: Any) -> bool:
+    """A real number: int, float or a numpy real scalar or 0-d array; never bool, str or complex."""
+    if isinstance(value, bool) or type(value).__name__ == "bool_":
+        return False
+    if isinstance(value, numbers.Real):
+        return True
+    kind = getattr(getattr(value, "dtype", None), "kind", None)
+    return kind in ("i", "u", "f") and getattr(value, "ndim", 1) == 0
 
 
 def check_finite(name: str, value: Any) -> float:
     """``value`` as a finite float.
+
+    One rule for every numeric input of the package: real numbers only, never
+    a bool (True would pass as 1.0), a string ("973") or a complex number.
 
     Parameters
     ----------
@@ -30,16 +44,45 @@ def check_finite(name: str, value: Any) -> float:
     Raises
     ------
     ValueError
-        If ``value`` is a bool, not a real number, or not finite.
+        If ``value`` is not a real number, or not finite.
     """
-    if isinstance(value, bool):  # True would pass as 1.0: almost always a mistake
+    if not _is_real_scalar(value):
         raise ValueError(f"{name} must be a real number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    v = float(value)
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def check_int(name: str, value: Any, lo: int = 0, hi: int | None = None) -> int:
+    """``value`` as an int in [lo, hi].
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, used in the error message.
+    value : Any
+        An integer (a bool, a float or a string is refused).
+    lo : int
+        Smallest value accepted.
+    hi : int, optional
+        Largest value accepted.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter, its value and the range.
+    """
+    if isinstance(value, bool) or type(value).__name__ == "bool_" or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    v = int(value)
+    if v < lo or (hi is not None and v > hi):
+        rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+        raise ValueError(f"{name} must be an integer {rng}, got {value!r}")
     return v
 
 
@@ -103,7 +146,7 @@ def real_array(name: str, value: Any, ndim: int = 1) -> Any:
     name : str
         The parameter's name, used in the error message.
     value : array_like
-        Real numbers (bool and integer arrays are converted).
+        Real numbers (integer arrays are converted; bool, complex and strings are refused).
     ndim : int
         Largest number of dimensions accepted.
 
@@ -115,13 +158,13 @@ def real_array(name: str, value: Any, ndim: int = 1) -> Any:
     Raises
     ------
     ValueError
-        For strings, None, complex numbers, ragged sequences or too many dimensions.
+        For bools, strings, None, complex numbers, ragged sequences or too many dimensions.
     """
     import numpy as np
 
     try:
         a = np.asarray(value)
-        if a.dtype.kind not in "biuf":
+        if a.dtype.kind not in "iuf":  # no bool, complex, string or object arrays
             raise TypeError
         a = a.astype(float)
     except (TypeError, ValueError):

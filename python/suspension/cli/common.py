@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
+import re
 import sys
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NoReturn
+from typing import Any, NoReturn
 
 __all__ = [
     "PROG",
@@ -24,6 +23,8 @@ __all__ = [
     "gain",
     "writable_dir",
     "writable_file",
+    "need_module",
+    "show_progress",
     "stage",
     "add_common",
 ]
@@ -35,8 +36,17 @@ class UsageError(Exception):
     """A bad option or config value: exit status 2 with this one-line message."""
 
 
+#: A negative number, with an exponent too: argparse's own pattern misses "-1e-4", which it then
+#: takes for an option, so that "--dt -1e-4" read as "expected one argument".
+_NEGATIVE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with a one-line error (no usage dump) and exit status 2."""
+    """argparse with a one-line error (no usage dump), exit status 2, and negative numbers as values."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE
 
     def error(self, message: str) -> NoReturn:
         """Stop parsing with a one-line error (``main`` prints it and exits with status 2).
@@ -209,16 +219,6 @@ def gain(text: str) -> list[float]:
     return [_number(p, "gain") for p in parts]
 
 
-def _probe_write(d: str, what: str) -> None:
-    """Create folder ``d`` if needed and check a file can be written in it (else UsageError)."""
-    try:
-        os.makedirs(d, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=d, prefix=".write-test-"):
-            pass
-    except OSError as e:
-        raise UsageError(f"{PROG}: error: cannot write {what}: {e.strerror or e}") from None
-
-
 def writable_dir(path: str) -> str:
     """An output directory, created if needed and checked writable before any work starts.
 
@@ -237,10 +237,15 @@ def writable_dir(path: str) -> str:
     Raises
     ------
     UsageError
-        If the directory cannot be created or written to.
+        If it is a file, or cannot be created or written to.
     """
-    _probe_write(path, f"to output directory {path!r}")
-    return path
+    from ..errors import OutputPathError
+    from ..files import check_output_dir
+
+    try:
+        return check_output_dir(path)
+    except OutputPathError as e:
+        raise UsageError(f"{PROG}: error: {e}") from None
 
 
 def writable_file(path: str) -> str:
@@ -261,10 +266,57 @@ def writable_file(path: str) -> str:
     UsageError
         If the path is a directory, or its folder cannot be created or written to.
     """
-    if os.path.isdir(path):
-        raise UsageError(f"{PROG}: error: output file {path!r} is a directory")
-    _probe_write(os.path.dirname(os.path.abspath(path)), f"output file {path!r}")
-    return path
+    from ..errors import OutputPathError
+    from ..files import check_output_file
+
+    try:
+        return check_output_file(path)
+    except OutputPathError as e:
+        raise UsageError(f"{PROG}: error: {e}") from None
+
+
+def need_module(module: str, option: str, extra: str) -> None:
+    """Refuse an option whose optional dependency is missing, before any work starts.
+
+    Parameters
+    ----------
+    module : str
+        The module the option needs (e.g. "pandas").
+    option : str
+        The option, for the message (e.g. "--csv").
+    extra : str
+        The package extra that installs it (e.g. "pandas").
+
+    Raises
+    ------
+    UsageError
+        Naming the option, the module and the install command.
+    """
+    import importlib.util
+
+    if importlib.util.find_spec(module) is None:
+        raise UsageError(
+            f"{PROG}: error: {option} needs {module}, which is not installed: pip install 'suspension[{extra}]'"
+        )
+
+
+def show_progress(args: argparse.Namespace) -> bool:
+    """Whether to draw progress bars: on a terminal unless --quiet, elsewhere only with --progress.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options (``quiet`` and ``progress`` are read).
+
+    Returns
+    -------
+    bool
+    """
+    if getattr(args, "quiet", False):
+        return False
+    if getattr(args, "progress", False):
+        return True
+    return sys.stderr.isatty()
 
 
 def stage(args: argparse.Namespace) -> Callable[[str], None]:
@@ -300,3 +352,9 @@ def add_common(p: argparse.ArgumentParser) -> None:
         "[<subcommand>] table); the command line wins",
     )
     p.add_argument("--quiet", action="store_true", help="no stage lines or progress bars on stderr")
+    p.add_argument(
+        "--progress",
+        action="store_true",
+        help="progress bars even when stderr is not a terminal (default: only on a terminal)",
+    )
+    p.add_argument("--debug", action="store_true", help="show the Python traceback of an error")

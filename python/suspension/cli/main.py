@@ -19,9 +19,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import traceback
 from collections.abc import Sequence
 from typing import Any
 
+from ..errors import SuspensionError
 from . import design, montecarlo, reproduce, simulate
 from .common import PROG, Command, Parser, UsageError
 
@@ -54,6 +56,7 @@ def build_parser(commands: list[Command] | None = None) -> tuple[argparse.Argume
         "active suspension (after the seed paper, section IV).",
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the Python traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     subs = {}
     for c in commands if commands is not None else COMMANDS:
@@ -121,8 +124,9 @@ def _config_defaults(path: str, name: str, sp: argparse.ArgumentParser) -> dict:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script.
 
-    A usage error, a ValueError of a library check, a broken pipe or Ctrl-C becomes an
-    exit status and one line on stderr rather than a traceback.
+    Every exception becomes one line on stderr and an exit status, never a traceback:
+    bad input (a usage error, a ValueError of a library check) exits 2, a failed design
+    or run (a SuspensionError, an OSError such as a full disk) 1, Ctrl-C 130.
 
     Parameters
     ----------
@@ -133,31 +137,61 @@ def main(argv: Sequence[str] | None = None) -> int:
     -------
     int
         The exit status: 0 ok, 1 failed design or run, 2 bad usage, 130 interrupted.
+        ``--debug`` anywhere on the line also prints the traceback.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
     try:
-        parser, subs = build_parser()
+        return _run(argv)
+    except BaseException as e:
+        if isinstance(e, SystemExit):  # --help, --version
+            return int(e.code or 0) if isinstance(e.code, int) else 0
+        if debug and not isinstance(e, BrokenPipeError):
+            traceback.print_exc()
+        return _exit_status(e)
+
+
+def _run(argv: list[str]) -> int:
+    parser, subs = build_parser()
+    args = parser.parse_args(argv)
+    if not args.command:
+        parser.print_help(sys.stderr)
+        return 2
+    cmd, sp = subs[args.command]
+    if getattr(args, "config", None):
+        sp.set_defaults(**_config_defaults(args.config, args.command, sp))
         args = parser.parse_args(argv)
-        if not args.command:
-            parser.print_help(sys.stderr)
-            return 2
-        cmd, sp = subs[args.command]
-        if getattr(args, "config", None):
-            sp.set_defaults(**_config_defaults(args.config, args.command, sp))
-            args = parser.parse_args(argv)
-        return int(cmd.run(args) or 0)
-    except UsageError as e:
-        print(str(e).splitlines()[0], file=sys.stderr)
-        return 2
-    except ValueError as e:  # a library check on an option combination
-        print(f"{PROG}: error: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # e.g. piped into `head`
+    return int(cmd.run(args) or 0)
+
+
+def _one_line(e: BaseException) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
+def _exit_status(e: BaseException) -> int:
+    """One line on stderr and the exit status: 2 bad input, 1 a failed run, 130 Ctrl-C, 0 a closed pipe."""
+    if isinstance(e, BrokenPipeError):  # e.g. piped into `head`
         try:
             sys.stdout = open(os.devnull, "w")
         except OSError:
             pass
         return 0
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
+    if isinstance(e, KeyboardInterrupt):
+        print(f"{PROG}: interrupted{': ' + _one_line(e) if str(e) else ''}", file=sys.stderr)
         return 130
+    if isinstance(e, UsageError):
+        print(_one_line(e), file=sys.stderr)
+        return 2
+    if isinstance(e, ValueError):  # a library check on an option combination
+        print(f"{PROG}: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+    if isinstance(e, (SuspensionError, OSError, MemoryError)):
+        print(f"{PROG}: {type(e).__name__}: {_one_line(e)}", file=sys.stderr)
+        return 1
+    print(
+        f"{PROG}: internal error ({type(e).__name__}: {_one_line(e)}); run again with --debug for the "
+        "traceback and please report it",
+        file=sys.stderr,
+    )
+    return 1

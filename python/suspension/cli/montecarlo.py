@@ -7,7 +7,22 @@ import math
 from typing import Any
 
 from .. import defaults
-from .common import Command, add_common, gain, nonneg_float, pos_float, pos_int, stage
+from .common import (
+    PROG,
+    Command,
+    UsageError,
+    add_common,
+    gain,
+    need_module,
+    nonneg_float,
+    nonneg_int,
+    pos_float,
+    pos_int,
+    show_progress,
+    stage,
+    writable_dir,
+    writable_file,
+)
 
 __all__ = ["COMMAND"]
 
@@ -34,7 +49,13 @@ def _run_options(p: argparse.ArgumentParser) -> None:
         metavar="ROAD",
         help="bump (the seed's 60 mm, 8 Hz bump), flat, or iso8608:<A..H> (default bump)",
     )
-    p.add_argument("--speed", type=pos_float, default=20.0, metavar="M/S", help="speed on an ISO 8608 road [m/s]")
+    p.add_argument(
+        "--speed",
+        type=pos_float,
+        default=None,
+        metavar="M/S",
+        help="vehicle speed [m/s] on an ISO 8608 road (default 20) or over the bump (default the seed's 12.5)",
+    )
     p.add_argument(
         "--delay",
         type=nonneg_float,
@@ -87,7 +108,7 @@ def _sample_options(p: argparse.ArgumentParser) -> None:
         help="true valve time constant uniform in (1 +- FRAC)/30 s (default 0: nominal)",
     )
     p.add_argument("--method", default="random", choices=["random", "lhs", "sobol"], help="sampler (default random)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sampler and of the random roads (default 0)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed of the sampler and of the random roads (default 0)")
 
 
 def _execution_options(p: argparse.ArgumentParser) -> None:
@@ -127,14 +148,53 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
     add_common(p)
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Every output path and optional dependency, before any run starts."""
+    if args.resume and not args.out:
+        raise UsageError(f"{PROG} montecarlo: error: --resume needs --out DIR (the results directory to continue)")
+    if args.out:
+        writable_dir(args.out)
+    if args.csv:
+        need_module("pandas", "--csv", "pandas")
+        writable_file(args.csv)
+    if args.plot:
+        writable_file(args.plot)
+    if args.dask:
+        need_module("distributed", "--dask", "dask")
+
+
+def _delays(args: argparse.Namespace) -> Any:
+    """The delay of every run, or the grid they are drawn from (--delay-max, --delay-step), checked."""
+    from ..montecarlo import Choice
+
+    if args.delay_max is None:
+        return float(args.delay)
+    n_step = args.delay_step / args.dt
+    if abs(n_step - round(n_step)) > 1e-9 * max(round(n_step), 1):
+        raise UsageError(
+            f"{PROG} montecarlo: error: --delay-step {args.delay_step:g} must be a whole multiple of --dt {args.dt:g}"
+        )
+    if args.delay_max >= args.t_end:
+        raise UsageError(
+            f"{PROG} montecarlo: error: --delay-max {args.delay_max:g} s must be shorter than the run, "
+            f"--t-end {args.t_end:g} s"
+        )
+    k = int(math.floor(args.delay_max / args.delay_step + 1e-9))
+    return Choice([i * round(n_step) * args.dt for i in range(k + 1)])
+
+
 def _montecarlo_run(args: argparse.Namespace) -> int:
+    import io
+
     import numpy as np
 
     from .. import roads
     from ..controllers import SEED_K
-    from ..montecarlo import Choice, Uniform, monte_carlo, sample
+    from ..files import write_atomic
+    from ..montecarlo import Uniform, monte_carlo, sample
     from ..params import QuarterCar, Uncertainty
 
+    _check_outputs(args)
     say = stage(args)
     car = QuarterCar()
     unc = Uncertainty(args.ms_uncertainty, args.mu_uncertainty)
@@ -145,28 +205,27 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
     }
     if args.tau_spread:
         dists["tau"] = Uniform((1 - args.tau_spread) * defaults.VALVE_TAU, (1 + args.tau_spread) * defaults.VALVE_TAU)
-    if args.delay_max is not None:
-        k = int(math.floor(args.delay_max / args.delay_step + 1e-9))
-        dists["delay"] = Choice([round(i * args.delay_step / args.dt) * args.dt for i in range(k + 1)])
-    else:
-        dists["delay"] = float(args.delay)
+    if args.controller == "master-slave":
+        dists["delay"] = _delays(args)
     road = roads.from_string(args.road)
     if isinstance(road, roads.Iso8608):
-        road = roads.Iso8608(road.road_class, args.speed, cutoff=road.cutoff)
+        road = roads.Iso8608(road.road_class, 20.0 if args.speed is None else args.speed, cutoff=road.cutoff)
+    elif isinstance(road, roads.Bump) and args.speed is not None:
+        road = road.at_speed(args.speed)
+    elif args.speed is not None:
+        raise UsageError(
+            f"{PROG} montecarlo: error: --speed is used by a bump or an ISO 8608 road, not by {args.road!r}"
+        )
     ctl = {
         "master-slave": SEED_K if args.gain is None else np.asarray(args.gain),
         "passive": "passive",
         "closed-valve": "closed_valve",
     }[args.controller]
-    if args.controller != "master-slave":
-        dists.pop("delay")
     samples = sample(args.n, dists, method=args.method, seed=args.seed)
     executor = None
     if args.dask:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise ValueError("--dask needs the optional extra: pip install 'suspension[dask]'") from None
+        from distributed import Client
+
         executor = Client(args.dask)
     say(f"{args.n} runs of {args.t_end:g} s at dt {args.dt:g} s on {args.road}, chunks of {args.chunk_size}")
     r = monte_carlo(
@@ -182,17 +241,17 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         resume=args.resume,
         executor=executor,
         threads=args.threads,
-        progress=not args.quiet,
+        progress=show_progress(args),
     )
     print(r.summary())
     if args.csv:
-        r.to_pandas().to_csv(args.csv, index=False)
+        text = r.to_pandas().to_csv(index=False).encode()
+        write_atomic(args.csv, lambda f: f.write(text), "CSV file")
         say(f"wrote {args.csv}")
     if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        r.plot().savefig(args.plot, dpi=100)
+        buf = io.BytesIO()
+        r.plot().savefig(buf, format="png", dpi=100)
+        write_atomic(args.plot, lambda f: f.write(buf.getvalue()), "plot")
         say(f"wrote {args.plot}")
     return 0
 

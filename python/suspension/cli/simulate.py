@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from .. import defaults
 from .common import PROG, Command, UsageError, add_common, gain, nonneg_float, pos_float, pos_int, stage, writable_file
@@ -21,12 +22,20 @@ def _road_options(p: argparse.ArgumentParser) -> None:
         help="bump height [m] (seed: 0.06)",
     )
     p.add_argument(
+        "--bump-length",
+        dest="bump_length",
+        type=pos_float,
+        default=None,
+        metavar="M",
+        help="bump length [m] (seed: 1.5625 m, 8 Hz at 45 km/h); the speed sets how fast it is crossed",
+    )
+    p.add_argument(
         "--bump-frequency",
         dest="bump_frequency",
         type=pos_float,
-        default=8.0,
+        default=None,
         metavar="HZ",
-        help="bump frequency [Hz] (seed: 8)",
+        help="instead of --bump-length: the bump crossed in 1/f s at --speed-kmh [Hz]",
     )
     p.add_argument(
         "--speed-kmh",
@@ -99,16 +108,45 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
     add_common(p)
 
 
+def _write_trajectory(path: str, r: Any) -> None:
+    """The trajectory as .csv (t, states, u, force, tau_hat, body_acc) or .npz, written whole or not at all."""
+    import io
+
+    import numpy as np
+
+    from ..files import write_atomic
+
+    buf = io.BytesIO()
+    if path.endswith(".csv"):
+        cols = np.column_stack([r.t, r.states, r.u, r.force, r.tau_hat, r.body_acc])
+        np.savetxt(buf, cols, delimiter=",", header="t,x1,x2,x3,x4,x5,x6,u,force,tau_hat,body_acc", comments="")
+    else:
+        np.savez(
+            buf,
+            t=r.t,
+            states=r.states,
+            u=r.u,
+            u_desired=r.u_desired,
+            force=r.force,
+            tau_hat=r.tau_hat,
+            body_acc=r.body_acc,
+        )
+    write_atomic(path, lambda f: f.write(buf.getvalue()), "trajectory file")
+
+
 def _simulate_run(args: argparse.Namespace) -> int:
     for f in (args.out, args.plot):
         if f:
             writable_file(f)
     if args.out and not args.out.endswith((".csv", ".npz")):
         raise UsageError(f"{PROG} simulate: error: --out must end in .csv or .npz, got {args.out!r}")
+    import io
+
     import numpy as np
 
     from .. import roads
     from ..controllers import SEED_K, MasterSlave, Passive, ValveCommand
+    from ..files import write_atomic
     from ..params import HydraulicActuator, QuarterCar
     from ..simulation import simulate
 
@@ -124,7 +162,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
         else:
             ctl = MasterSlave(SEED_K if args.gain is None else args.gain, h1=args.h1, gamma_tau=args.gamma_tau)
             delay = args.delay
-        road = roads.bump(args.bump_height, args.bump_frequency, args.speed_kmh / 3.6)
+        road = roads.bump(args.bump_height, args.bump_frequency, args.speed_kmh * defaults.KMH, length=args.bump_length)
         say = stage(args)
         say(f"simulating {args.controller} for {args.t_end:g} s at dt {args.dt:g} s, delay {delay * 1e3:g} ms")
         r = simulate(car, act, ctl, road, t_end=args.t_end, dt=args.dt, delay=delay, decimate=args.decimate)
@@ -135,29 +173,13 @@ def _simulate_run(args: argparse.Namespace) -> int:
     if r.diverged:
         print(f"diverged at t = {r.diverged_at:.4g} s")
     if args.out:
-        cols = np.column_stack([r.t, r.states, r.u, r.force, r.tau_hat, r.body_acc])
-        if args.out.endswith(".csv"):
-            np.savetxt(
-                args.out, cols, delimiter=",", header="t,x1,x2,x3,x4,x5,x6,u,force,tau_hat,body_acc", comments=""
-            )
-        else:
-            np.savez(
-                args.out,
-                t=r.t,
-                states=r.states,
-                u=r.u,
-                u_desired=r.u_desired,
-                force=r.force,
-                tau_hat=r.tau_hat,
-                body_acc=r.body_acc,
-            )
+        _write_trajectory(args.out, r)
         say(f"wrote {args.out}")
     if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
+        buf = io.BytesIO()
         ax = r.plot()
-        np.atleast_1d(ax).ravel()[0].figure.savefig(args.plot, dpi=110, bbox_inches="tight")
+        np.atleast_1d(ax).ravel()[0].figure.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+        write_atomic(args.plot, lambda f: f.write(buf.getvalue()), "plot")
         say(f"wrote {args.plot}")
     return 0
 

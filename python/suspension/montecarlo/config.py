@@ -14,7 +14,7 @@ import numpy as np
 from .. import defaults
 from ..controllers import MasterSlave, Passive, ValveCommand, as_gain
 from ..params import HydraulicActuator, QuarterCar
-from ..roads import ISO8608_CLASSES, Road
+from ..roads import ISO8608_CLASSES, Road, parse_class
 from .sampling import PARAMETERS
 
 __all__ = ["controller_of", "full_inputs", "config_hash", "car_list", "actuator_list", "FLOAT_PARAMS"]
@@ -150,9 +150,10 @@ def _columns(
             v = np.full(n, fill[k], dtype=float)
         out[k] = v
     if "road_class" in cols:
-        rc = np.asarray([str(c).strip().upper() for c in np.asarray(cols["road_class"]).ravel()], dtype="<U1")
-        if rc.size != n:
-            raise ValueError(f"sample column 'road_class' has {rc.size} rows, expected {n}")
+        given = np.asarray(cols["road_class"]).ravel()
+        if given.size != n:
+            raise ValueError(f"sample column 'road_class' has {given.size} rows, expected {n}")
+        rc = np.asarray([parse_class(str(c), f"sample row {i}: road_class") for i, c in enumerate(given)], dtype="<U1")
     else:
         rc = np.full(n, spec.get("road_class", ""), dtype="<U1")
     out["road_class"] = rc
@@ -182,6 +183,7 @@ def _check_road_columns(out: Mapping[str, np.ndarray], cols: Mapping[str, Any], 
                 )
     if kind == "bump":
         _bad(out, "height", ~np.isfinite(out["height"]), "must be finite")
+        _bad(out, "speed", ~np.isfinite(out["speed"]) | (out["speed"] <= 0), "must be finite and > 0")
     elif "height" in cols:
         raise ValueError(f"sample column 'height' needs a bump road, got a {kind} road")
 

@@ -14,11 +14,11 @@ from typing import Any
 import numpy as np
 
 from .. import _core, defaults
-from ..controllers import MasterSlave
+from ..controllers import MasterSlave, Passive, ValveCommand
 from ..params import HydraulicActuator, QuarterCar
-from ..roads import ISO8608_CLASSES, Iso8608, Profile, Road, from_string
-from ..simulation import steps_of
-from ..validation import check_nonnegative, check_positive
+from ..roads import ISO8608_CLASSES, Bump, Iso8608, Profile, Road, from_string
+from ..stepping import check_step, steps_of
+from ..validation import check_int, check_nonnegative, check_positive
 from .config import actuator_list, car_list, config_hash, controller_of, full_inputs
 from .results import METRICS, MonteCarloResult
 from .sampling import check_n, mass_box, table
@@ -50,7 +50,10 @@ def _road_params(task: dict[str, Any], n: int) -> tuple[np.ndarray, list[np.ndar
     rp = np.zeros((n, 3))
     profiles = None
     if kind == "bump":
-        rp[:, 0], rp[:, 1], rp[:, 2] = task["height"], spec["frequency"], spec["start"]
+        # the row's speed crosses the bump of the road's length in 1/f = L / v (docs/model.md M15)
+        speed = np.asarray(task["speed"], float)
+        freq = np.where(speed == spec["speed"], spec["frequency"], speed / spec["length"])
+        rp[:, 0], rp[:, 1], rp[:, 2] = task["height"], freq, spec["start"]
     elif kind == "sine":
         rp[:] = (spec["amplitude"], spec["frequency"], spec["phase"])
     elif kind == "profile":
@@ -147,7 +150,32 @@ def _run_todo(
         )
 
 
+def _check_step(
+    dt: float,
+    inputs: dict[str, np.ndarray],
+    car: QuarterCar,
+    act: HydraulicActuator,
+    road: Road,
+    kind: str,
+    ctrl: MasterSlave | None,
+) -> None:
+    """dt must resolve the fastest run of the table: the lightest masses, the fastest valve, the fastest bump."""
+    fast_car = car.replace(ms=float(inputs["ms"].min()), mu=float(inputs["mu"].min()))
+    fast_act = act.replace(tau=float(inputs["tau"].min()))
+    controller: Any = {"passive": Passive(), "closed_valve": ValveCommand(0.0)}.get(kind, ctrl)
+    if isinstance(road, Bump):
+        road = road.at_speed(float(inputs["speed"].max()))
+    check_step(dt, fast_car, fast_act, controller, road)
+
+
+#: Most core threads per chunk: more than a few per core only adds switching.
+MAX_THREADS = 4 * (os.cpu_count() or 1)
+#: The group widths of the lane kernel (rust/lanes.rs); 1 runs one trajectory at a time.
+LANES = (1, 4, 8, 16, 32)
+
+
 def _check_settings(
+    lanes: Any,
     t_end: float,
     dt: float,
     zmax: float,
@@ -167,10 +195,13 @@ def _check_settings(
     check_positive("force_limit", force_limit)
     check_positive("valve_limit", valve_limit)
     chunk = check_n(chunk_size)
-    if threads is not None and (not isinstance(threads, (int, np.integer)) or threads < 1):
-        raise ValueError(f"threads must be None or an integer >= 1, got {threads!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
-        raise ValueError(f"seed must be an integer in [0, 2**64), got {seed!r}")
+    if threads is not None and not (isinstance(threads, (int, np.integer)) and 1 <= threads <= MAX_THREADS):
+        raise ValueError(
+            f"threads must be an integer in [1, {MAX_THREADS}] (at most 4 per core of this machine), got {threads!r}"
+        )
+    check_int("seed", seed, 0, 2**64 - 1)
+    if lanes is not None and lanes not in LANES:
+        raise ValueError(f"lanes must be None or one of {LANES}, got {lanes!r}")
     return n_steps, chunk
 
 
@@ -319,7 +350,7 @@ def monte_carlo(
     if seed is None:
         seed = int(road.seed) if isinstance(road, Iso8608) else 0
     road = from_string(road)
-    n_steps, chunk_size = _check_settings(t_end, dt, zmax, force_limit, valve_limit, chunk_size, threads, seed)
+    n_steps, chunk_size = _check_settings(lanes, t_end, dt, zmax, force_limit, valve_limit, chunk_size, threads, seed)
     kind, ctrl = controller_of(design_or_K, h1, gamma_tau, tau_hat0, tau_bounds)
     cols = (
         mass_box(check_n(samples), car=car, seed=seed)
@@ -330,6 +361,7 @@ def monte_carlo(
     if delay is not None and "delay" not in cols:
         cols = dict(cols, delay=np.full(n, check_nonnegative("delay", delay)))
     inputs = full_inputs(cols, n, car, act, road, ctrl, dt)
+    _check_step(dt, inputs, car, act, road, kind, ctrl)
     if isinstance(road, Profile):
         road.check_run(n_steps, dt)
     config = _config(kind, ctrl, car, act, road, t_end, dt, n_steps, seed, zmax, force_limit)
@@ -376,9 +408,15 @@ def monte_carlo(
 
     try:
         _run_todo(todo, task, done, executor)
+    except KeyboardInterrupt:
+        kept = sum(c is not None for c in chunks)
+        where = f"; they are in {store.path!r}: resume with resume=True (--resume)" if store is not None else ""
+        raise KeyboardInterrupt(f"{kept} of {n_chunks} chunks finished{where}") from None
     finally:
         if bar is not None:
             bar.close()
+        if store is not None:
+            store.close()
     metrics = {k: np.concatenate([c[k] for c in chunks if c is not None]) for k in METRICS}
     return MonteCarloResult(
         inputs=inputs, metrics=metrics, config=config, valve_limit=float(valve_limit), config_hash=chash

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from .. import defaults
+from ..validation import check_finite, check_int
 
 __all__ = ["METRICS", "MonteCarloResult", "Summary", "wilson_interval", "clopper_pearson_interval"]
 
@@ -244,8 +245,12 @@ class MonteCarloResult:
         """
         if method not in ("clopper-pearson", "wilson"):
             raise ValueError(f"method must be 'clopper-pearson' or 'wilson', got {method!r}")
-        if not 0 < level < 1:
+        if not 0 < check_finite("level", level) < 1:
             raise ValueError(f"level must lie in (0, 1), got {level!r}")
+        worst = check_int("worst", worst, 0)
+        ps = [check_finite("percentiles", p) for p in percentiles]
+        if any(not 0 <= p <= 100 for p in ps):
+            raise ValueError(f"percentiles must lie in [0, 100], got {list(percentiles)!r}")
         ci = clopper_pearson_interval if method == "clopper-pearson" else wilson_interval
         n = self.n
         cons = {}

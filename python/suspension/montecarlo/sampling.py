@@ -14,6 +14,7 @@ from typing import Any, Union
 import numpy as np
 
 from ..params import QuarterCar, Uncertainty
+from ..validation import check_int
 
 __all__ = [
     "PARAMETERS",
@@ -203,6 +204,7 @@ def sample(
         For a bad n, an unknown column or an unknown method.
     """
     n = check_n(n)
+    seed = check_int("seed", seed, 0, 2**64 - 1)
     check_columns(dists)
     random = {k: v for k, v in dists.items() if isinstance(v, (Uniform, Normal, Choice))}
     d = len(random)
@@ -303,6 +305,8 @@ def table(data: Any) -> dict[str, np.ndarray]:
     lens = {k: v.shape for k, v in cols.items()}
     if not cols or len({v.size for v in cols.values()}) != 1 or any(v.ndim != 1 for v in cols.values()):
         raise ValueError(f"sample columns must be 1-D and of one length, got shapes {lens}")
+    if next(iter(cols.values())).size == 0:
+        raise ValueError(f"the sample table has no rows (columns {list(cols)}): give at least one run")
     return cols
 
 

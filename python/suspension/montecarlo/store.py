@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from .. import defaults
+from ..errors import ResultsInUseError
+from ..files import check_output_dir, write_atomic
 from .results import METRICS, MonteCarloResult
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "Store", "load"]
@@ -32,18 +33,93 @@ def _savez(f: Any, arrays: Mapping[str, np.ndarray]) -> None:
     save(f, **arrays)
 
 
+def _lock(path: str) -> Any:
+    """Hold an exclusive lock on ``path``/.lock; ResultsInUseError naming the holder's PID if taken."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no locking
+        return None
+    lp = os.path.join(path, ".lock")
+    f = open(lp, "a+")
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.seek(0)
+        text = f.read().strip()
+        f.close()
+        pid = int(text) if text.isdigit() else None
+        who = f"process {pid}" if pid is not None else "another process"
+        raise ResultsInUseError(
+            f"results directory {path!r} is in use by {who} (lock file {lp}); wait for it to finish, or use "
+            "another directory",
+            pid=pid,
+        ) from None
+    f.seek(0)
+    f.truncate()
+    f.write(str(os.getpid()))
+    f.flush()
+    return f
+
+
+def _read_manifest(path: str) -> dict[str, Any]:
+    mpath = os.path.join(path, "manifest.json")
+    if not os.path.exists(mpath):
+        raise ValueError(f"results directory {path!r} is not empty and has no manifest.json: refusing to write into it")
+    try:
+        with open(mpath, encoding="utf-8") as f:
+            old = json.load(f)
+    except (OSError, ValueError) as e:
+        raise ValueError(f"results directory {path!r}: manifest.json is corrupt ({e})") from None
+    if not isinstance(old, dict) or old.get("format") != FORMAT:
+        raise ValueError(f"results directory {path!r}: manifest.json is not a {FORMAT} manifest")
+    return old
+
+
+def _differences(old: dict[str, Any], new: dict[str, Any]) -> str:
+    """The settings in which a directory's run and this run differ, in words ("" if none)."""
+    if old.get("format_version") != new["format_version"]:
+        return f"its format version is {old.get('format_version')!r}, this package writes {new['format_version']!r}"
+    parts = [f"{k} {old.get(k)!r} there, {new[k]!r} here" for k in ("n", "chunk_size") if old.get(k) != new[k]]
+    oc, nc = old.get("config") or {}, new["config"]
+    parts += [f"{k} {oc.get(k)!r} there, {nc[k]!r} here" for k in sorted(nc) if oc.get(k) != nc[k]]
+    if not parts and old.get("config_hash") != new["config_hash"]:
+        parts.append("the sample table (the per-run parameters) differs")
+    return "; ".join(parts)
+
+
+def _check_inputs(path: str, ipath: str, inputs: Mapping[str, np.ndarray]) -> None:
+    """A resumed directory's inputs.npz must read back and hold this run's columns."""
+    try:
+        with np.load(ipath, allow_pickle=False) as z:
+            got = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise ValueError(
+            f"results directory {path!r}: inputs.npz cannot be read back ({e}); it cannot be resumed"
+        ) from None
+    def same(a: np.ndarray, b: np.ndarray) -> bool:
+        return np.array_equal(a, b, equal_nan=a.dtype.kind == "f" and b.dtype.kind == "f")
+
+    if set(got) != set(inputs) or any(not same(got[k], np.asarray(inputs[k])) for k in inputs):
+        raise ValueError(
+            f"results directory {path!r}: inputs.npz does not hold this run's inputs; it cannot be resumed"
+        )
+
+
 class Store:
     """A results directory: manifest.json, inputs.npz and chunk_NNNNNN.npz files.
 
     A new (or empty) directory gets the manifest and the inputs; an existing one is
-    resumed only if its manifest matches this run's.
+    resumed only if its manifest and its inputs match this run's, and every file it
+    holds can be read back. The directory is locked (``fcntl.flock`` on ``.lock``,
+    released by the operating system if the process dies) for as long as the store is
+    open, so that a second writer is refused instead of corrupting it.
 
     Parameters
     ----------
     path : str or os.PathLike
         The directory (created if missing).
     manifest : dict
-        This run's manifest (format, version, config_hash, n, chunk_size, ...).
+        This run's manifest (format, version, config_hash, n, chunk_size, config, ...).
     inputs : mapping of str to numpy.ndarray
         The full input columns, written to inputs.npz.
     resume : bool
@@ -51,54 +127,64 @@ class Store:
 
     Raises
     ------
+    OutputPathError
+        If the path is a file or cannot be written.
+    ResultsInUseError
+        If another process holds the directory (its PID is named).
     ValueError
         If the directory is not empty and has no valid manifest, holds a run and ``resume``
-        is False, or belongs to another run (format version, config hash, n or chunk size).
+        is False, belongs to another run (the settings that differ are named), or holds a
+        file that cannot be read back.
     """
 
     def __init__(
         self, path: str | os.PathLike[str], manifest: dict[str, Any], inputs: Mapping[str, np.ndarray], resume: bool
     ) -> None:
-        self.path = os.fspath(path)
+        self.path = check_output_dir(path, "results directory")
         self.manifest = manifest
+        self._lock = _lock(self.path)
+        try:
+            self._open(inputs, resume)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, inputs: Mapping[str, np.ndarray], resume: bool) -> None:
         mpath = os.path.join(self.path, "manifest.json")
-        if os.path.isdir(self.path) and [f for f in os.listdir(self.path) if not f.startswith(".tmp-")]:
-            if not os.path.exists(mpath):
-                raise ValueError(
-                    f"results directory {self.path!r} is not empty and has no manifest.json: refusing to write into it"
-                )
-            try:
-                with open(mpath) as f:
-                    old = json.load(f)
-            except (OSError, ValueError) as e:
-                raise ValueError(f"results directory {self.path!r}: manifest.json is corrupt ({e})") from None
-            if not isinstance(old, dict) or old.get("format") != FORMAT:
-                raise ValueError(f"results directory {self.path!r}: manifest.json is not a {FORMAT} manifest")
-            if not resume:
-                raise ValueError(
-                    f"results directory {self.path!r} already holds a Monte-Carlo run: pass "
-                    f"resume=True to continue it, or choose another directory"
-                )
-            for k in ("format_version", "config_hash", "n", "chunk_size"):
-                if old.get(k) != manifest[k]:
-                    raise ValueError(
-                        f"results directory {self.path!r} belongs to another run: its {k} is "
-                        f"{old.get(k)!r}, this run's is {manifest[k]!r}"
-                    )
-            # A write cut short by a killed process leaves a temporary file that was never
-            # renamed into place: it holds nothing valid, so a resume clears it.
-            for name in os.listdir(self.path):
-                if name.startswith(".tmp-") and name.endswith(".part"):
-                    try:
-                        os.unlink(os.path.join(self.path, name))
-                    except OSError:
-                        pass
-            if not os.path.exists(os.path.join(self.path, "inputs.npz")):  # killed right after the manifest
-                self._atomic(os.path.join(self.path, "inputs.npz"), lambda f: _savez(f, inputs))
+        if not [f for f in os.listdir(self.path) if not f.startswith(".")]:
+            write_atomic(
+                mpath, lambda f: f.write(json.dumps(self.manifest, indent=2, sort_keys=True).encode()), "manifest"
+            )
+            write_atomic(os.path.join(self.path, "inputs.npz"), lambda f: _savez(f, inputs), "inputs file")
+            return
+        old = _read_manifest(self.path)
+        if not resume:
+            raise ValueError(
+                f"results directory {self.path!r} already holds a Monte-Carlo run: resume it (resume=True, or "
+                f"--resume on the command line) or choose another directory"
+            )
+        diff = _differences(old, self.manifest)
+        if diff:
+            raise ValueError(f"results directory {self.path!r} belongs to another run: {diff}")
+        # A write cut short by a killed process leaves a temporary file that was never renamed
+        # into place: it holds nothing valid, and no other writer runs (we hold the lock).
+        for name in os.listdir(self.path):
+            if name.startswith(".tmp-") and name.endswith(".part"):
+                try:
+                    os.unlink(os.path.join(self.path, name))
+                except OSError:
+                    pass
+        ipath = os.path.join(self.path, "inputs.npz")
+        if not os.path.exists(ipath):  # killed right after the manifest
+            write_atomic(ipath, lambda f: _savez(f, inputs), "inputs file")
         else:
-            os.makedirs(self.path, exist_ok=True)
-            self._atomic(mpath, lambda f: f.write(json.dumps(manifest, indent=2, sort_keys=True).encode()))
-            self._atomic(os.path.join(self.path, "inputs.npz"), lambda f: _savez(f, inputs))
+            _check_inputs(self.path, ipath, inputs)
+
+    def close(self) -> None:
+        """Release the directory's lock (also released when the process ends)."""
+        lock, self._lock = getattr(self, "_lock", None), None
+        if lock is not None:
+            lock.close()
 
     def chunk_path(self, j: int) -> str:
         """The file of chunk ``j``.
@@ -114,21 +200,6 @@ class Store:
             ``<path>/chunk_<j, six digits>.npz``.
         """
         return os.path.join(self.path, f"chunk_{j:06d}.npz")
-
-    def _atomic(self, final: str, write: Callable) -> None:
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".part", dir=self.path)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                write(f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, final)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
 
     def load(self, j: int, size: int) -> dict | None:
         """The metrics of chunk ``j`` if its file exists.
@@ -181,10 +252,8 @@ class Store:
         metrics : mapping of str to numpy.ndarray
             The chunk's metrics (:func:`~suspension.montecarlo.engine.run_chunk`).
         """
-        self._atomic(
-            self.chunk_path(j),
-            lambda f: _savez(f, {"config_hash": np.asarray(self.manifest["config_hash"]), **metrics}),
-        )
+        arrays = {"config_hash": np.asarray(self.manifest["config_hash"]), **metrics}
+        write_atomic(self.chunk_path(j), lambda f: _savez(f, arrays), "chunk file")
 
 
 def load(path: str | os.PathLike, valve_limit: float = defaults.VALVE_LIMIT) -> MonteCarloResult:

@@ -10,12 +10,15 @@ saves them all; :data:`FIGURES` maps a short name to (file name, function).
 
 from __future__ import annotations
 
+import io
 import math
 import os
+from typing import Any
 
 import numpy as np
 
 from .. import analysis as an
+from ..files import write_atomic
 from ..plotting import pyplot
 
 __all__ = ["FIGURES", "write_all"]
@@ -373,6 +376,10 @@ FIGURES = {
 }
 
 
+def _writer(data: bytes) -> Any:
+    return lambda f: f.write(data)
+
+
 def write_all(rep, out_dir: str, progress: bool = False, dpi: int = 110) -> list[str]:
     """Draw and save every figure of :data:`FIGURES` to ``out_dir``.
 
@@ -403,7 +410,9 @@ def write_all(rep, out_dir: str, progress: bool = False, dpi: int = 110) -> list
     for _key, (fname, fn) in tqdm(list(FIGURES.items()), desc="figures", disable=not progress, leave=False):
         fig = fn(rep)
         p = os.path.join(out_dir, fname)
-        fig.savefig(p, dpi=dpi, bbox_inches="tight")
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
         plt.close(fig)
+        write_atomic(p, _writer(buf.getvalue()), "figure")
         paths.append(p)
     return paths

@@ -13,6 +13,7 @@ import numpy as np
 
 from .. import defaults
 from ..controllers import SEED_K
+from ..files import write_text
 from ..serialize import to_jsonable
 from .config import SEED_CLAIMS
 from .markdown import markdown
@@ -469,7 +470,6 @@ def write_report(report: dict[str, Any], out_dir: str) -> None:
     ValueError
         If the report holds a non-finite float (``json.dump(..., allow_nan=False)``).
     """
-    with open(os.path.join(out_dir, "report.json"), "w", encoding="utf-8") as f:
-        json.dump(report, f, indent=1, allow_nan=False)
-    with open(os.path.join(out_dir, "report.md"), "w", encoding="utf-8") as f:
-        f.write(markdown(report))
+    text = json.dumps(report, indent=1, allow_nan=False)
+    write_text(os.path.join(out_dir, "report.json"), text, "report")
+    write_text(os.path.join(out_dir, "report.md"), markdown(report), "report")
