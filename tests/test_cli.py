@@ -108,7 +108,7 @@ def test_simulate_and_design_happy_paths(tmp_path):
     assert "max_deflection" in out and (tmp_path / "r.csv").exists()
     rc, out, err = run(["design", "--delay", "0.002", "--verify-grid", "0", "--json", "d.json"], tmp_path)
     assert rc == 0, err
-    d = json.loads((tmp_path / "d.json").read_text())
+    d = json.loads((tmp_path / "d.json").read_text())["design"]
     assert len(d["K"]) == 5 and d["verification"]["passed"]
     rc, out, err = run(["design", "--delay", "0.005", "--verify-grid", "0"], tmp_path)
     assert rc == 1 and "InfeasibleDesignError" in err

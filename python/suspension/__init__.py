@@ -30,6 +30,7 @@ _NAMES = {
     "ISO8608": ".montecarlo",
     "design_master": ".synthesis",
     "MasterDesign": ".synthesis",
+    "load_design": ".synthesis",
     "InfeasibleDesignError": ".errors",
     "DesignVerificationError": ".errors",
     "SolverError": ".errors",
@@ -66,6 +67,7 @@ __all__ = [
     "ISO8608",
     "design_master",
     "MasterDesign",
+    "load_design",
     "InfeasibleDesignError",
     "DesignVerificationError",
     "SolverError",
@@ -96,4 +98,4 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .params import HydraulicActuator, QuarterCar, Uncertainty
     from .reproduction import reproduce
     from .simulation import Metrics, SimResult, simulate
-    from .synthesis import MasterDesign, design_master
+    from .synthesis import MasterDesign, design_master, load_design

@@ -229,7 +229,7 @@ def simulate(
     *,
     decimate: int = 1,
     zmax: float = defaults.ZMAX,
-    force_limit: float = defaults.FORCE_LIMIT,
+    force_limit: float | None = None,
     x0: np.ndarray | None = None,
 ) -> SimResult:
     """Integrate the hydraulic quarter car (docs/model.md eqs. M1-M6) in closed loop.
@@ -258,8 +258,8 @@ def simulate(
         Keep every n-th sample of the trajectory (the metrics use every step).
     zmax : float
         Deflection bound [m] of the reported deflection ratio.
-    force_limit : float
-        Force scale [N] of the reported force ratio.
+    force_limit : float, optional
+        Force scale [N] of the reported force ratio (default: the actuator's authority Ps*S).
     x0 : array_like, optional
         Initial state, 6 numbers [x1 m, x2 m, x3 m/s, x4 m/s, x5 = eta P_L (eta * Pa), x6 m];
         default rest. With Passive, x5 and x6 are taken as 0.
@@ -279,7 +279,7 @@ def simulate(
     delay = check_delay(delay, dt)
     decimate = check_decimate(decimate, n, t_end, dt)
     check_positive("zmax", zmax)
-    check_positive("force_limit", force_limit)
+    force_limit = actuator.max_force if force_limit is None else check_positive("force_limit", force_limit)
     x0l = _check_x0(x0)
     kind, params, prof = road.core_road(n, dt)
     code, kw = controller.core_controller(n, dt)

@@ -149,14 +149,19 @@ def max_step(car: QuarterCar, actuator: HydraulicActuator, controller: Any, road
     oil = 0.0 if passive else actuator.alpha * actuator.area * actuator.area
     w2 = (car.ks + car.kt + oil) / car.mu + (car.ks + oil) / car.ms  # inf for absurd inputs, never nan
     w = math.sqrt(w2) if math.isfinite(w2) else math.inf
-    limits = [(0.5 / w, f"the fastest mode of the car ({w:.0f} rad/s{'' if passive else ', the hydraulic lock'})")]
+    limits = [
+        (
+            0.5 / w if w > 0 else math.inf,
+            f"the fastest mode of the car ({w:.0f} rad/s{'' if passive else ', the hydraulic lock'})",
+        )
+    ]
     if not passive:
         limits.append((0.5 * actuator.tau, f"the valve time constant {actuator.tau:.4g} s"))
     h1 = getattr(controller, "h1", None)
     if h1 is not None:
         limits.append((0.5 / h1, f"the slave's error decay rate h1 = {h1:g} 1/s"))
     f = getattr(road, "frequency", None)
-    if f is not None:
+    if f is not None and f > 0:
         limits.append((1.0 / (20.0 * f), f"the road's {f:g} Hz ({'bump' if road.kind == 'bump' else 'period'})"))
     limits.append((0.005 * (1.0 - 1e-9), "the ISO 2631 Wk filter (dt < 5 ms)"))
     return min(limits)

@@ -27,6 +27,8 @@ __all__ = [
     "show_progress",
     "stage",
     "add_common",
+    "add_master_options",
+    "master_for",
 ]
 
 PROG = "suspension"
@@ -195,24 +197,27 @@ def nonneg_int(text: str) -> int:
     return _int_at_least(text, 0)
 
 
-def gain(text: str) -> list[float]:
+def gain(text: str) -> list[float] | str:
     """A master gain from "K1,K2,K3,K4,K5" (argparse ``type=``), on x1..x5 [m*sqrt(Pa) per state unit].
 
     Parameters
     ----------
     text : str
-        Five comma-separated finite numbers (spaces are ignored).
+        Five comma-separated finite numbers (spaces are ignored), or "seed" for the
+        seed's published K.
 
     Returns
     -------
-    list of float
-        The five gains.
+    list of float or str
+        The five gains, or "seed".
 
     Raises
     ------
     argparse.ArgumentTypeError
         Unless there are exactly five finite numbers.
     """
+    if str(text).strip().lower() == "seed":
+        return "seed"
     parts = [p for p in str(text).replace(" ", "").split(",") if p]
     if len(parts) != 5:
         raise argparse.ArgumentTypeError(f"expected 5 comma-separated gains on x1..x5, got {text!r}")
@@ -273,6 +278,91 @@ def writable_file(path: str) -> str:
         return check_output_file(path)
     except OutputPathError as e:
         raise UsageError(f"{PROG}: error: {e}") from None
+
+
+def add_master_options(p: argparse.ArgumentParser) -> None:
+    """--gain and --design: which master the runs use (default: the package's certified design).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand's parser.
+    """
+    p.add_argument(
+        "--gain",
+        type=gain,
+        default=None,
+        metavar="K1,..,K5",
+        help="master gain on x1..x5 [m*sqrt(Pa) per state unit], or 'seed' for the seed's published K "
+        "(unstable beyond 3.5 ms); default: the package's certified design for --delay",
+    )
+    p.add_argument(
+        "--design",
+        default=None,
+        metavar="FILE.json",
+        help="a design file written by 'suspension design --out' (its gain, checked on loading)",
+    )
+
+
+def master_for(args: argparse.Namespace, delay: float, say: Callable[[str], None]) -> Any:
+    """The master gain (or design) of a run at ``delay`` [s], from --gain / --design or the default.
+
+    Without either, the package's certified design for the delay is used, never the seed's
+    published K silently. A gain given by hand is checked at the delay and a warning names an
+    unstable loop; a design used away from its delay warns with its delay margin.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options (``gain`` and ``design`` are read).
+    delay : float
+        The delay [s] the runs use.
+    say : callable
+        The stage-line printer.
+
+    Returns
+    -------
+    numpy.ndarray or MasterDesign
+        What ``MasterSlave`` or ``monte_carlo`` take.
+    """
+    import warnings
+
+    from ..stepping import check_delay
+
+    check_delay(delay, args.dt)  # a bad delay is bad input, found before any design
+    if args.gain is not None and args.design is not None:
+        raise UsageError(f"{PROG} {args.command}: error: give --gain or --design, not both")
+    if args.design is not None:
+        from ..synthesis import load_design
+
+        d = load_design(args.design)
+        d.warn_if_delay_differs(delay)
+        say(f"master: {d.method} design from {args.design} (gamma {d.gamma:.4g}, verified at {d.delay * 1e3:g} ms)")
+        return d
+    if args.gain is None:
+        from ..synthesis.shipped import default_design
+
+        d = default_design(delay)
+        say(
+            f"master: the package's certified {d.method} design for {delay * 1e3:g} ms (gamma {d.gamma:.4g}); "
+            "--gain or --design to choose another"
+        )
+        return d
+    import numpy as np
+
+    from ..analysis import verify
+    from ..controllers import SEED_K
+
+    K = SEED_K if args.gain == "seed" else np.asarray(args.gain, float)
+    rep = verify(K, delay=delay, raise_on_fail=False)
+    if rep.worst_root >= 0:
+        who = "the seed's published K" if args.gain == "seed" else "this gain"
+        warnings.warn(
+            f"{who} is unstable at {delay * 1e3:g} ms (rightmost root {rep.worst_root:+.3g} 1/s; its "
+            f"delay margin is {rep.delay_margin * 1e3:.3g} ms): expect the run to diverge",
+            stacklevel=2,
+        )
+    return K
 
 
 def need_module(module: str, option: str, extra: str) -> None:

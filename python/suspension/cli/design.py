@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from .. import defaults
@@ -66,11 +65,13 @@ def _design_args(p: argparse.ArgumentParser) -> None:
         help="mass grid n x n of the verification [-] (default 3)",
     )
     p.add_argument(
+        "--out",
         "--json",
         dest="json_out",
         default=None,
-        metavar="FILE",
-        help="also write K, gamma and the verification to this JSON file",
+        metavar="FILE.json",
+        help="write the design file (gain, method, delay, spec, gamma, verification, version) that "
+        "'suspension simulate --design' and 'suspension montecarlo --design' read",
     )
     add_common(p)
 
@@ -80,7 +81,6 @@ def _design_run(args: argparse.Namespace) -> int:
         writable_file(args.json_out)
     from ..errors import DesignVerificationError, InfeasibleDesignError, SolverError
     from ..params import HydraulicActuator, QuarterCar, Uncertainty
-    from ..serialize import to_jsonable
     from ..synthesis import design_master
     from ..threads import blas_threads
 
@@ -112,24 +112,7 @@ def _design_run(args: argparse.Namespace) -> int:
     print(d.summary())
     print("K = [" + ", ".join(f"{v:.6g}" for v in d.K) + "]")
     if args.json_out:
-        with open(args.json_out, "w", encoding="utf-8") as f:
-            ver = None if d.verification is None else d.verification.as_dict()
-            json.dump(
-                to_jsonable(
-                    {
-                        "method": d.method,
-                        "delay": d.delay,
-                        "gamma": d.gamma,
-                        "K": d.K,
-                        "certificate": d.certificate,
-                        "status": d.status,
-                        "notes": d.notes,
-                        "verification": ver,
-                    }
-                ),
-                f,
-                indent=1,
-            )
+        d.save(args.json_out)
         say(f"wrote {args.json_out}")
     return 0
 

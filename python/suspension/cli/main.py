@@ -20,6 +20,7 @@ import argparse
 import os
 import sys
 import traceback
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -151,7 +152,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _exit_status(e)
 
 
+def _one_line_warning(
+    message: Any, category: Any, filename: str, lineno: int, file: Any = None, line: Any = None
+) -> None:
+    print(f"{PROG}: warning: {message}", file=sys.stderr)
+
+
 def _run(argv: list[str]) -> int:
+    warnings.showwarning = _one_line_warning  # a warning is one line on stderr, not a source listing
     parser, subs = build_parser()
     args = parser.parse_args(argv)
     if not args.command:

@@ -12,7 +12,8 @@ from .common import (
     Command,
     UsageError,
     add_common,
-    gain,
+    add_master_options,
+    master_for,
     need_module,
     nonneg_float,
     nonneg_int,
@@ -36,13 +37,7 @@ def _run_options(p: argparse.ArgumentParser) -> None:
         choices=["master-slave", "passive", "closed-valve"],
         help="controller of every run (default: master-slave with --gain)",
     )
-    p.add_argument(
-        "--gain",
-        type=gain,
-        default=None,
-        metavar="K1,..,K5",
-        help="master gain on x1..x5 (default: the seed's published K)",
-    )
+    add_master_options(p)
     p.add_argument(
         "--road",
         default="bump",
@@ -186,10 +181,7 @@ def _delays(args: argparse.Namespace) -> Any:
 def _montecarlo_run(args: argparse.Namespace) -> int:
     import io
 
-    import numpy as np
-
     from .. import roads
-    from ..controllers import SEED_K
     from ..files import write_atomic
     from ..montecarlo import Uniform, monte_carlo, sample
     from ..params import QuarterCar, Uncertainty
@@ -216,11 +208,9 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         raise UsageError(
             f"{PROG} montecarlo: error: --speed is used by a bump or an ISO 8608 road, not by {args.road!r}"
         )
-    ctl = {
-        "master-slave": SEED_K if args.gain is None else np.asarray(args.gain),
-        "passive": "passive",
-        "closed-valve": "closed_valve",
-    }[args.controller]
+    ctl: Any = {"passive": "passive", "closed-valve": "closed_valve"}.get(args.controller)
+    if args.controller == "master-slave":
+        ctl = master_for(args, args.delay if args.delay_max is None else args.delay_max, say)
     samples = sample(args.n, dists, method=args.method, seed=args.seed)
     executor = None
     if args.dask:

@@ -6,7 +6,19 @@ import argparse
 from typing import Any
 
 from .. import defaults
-from .common import PROG, Command, UsageError, add_common, gain, nonneg_float, pos_float, pos_int, stage, writable_file
+from .common import (
+    PROG,
+    Command,
+    UsageError,
+    add_common,
+    add_master_options,
+    master_for,
+    nonneg_float,
+    pos_float,
+    pos_int,
+    stage,
+    writable_file,
+)
 
 __all__ = ["COMMAND"]
 
@@ -55,13 +67,7 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         help="master-slave (gain --gain, delay --delay), passive (no actuator) or closed-valve "
         "(u = 0, the seed's open loop) (default: master-slave)",
     )
-    p.add_argument(
-        "--gain",
-        type=gain,
-        default=None,
-        metavar="K1,..,K5",
-        help="master gain on x1..x5 [m*sqrt(Pa) per state unit] (default: the seed's published K)",
-    )
+    add_master_options(p)
     p.add_argument(
         "--delay",
         type=nonneg_float,
@@ -145,13 +151,14 @@ def _simulate_run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .. import roads
-    from ..controllers import SEED_K, MasterSlave, Passive, ValveCommand
+    from ..controllers import MasterSlave, Passive, ValveCommand
     from ..files import write_atomic
     from ..params import HydraulicActuator, QuarterCar
     from ..simulation import simulate
 
     car = QuarterCar()
     ctl: Passive | ValveCommand | MasterSlave
+    say = stage(args)
     try:
         car = car.replace(ms=args.ms or car.ms, mu=args.mu or car.mu)
         act = HydraulicActuator(tau=args.valve_tau)
@@ -160,18 +167,21 @@ def _simulate_run(args: argparse.Namespace) -> int:
         elif args.controller == "closed-valve":
             ctl, delay = ValveCommand(0.0), 0.0
         else:
-            ctl = MasterSlave(SEED_K if args.gain is None else args.gain, h1=args.h1, gamma_tau=args.gamma_tau)
             delay = args.delay
+            ctl = MasterSlave(master_for(args, delay, say), h1=args.h1, gamma_tau=args.gamma_tau)
         road = roads.bump(args.bump_height, args.bump_frequency, args.speed_kmh * defaults.KMH, length=args.bump_length)
-        say = stage(args)
         say(f"simulating {args.controller} for {args.t_end:g} s at dt {args.dt:g} s, delay {delay * 1e3:g} ms")
         r = simulate(car, act, ctl, road, t_end=args.t_end, dt=args.dt, delay=delay, decimate=args.decimate)
     except ValueError as e:
         raise UsageError(f"{PROG} simulate: error: {e}") from None
-    for k, v in r.metrics.as_dict().items():
-        print(f"{k} = {v}")
     if r.diverged:
-        print(f"diverged at t = {r.diverged_at:.4g} s")
+        print(
+            f"diverged at t = {r.diverged_at:.4g} s: the closed loop is unstable, its state left every bound "
+            "(no metrics are printed; --out and --plot keep the trajectory up to then)"
+        )
+    else:
+        for k, v in r.metrics.as_dict().items():
+            print(f"{k} = {v}")
     if args.out:
         _write_trajectory(args.out, r)
         say(f"wrote {args.out}")
@@ -181,7 +191,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
         np.atleast_1d(ax).ravel()[0].figure.savefig(buf, format="png", dpi=110, bbox_inches="tight")
         write_atomic(args.plot, lambda f: f.write(buf.getvalue()), "plot")
         say(f"wrote {args.plot}")
-    return 0
+    return 1 if r.diverged else 0
 
 
 COMMAND = Command(

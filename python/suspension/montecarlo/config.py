@@ -15,9 +15,10 @@ from .. import defaults
 from ..controllers import MasterSlave, Passive, ValveCommand, as_gain
 from ..params import HydraulicActuator, QuarterCar
 from ..roads import ISO8608_CLASSES, Road, parse_class
+from ..validation import check_positive
 from .sampling import PARAMETERS
 
-__all__ = ["controller_of", "full_inputs", "config_hash", "car_list", "actuator_list", "FLOAT_PARAMS"]
+__all__ = ["controller_of", "full_inputs", "config_hash", "car_list", "actuator_list", "resolve_limits", "FLOAT_PARAMS"]
 
 #: The numeric columns of a sample table (every column but ``road_class``).
 FLOAT_PARAMS = tuple(p for p in PARAMETERS if p != "road_class")
@@ -115,6 +116,70 @@ def controller_of(
         tau_bounds=defaults.SLAVE_TAU_BOUNDS if tau_bounds is None else tau_bounds,
     )
     return "master_slave", ms
+
+
+def resolve_limits(
+    design_or_K: Any, act: HydraulicActuator, zmax: float | None, force_limit: float | None, valve_limit: float | None
+) -> dict[str, dict[str, Any]]:
+    """The limits a Monte Carlo checks, each with where it came from.
+
+    A limit left None takes the design's own bound where it has one, else the
+    actuator's physical limit: the deflection bound is the design's zmax (else the
+    seed's 0.08 m), the force the design's fmax (else the authority Ps*S), the valve
+    travel the actuator's xv_max (else the seed's 0.01 m, Fig. 7).
+
+    Parameters
+    ----------
+    design_or_K : Any
+        What ``monte_carlo`` was given (a MasterDesign has a ``spec``).
+    act : HydraulicActuator
+        The actuator.
+    zmax, force_limit, valve_limit : float or None
+        Deflection [m], force [N] and valve travel [m] limits; None: the default above.
+
+    Returns
+    -------
+    dict
+        {"zmax" | "force_limit" | "valve_limit": {"value": float, "unit": str, "source": str}}.
+    """
+    spec = getattr(design_or_K, "spec", None) or {}
+
+    def pick(
+        given: float | None,
+        name: str,
+        design_value: Any,
+        design_src: str,
+        fallback: float,
+        fallback_src: str,
+        unit: str,
+    ) -> dict[str, Any]:
+        if given is not None:
+            return {"value": check_positive(name, given), "unit": unit, "source": "given"}
+        if design_value is not None:
+            return {"value": float(design_value), "unit": unit, "source": design_src}
+        return {"value": float(fallback), "unit": unit, "source": fallback_src}
+
+    return {
+        "zmax": pick(zmax, "zmax", spec.get("zmax"), "the design's zmax", defaults.ZMAX, "the seed's zmax", "m"),
+        "force_limit": pick(
+            force_limit,
+            "force_limit",
+            spec.get("fmax"),
+            "the design's force bound fmax",
+            act.max_force,
+            "the actuator's authority Ps*S",
+            "N",
+        ),
+        "valve_limit": pick(
+            valve_limit,
+            "valve_limit",
+            act.xv_max,
+            "the actuator's valve travel xv_max",
+            defaults.VALVE_LIMIT,
+            "the seed's valve travel (Fig. 7)",
+            "m",
+        ),
+    }
 
 
 def _columns(

@@ -19,7 +19,7 @@ from ..params import HydraulicActuator, QuarterCar
 from ..roads import ISO8608_CLASSES, Bump, Iso8608, Profile, Road, from_string
 from ..stepping import check_step, steps_of
 from ..validation import check_int, check_nonnegative, check_positive
-from .config import actuator_list, car_list, config_hash, controller_of, full_inputs
+from .config import actuator_list, car_list, config_hash, controller_of, full_inputs, resolve_limits
 from .results import METRICS, MonteCarloResult
 from .sampling import check_n, mass_box, table
 from .store import FORMAT, FORMAT_VERSION, Store
@@ -150,6 +150,18 @@ def _run_todo(
         )
 
 
+def _table(samples: Any, car: QuarterCar, seed: int, delay: float | None) -> tuple[dict[str, Any], int]:
+    """The sample table (an int n: the seed's mass box) with the default delay column, and its rows."""
+    if isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
+        cols = mass_box(check_n(samples), car=car, seed=seed)
+    else:
+        cols = table(samples)
+    n = next(iter(cols.values())).size
+    if delay is not None and "delay" not in cols:
+        cols = dict(cols, delay=np.full(n, check_nonnegative("delay", delay)))
+    return cols, n
+
+
 def _check_step(
     dt: float,
     inputs: dict[str, np.ndarray],
@@ -276,9 +288,9 @@ def monte_carlo(
     gamma_tau: float | None = None,
     tau_hat0: float | None = None,
     tau_bounds: tuple[float, float] | None = None,
-    zmax: float = defaults.ZMAX,
-    force_limit: float = defaults.FORCE_LIMIT,
-    valve_limit: float = defaults.VALVE_LIMIT,
+    zmax: float | None = None,
+    force_limit: float | None = None,
+    valve_limit: float | None = None,
     chunk_size: int = 1000,
     out: str | os.PathLike[str] | None = None,
     resume: bool = False,
@@ -315,8 +327,10 @@ def monte_carlo(
     h1, gamma_tau, tau_hat0, tau_bounds : optional
         The slave's constants when a bare gain is given: h1 [1/s], gamma_tau [s/(m^2 Pa)],
         tau_hat0 [s], tau_bounds (min, max) [s] (default: the package's, docs/model.md sec. 6.3).
-    zmax, force_limit, valve_limit : float
-        Constraint scales: deflection [m], force [N], valve travel [m] (only in ``summary``).
+    zmax, force_limit, valve_limit : float, optional
+        The limits checked: deflection [m], force [N], valve travel [m] (the valve only in
+        ``summary``). None takes the design's own bound where it has one, else the
+        actuator's physical limit (``config.resolve_limits``): the summary says which.
     chunk_size : int
         Runs per chunk (one task, one file).
     out : path, optional
@@ -350,21 +364,18 @@ def monte_carlo(
     if seed is None:
         seed = int(road.seed) if isinstance(road, Iso8608) else 0
     road = from_string(road)
+    limits = resolve_limits(design_or_K, act, zmax, force_limit, valve_limit)
+    zmax, force_limit = limits["zmax"]["value"], limits["force_limit"]["value"]
+    valve_limit = limits["valve_limit"]["value"]
     n_steps, chunk_size = _check_settings(lanes, t_end, dt, zmax, force_limit, valve_limit, chunk_size, threads, seed)
     kind, ctrl = controller_of(design_or_K, h1, gamma_tau, tau_hat0, tau_bounds)
-    cols = (
-        mass_box(check_n(samples), car=car, seed=seed)
-        if (isinstance(samples, (int, np.integer)) and not isinstance(samples, bool))
-        else table(samples)
-    )
-    n = next(iter(cols.values())).size
-    if delay is not None and "delay" not in cols:
-        cols = dict(cols, delay=np.full(n, check_nonnegative("delay", delay)))
-    inputs = full_inputs(cols, n, car, act, road, ctrl, dt)
+    inputs = full_inputs(*_table(samples, car, seed, delay), car, act, road, ctrl, dt)
+    n = inputs["ms"].size
     _check_step(dt, inputs, car, act, road, kind, ctrl)
     if isinstance(road, Profile):
         road.check_run(n_steps, dt)
     config = _config(kind, ctrl, car, act, road, t_end, dt, n_steps, seed, zmax, force_limit)
+    config["limits"] = limits
     chash = config_hash(config, inputs)
     n_chunks = -(-n // chunk_size)
     manifest = _manifest(config, chash, n, chunk_size, n_chunks)
@@ -419,5 +430,10 @@ def monte_carlo(
             store.close()
     metrics = {k: np.concatenate([c[k] for c in chunks if c is not None]) for k in METRICS}
     return MonteCarloResult(
-        inputs=inputs, metrics=metrics, config=config, valve_limit=float(valve_limit), config_hash=chash
+        inputs=inputs,
+        metrics=metrics,
+        config=config,
+        valve_limit=float(valve_limit),
+        config_hash=chash,
+        limits=limits,
     )

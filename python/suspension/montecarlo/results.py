@@ -104,6 +104,8 @@ class Summary:
     percentiles : dict
         Metric name -> {p: value} over the runs that did not diverge, in the metric's unit
         (as in :class:`suspension.Metrics`).
+    limits : dict, optional
+        The limits checked with their sources ({"value", "unit", "source"} per limit).
     """
 
     n: int
@@ -111,11 +113,26 @@ class Summary:
     method: str
     constraints: dict[str, Any]  # name -> {"violations", "probability", "ci", "worst": [{"index", "value", params...}]}
     percentiles: dict[str, dict[float, float]]  # metric -> {p: value}
+    limits: dict[str, dict[str, Any]] | None = None
 
     def __str__(self) -> str:
         lines = [f"Monte Carlo: {self.n} runs; violation probabilities with {self.level:.0%} {self.method} intervals"]
+        if self.limits:
+            names = {"zmax": "deflection", "force_limit": "force", "valve_limit": "valve travel"}
+            lines.append(
+                "  limits: "
+                + "; ".join(
+                    f"{names.get(k, k)} {v['value']:.4g} {v['unit']} ({v['source']})" for k, v in self.limits.items()
+                )
+            )
         for name, c in self.constraints.items():
             lo, hi = c["ci"]
+            if c.get("unmet_by_every_run"):
+                lines.append(
+                    f"  {name:<28} met by no run: every bounded run exceeds this limit (the least is "
+                    f"{c['least']:.4g}); the limit is below what the runs need, not a failure rate"
+                )
+                continue
             lines.append(
                 f"  {name:<28} {c['violations']:>7d}/{self.n:<7d} p = {c['probability']:.4g}  [{lo:.4g}, {hi:.4g}]"
             )
@@ -150,6 +167,8 @@ class MonteCarloResult:
         Valve travel [m] checked by :meth:`violations` (seed Fig. 7: 0.01 m).
     config_hash : str
         SHA-256 of the configuration and the inputs (see ``config.config_hash``).
+    limits : dict, optional
+        The limits checked, each {"value", "unit", "source"} (``config.resolve_limits``).
     """
 
     inputs: dict
@@ -157,6 +176,7 @@ class MonteCarloResult:
     config: dict
     valve_limit: float = defaults.VALVE_LIMIT
     config_hash: str = ""
+    limits: dict[str, dict[str, Any]] | None = None
 
     @property
     def n(self) -> int:
@@ -265,7 +285,18 @@ class MonteCarloResult:
                 for i in order
                 if name != "diverged" or self.diverged[i]
             ]
-            cons[name] = {"violations": k, "probability": k / n if n else math.nan, "ci": ci(k, n, level), "worst": w}
+            ok_runs = ~self.diverged
+            # every run that stayed bounded violates it: the limit is below what any run needs, which
+            # is a statement about the limit, not a failure probability of the controller
+            unmet = name != "diverged" and bool(ok_runs.any()) and bool(mask[ok_runs].all())
+            cons[name] = {
+                "violations": k,
+                "probability": k / n if n else math.nan,
+                "ci": ci(k, n, level),
+                "worst": w,
+                "unmet_by_every_run": unmet,
+                "least": float(np.nanmin(val[ok_runs])) if unmet else None,
+            }
         ok = ~self.diverged
         pct = {}
         for mname in (
@@ -283,7 +314,7 @@ class MonteCarloResult:
             v = v[~np.isnan(v)]
             if v.size:
                 pct[mname] = {float(p): float(x) for p, x in zip(percentiles, np.percentile(v, percentiles))}
-        return Summary(n=n, level=level, method=method, constraints=cons, percentiles=pct)
+        return Summary(n=n, level=level, method=method, constraints=cons, percentiles=pct, limits=self.limits)
 
     def plot(
         self,

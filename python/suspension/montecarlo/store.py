@@ -96,6 +96,7 @@ def _check_inputs(path: str, ipath: str, inputs: Mapping[str, np.ndarray]) -> No
         raise ValueError(
             f"results directory {path!r}: inputs.npz cannot be read back ({e}); it cannot be resumed"
         ) from None
+
     def same(a: np.ndarray, b: np.ndarray) -> bool:
         return np.array_equal(a, b, equal_nan=a.dtype.kind == "f" and b.dtype.kind == "f")
 
@@ -256,15 +257,15 @@ class Store:
         write_atomic(self.chunk_path(j), lambda f: _savez(f, arrays), "chunk file")
 
 
-def load(path: str | os.PathLike, valve_limit: float = defaults.VALVE_LIMIT) -> MonteCarloResult:
+def load(path: str | os.PathLike, valve_limit: float | None = None) -> MonteCarloResult:
     """Read a complete results directory written with ``out=``.
 
     Parameters
     ----------
     path : str or os.PathLike
         The directory.
-    valve_limit : float
-        Valve travel [m] of the result's violation check (the manifest does not store it).
+    valve_limit : float, optional
+        Valve travel [m] checked by ``violations``; None: the one the run used (its manifest).
 
     Returns
     -------
@@ -296,6 +297,14 @@ def load(path: str | os.PathLike, valve_limit: float = defaults.VALVE_LIMIT) -> 
             raise ValueError(f"{path!r}: chunk {j} is missing (an interrupted run): resume it with resume=True")
         chunks.append(c)
     metrics = {k: np.concatenate([c[k] for c in chunks]) for k in METRICS}
+    limits = man["config"].get("limits")
+    if limits is not None and valve_limit is None:
+        valve_limit = float(limits["valve_limit"]["value"])
     return MonteCarloResult(
-        inputs=inputs, metrics=metrics, config=man["config"], valve_limit=valve_limit, config_hash=man["config_hash"]
+        inputs=inputs,
+        metrics=metrics,
+        config=man["config"],
+        valve_limit=defaults.VALVE_LIMIT if valve_limit is None else valve_limit,
+        config_hash=man["config_hash"],
+        limits=limits,
     )

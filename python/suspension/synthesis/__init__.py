@@ -21,8 +21,20 @@ rebuilt in numpy from the returned variables.
 from __future__ import annotations
 
 from .blocks import lmi_margin
-from .design import METHODS, MasterDesign, design_master, verify_design
+from .design import METHODS, design_master, verify_design
+from .designfile import load_design
 from .problem import lmi_design
+from .result import MasterDesign
 from .scaling import Plant, Scaling
 
-__all__ = ["MasterDesign", "verify_design", "Plant", "Scaling", "design_master", "lmi_design", "lmi_margin", "METHODS"]
+__all__ = [
+    "MasterDesign",
+    "verify_design",
+    "Plant",
+    "Scaling",
+    "design_master",
+    "lmi_design",
+    "lmi_margin",
+    "METHODS",
+    "load_design",
+]

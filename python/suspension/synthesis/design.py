@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from dataclasses import replace as _replace
 from typing import Any
 
@@ -25,104 +24,12 @@ from ..validation import check_nonnegative, check_positive
 from .blocks import gain_from_variables, lmi_margin
 from .direct import direct_search
 from .problem import LMIProblem, largest_certified_delay, lmi_design, search_eps_d
+from .result import MasterDesign
 from .scaling import Scaling
 
 __all__ = ["METHODS", "MasterDesign", "design_master", "verify_design", "check_spec"]
 
 METHODS = ("seed", "brl", "wirtinger", "direct")
-
-
-@dataclass(frozen=True, eq=False)
-class MasterDesign:
-    """Result of :func:`design_master`.
-
-    Attributes
-    ----------
-    K : numpy.ndarray
-        Gain (5,), v = K x in m*sqrt(Pa) per state unit (seed eq. 30).
-    gamma : float
-        Certified (LMI methods) or verified swept (direct) H-infinity level from dxr/dt to z1 [1/s].
-    variables, scaling : dict, Scaling or None
-        LMI variables in the *scaled* coordinates of ``scaling`` (x = T x_s, v = su v_s, t = t0 t_s).
-    vertices, delay : tuple, float
-        The (ms, mu) pairs [kg] and the delay [s] designed for.
-    method, solver, status : str
-        How it was obtained.
-    solve_time : float
-        Wall time of the design [s].
-    verification : VerificationReport or None
-        The independent checks (``verify_design``).
-    certificate : bool
-        True for a Lyapunov-Krasovskii/LMI certificate, False for ``method="direct"``.
-    spec : dict
-        The specification (car, actuator, uncertainty, zmax, umax, eps, fmax, ...).
-    lmi_margin, notes : float or None, str
-        Worst eigenvalue of the rebuilt LMI blocks [-] (scaled; < 0 certifies; None before verification or
-        for "direct"), and what the result does not prove.
-    """
-
-    K: np.ndarray
-    gamma: float
-    variables: dict[str, Any]
-    vertices: tuple[tuple[float, float], ...]
-    method: str
-    solver: str
-    status: str
-    solve_time: float
-    verification: an.VerificationReport | None
-    certificate: bool
-    delay: float
-    spec: dict[str, Any] = field(default_factory=dict)
-    scaling: Scaling | None = None
-    lmi_margin: float | None = None
-    notes: str = ""
-
-    def summary(self) -> str:
-        """One readable paragraph: method, gamma, K, solver, then the verification."""
-        cert = (
-            "LMI certificate"
-            if self.certificate
-            else "no Lyapunov certificate: direct search, verified by analysis only"
-        )
-        s = (
-            f"method {self.method} ({cert}), "
-            f"delay {self.delay * 1e3:.4g} ms, gamma {self.gamma:.5g}, K = {np.array2string(self.K, precision=5)}, "
-            f"solver {self.solver} status {self.status}, {self.solve_time:.3g} s"
-        )
-        if self.verification is not None:
-            s += "\n" + self.verification.summary()
-        return s
-
-    def plot(self, ax: Any = None, delay: float | None = None) -> Any:
-        """Swept |G(jw)| [1/s] from dxr/dt to z1 of the delayed loop at each vertex, against gamma.
-
-        Parameters
-        ----------
-        ax, delay : optional
-            Where to draw (default: a new figure) and the delay [s] of the loop drawn (default: the design's).
-
-        Returns
-        -------
-        matplotlib axes
-        """
-        from ..plotting import pyplot
-
-        plt = pyplot()
-        ax = ax or plt.subplots(figsize=(7, 4.5))[1]
-        tau = self.delay if delay is None else delay
-        w = np.logspace(-1, 4, 800)
-        car, act = self.spec["car"], self.spec["actuator"]
-        for ms, mu in self.vertices:
-            m = an.linear_model(car, act, ms, mu)
-            ax.loglog(w, an.closed_loop_response(m, self.K, tau, w), label=f"ms={ms:g}, mu={mu:g}")
-        kind = "certificate" if self.certificate else "not a certificate"
-        ax.axhline(self.gamma, ls="--", color="k", label=f"γ = {self.gamma:.4g} ({kind})")
-        ax.set_xlabel("ω [rad/s]")
-        ax.set_ylabel("|z1 / ẋr| [1/s]")
-        ax.set_title(f"method {self.method}, delay {tau * 1e3:g} ms: body acceleration per road velocity", fontsize=9)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-        return ax
 
 
 def check_spec(
