@@ -29,8 +29,9 @@ def main() -> int:
             path = os.path.join(DESIGN_DIR, shipped_name(delay))
             d.save(path)
             v = d.verification
-            print(f"{path}: {d.method} gamma {d.gamma:.5g}, swept {v.max_hinf:.4g}, "
-                  f"margin {v.delay_margin * 1e3:.3g} ms")
+            print(
+                f"{path}: {d.method} gamma {d.gamma:.5g}, swept {v.max_hinf:.4g}, margin {v.delay_margin * 1e3:.3g} ms"
+            )
     return 0
 
 

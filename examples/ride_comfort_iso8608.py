@@ -88,8 +88,9 @@ def main():
         ax.boxplot([v if v.size else [np.nan] for v in dists.values()])
         ax.set_xticks(range(1, len(labels) + 1), labels)
         ax.set_ylabel("Wk-weighted RMS [m/s$^2$]")
-        ax.set_title(f"ISO 8608 roads at {a.speed:g} m/s, delay {a.delay * 1e3:g} ms (diverged runs left out)",
-                     fontsize=8)
+        ax.set_title(
+            f"ISO 8608 roads at {a.speed:g} m/s, delay {a.delay * 1e3:g} ms (diverged runs left out)", fontsize=8
+        )
         ax.tick_params(axis="x", labelsize=6)
         fig.tight_layout()
         fig.savefig(a.plot, dpi=90)

@@ -79,6 +79,10 @@ def _load_toml(path: str) -> dict:
         raise UsageError(f"{PROG}: error: config file {path!r} not found") from None
     except OSError as e:
         raise UsageError(f"{PROG}: error: cannot read config file {path!r}: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise UsageError(
+            f"{PROG}: error: config file {path!r} is not UTF-8 text (TOML): {e.reason} at byte {e.start}"
+        ) from None
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"{PROG}: error: config file {path!r} is not valid TOML: {e}") from None
 

@@ -16,6 +16,7 @@ from .common import (
     nonneg_int,
     pos_float,
     pos_int,
+    show_progress,
     stage,
     writable_dir,
 )
@@ -92,7 +93,7 @@ def _reproduce_run(args: argparse.Namespace) -> int:
     out = writable_dir(args.out)
     say = stage(args)
     say(f"output directory {os.path.abspath(out)}")
-    rep = run_reproduction(out, log=say, progress=not args.quiet, **overrides).report
+    rep = run_reproduction(out, log=say, progress=show_progress(args), **overrides).report
     print(f"report: {os.path.join(out, 'report.md')} and report.json; {len(rep.get('figures', []))} figures")
     for c in rep["claims"]:
         ours = c["ours"]

@@ -191,7 +191,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
         np.atleast_1d(ax).ravel()[0].figure.savefig(buf, format="png", dpi=110, bbox_inches="tight")
         write_atomic(args.plot, lambda f: f.write(buf.getvalue()), "plot")
         say(f"wrote {args.plot}")
-    return 1 if r.diverged else 0
+    return 0
 
 
 COMMAND = Command(

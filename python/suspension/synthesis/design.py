@@ -54,13 +54,18 @@ def check_spec(
     ValueError
         Naming the first bad entry and its value.
     """
-    check_nonnegative("delay", delay)
-    check_positive("zmax", zmax)
-    if umax is not None:
-        check_positive("umax", umax)
-    check_positive("eps", eps)
-    if fmax is not None:
-        check_positive("fmax", fmax)
+    if check_nonnegative("delay", delay) > 1.0:
+        raise ValueError(f"delay={delay!r} is outside the range a design can use, [0, 1] s")
+    # the bounds enter the LMIs as 1/bound and bound^2: outside these ranges the problem only
+    # overflows or becomes meaningless, so it is refused with the range instead of a solver failure
+    for name, v, lo, hi, unit in (
+        ("zmax", zmax, 1e-4, 10.0, "m"),
+        ("umax", umax, 1e-3, 1e9, "m*sqrt(Pa)"),
+        ("eps", eps, 1e-6, 1e6, "-"),
+        ("fmax", fmax, 1.0, 1e7, "N"),
+    ):
+        if v is not None and not lo <= check_positive(name, v) <= hi:
+            raise ValueError(f"{name}={v!r} is outside the range a design can use, [{lo:g}, {hi:g}] {unit}")
     for name in ("ms", "mu"):
         v = check_nonnegative(f"uncertainty.{name}", getattr(uncertainty, name))
         if v >= getattr(car, name):
@@ -112,8 +117,12 @@ def _lmi_branch(
         if prob.statuses and all(st == "solver_error" for st in prob.statuses):
             raise SolverError(
                 f"method {method!r}: solver {solver} failed on every solve (status solver_error) at delay "
-                f"{delay * 1e3:.4g} ms; hint: the problem may be badly scaled or at the edge of feasibility, "
-                "try another delay or solver='CLARABEL'",
+                f"{delay * 1e3:.4g} ms; hint: the problem may be badly scaled or at the edge of feasibility: "
+                + (
+                    "try another delay, or a spec closer to the seed's"
+                    if solver.upper() == "CLARABEL"
+                    else "try another delay or solver='CLARABEL'"
+                ),
                 status="solver_error",
                 solver=solver,
             ) from None
