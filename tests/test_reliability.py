@@ -105,37 +105,21 @@ def test_exit_codes_and_debug(tmp_path):
 
 def test_ctrl_c_exits_130_and_keeps_finished_chunks(tmp_path):
     out = tmp_path / "mc"
+    args = ["montecarlo", "--n", "10000", "--t-end", "5", "--chunk-size", "50", "--threads", "1", "--out", str(out)]
     p = subprocess.Popen(
-        CMD
-        + [
-            "montecarlo",
-            "--n",
-            "400",
-            "--t-end",
-            "1",
-            "--chunk-size",
-            "20",
-            "--threads",
-            "1",
-            "--out",
-            str(out),
-            "--quiet",
-        ],
-        cwd=tmp_path,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+        CMD + args + ["--quiet"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
     deadline = time.time() + 120
     while time.time() < deadline and len(list(out.glob("chunk_*.npz"))) < 2:
         time.sleep(0.05)
+    assert p.poll() is None, "the run ended before it could be interrupted"
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
     no_traceback(err)
     assert "interrupted" in err and "--resume" in err
     kept = len(list(out.glob("chunk_*.npz")))
-    assert kept >= 2 and f"{kept} of 20 chunks" in err
+    assert kept >= 2 and f"{kept} of 200 chunks" in err
 
 
 # ---------------------------------------------------------------- 2. no input silently changed
