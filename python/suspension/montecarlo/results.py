@@ -345,7 +345,11 @@ class MonteCarloResult:
 
         if against is None:
             against = (
-                [k for k, v in self.inputs.items() if v.dtype.kind == "f" and np.nanmax(v) > np.nanmin(v)]
+                [
+                    k
+                    for k, v in self.inputs.items()
+                    if v.dtype.kind == "f" and np.isfinite(v).any() and np.nanmax(v) > np.nanmin(v)
+                ]
                 if self.n
                 else []
             )
