@@ -13,16 +13,35 @@ the delayed closed loop is dx/dt = A x + B K x(t - tau) + B1 w, w = dxr/dt.
 * :mod:`.frequency` -- :func:`hinf_norm_dde`, :func:`hinf_norm`: swept H-infinity norms, exact delay;
 * :mod:`.margins` -- :func:`delay_margin_dde`, :func:`delay_margin`;
 * :mod:`.curves` -- :func:`gamma_vs_delay`: certified gamma of a design method over delays;
-* :mod:`.verify` -- :func:`verify`: the stability / H-infinity / delay-margin checks of a gain.
+* :mod:`.verify` -- :func:`verify`: the stability / H-infinity / delay-margin checks of a gain;
+* :mod:`.spectra` -- :class:`RoadSpectrum` (ISO 8608 road-velocity PSD), :func:`wk_magnitude` (ISO 2631-1 Wk);
+* :mod:`.response` -- :func:`loop_models`, :func:`output_response`: exact-delay responses of the
+  outputs (body acceleration, deflection, tire load, force, pressure) and their gradients in K;
+* :mod:`.comfort` -- :func:`evaluate`, :func:`rms`: stationary RMS of the outputs on ISO 8608 roads
+  (checked quadrature), rightmost roots and H-infinity peaks, with gradients;
+* :mod:`.transient` -- :func:`bump_response`: the linear loop's peaks on a bump (FFT).
 """
 
 from __future__ import annotations
 
+from .comfort import LoopFigures, evaluate, plant_rules, rms
 from .curves import GammaDelayCurve, gamma_vs_delay
 from .frequency import closed_loop_response, frequency_response, hinf_norm, hinf_norm_dde, passive_response
 from .margins import delay_margin, delay_margin_dde
 from .model import LinearModel, linear_model, vertex_models
+from .response import (
+    OUTPUTS,
+    UNITS,
+    LoopModel,
+    loop_model,
+    loop_models,
+    output_response,
+    quadrature_rule,
+    rightmost_root_grad,
+)
+from .spectra import RoadSpectrum, gd_n0, road_velocity_psd, wk_magnitude
 from .spectrum import characteristic_roots_dde, quick_abscissa, refine_root, rightmost_root, rightmost_root_dde
+from .transient import BumpFigures, BumpInput, bump_response
 from .verify import VerificationReport, verify
 
 __all__ = [
@@ -45,4 +64,23 @@ __all__ = [
     "GammaDelayCurve",
     "VerificationReport",
     "verify",
+    "RoadSpectrum",
+    "gd_n0",
+    "road_velocity_psd",
+    "wk_magnitude",
+    "OUTPUTS",
+    "UNITS",
+    "LoopModel",
+    "loop_model",
+    "loop_models",
+    "output_response",
+    "quadrature_rule",
+    "rightmost_root_grad",
+    "LoopFigures",
+    "evaluate",
+    "rms",
+    "plant_rules",
+    "BumpInput",
+    "BumpFigures",
+    "bump_response",
 ]
