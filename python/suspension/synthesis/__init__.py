@@ -10,6 +10,9 @@ Methods (``method=`` of :func:`design_master`), derived in docs/synthesis.md:
   vertex-dependent Lyapunov-Krasovskii matrices; less conservative;
 * ``"direct"`` -- structured direct search over K (hinfstruct-like); not a certificate.
 
+:func:`certify` (:mod:`.certificate`) certifies a given K: the same LMIs with K fixed, convex in
+the Lyapunov-Krasovskii variables (docs/tuning.md).
+
 Modules: :mod:`.scaling` (vertex data and scaling), :mod:`.blocks` (the LMI
 blocks of each method), :mod:`.problem` (the compiled problem, the gamma
 bisection), :mod:`.direct` (the direct search), :mod:`.design`
@@ -21,8 +24,22 @@ rebuilt in numpy from the returned variables.
 from __future__ import annotations
 
 from .blocks import lmi_margin
+from .certificate import CERTIFY_METHODS, Certificate, FixedGainProblem, certify
 from .design import METHODS, MasterDesign, design_master, verify_design
 from .problem import lmi_design
 from .scaling import Plant, Scaling
 
-__all__ = ["MasterDesign", "verify_design", "Plant", "Scaling", "design_master", "lmi_design", "lmi_margin", "METHODS"]
+__all__ = [
+    "certify",
+    "Certificate",
+    "FixedGainProblem",
+    "CERTIFY_METHODS",
+    "MasterDesign",
+    "verify_design",
+    "Plant",
+    "Scaling",
+    "design_master",
+    "lmi_design",
+    "lmi_margin",
+    "METHODS",
+]

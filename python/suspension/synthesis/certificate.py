@@ -1,0 +1,370 @@
+"""A certificate for a given master gain: the delay-dependent LMIs with K fixed (docs/tuning.md sec. 5).
+
+With K fixed, the synthesis LMIs of :mod:`.blocks` are linear in the Lyapunov-Krasovskii
+variables alone once K_bar, the synthesis' K X (Wirtinger) or K P_bar (seed), is tied to
+the fixed gain: K_bar = K_s X (or K_s P_bar), a linear equality. So the problem is convex
+and :func:`certify` finds the smallest certified gamma over the whole mass box by the same
+bisection as the synthesis (:func:`~.problem.bisect_gamma`). The LMI blocks are those of
+the synthesis (the same builders), so the gamma that ``design_master`` certified for its own
+K is certifiable here by construction. Every accepted point is checked by rebuilding the
+blocks in numpy with K_bar := K_s X exactly (not the solver's K_bar), so the certificate is
+for the given K, not for a nearby gain.
+
+A gain that is unstable at a vertex of the box at the delay is refused before any solve
+(``analysis.rightmost_root_dde``): no Lyapunov-Krasovskii certificate can exist for it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .. import analysis as an
+from .. import defaults
+from ..errors import InfeasibleDesignError
+from ..params import HydraulicActuator, QuarterCar, Uncertainty
+from .blocks import lmi_margin
+from .design import check_spec
+from .problem import LMIProblem, bisect_gamma
+from .scaling import Plant, Scaling
+
+__all__ = ["CERTIFY_METHODS", "Certificate", "FixedGainProblem", "certify"]
+
+#: The Lyapunov-Krasovskii conditions :func:`certify` can use with K fixed.
+CERTIFY_METHODS = ("wirtinger", "seed")
+
+
+@dataclass(frozen=True, eq=False)
+class Certificate:
+    """The result of :func:`certify`: a certified gamma for a fixed K, or why there is none.
+
+    Attributes
+    ----------
+    K : numpy.ndarray
+        The gain (5,) [m*sqrt(Pa) per state unit].
+    delay : float
+        The constant input delay [s].
+    method : str
+        "wirtinger" or "seed": the condition used.
+    gamma : float or None
+        The certified H-infinity level from road velocity dxr/dt to body acceleration over
+        the whole mass box [1/s] (within ``rtol`` above the smallest certifiable); None: no
+        certificate.
+    reason : str
+        What was certified, or why nothing was (an unstable vertex, an infeasible LMI).
+    peak_holds : bool
+        True when the energy-to-peak bounds (28)-(29) were certified together with gamma.
+    peak_bounds : dict or None
+        With ``peak_holds``, for road velocities of energy ||dxr/dt||_2^2 <= eps / gamma^2 from
+        rest: "deflection" [m], "tire_load_ratio" [-], "force" [N] (only with fmax), "u" (|K x|
+        [m*sqrt(Pa)]) and "energy" (eps / gamma^2 [m^2/s]).
+    lmi_margin : float
+        Worst eigenvalue of the blocks rebuilt in numpy with the fixed K [-] (scaled; < 0);
+        nan without a certificate.
+    solve_time : float
+        Wall time of the call [s].
+    solves : int
+        SDP solves [-].
+    statuses : tuple of str
+        The solver's status of each solve.
+    variables : dict
+        The LMI variables of the certificate, scaled coordinates (K is K_s X or K_s P_bar).
+    scaling : Scaling or None
+        The coordinates of ``variables``.
+    """
+
+    K: np.ndarray
+    delay: float
+    method: str
+    gamma: float | None
+    reason: str
+    peak_holds: bool = False
+    peak_bounds: dict[str, float] | None = None
+    lmi_margin: float = math.nan
+    solve_time: float = 0.0
+    solves: int = 0
+    statuses: tuple[str, ...] = ()
+    variables: dict[str, Any] = field(default_factory=dict, repr=False)
+    scaling: Scaling | None = field(default=None, repr=False)
+
+    @property
+    def certified(self) -> bool:
+        """True when a gamma was certified."""
+        return self.gamma is not None
+
+    def summary(self) -> str:
+        """One line: gamma (or "no certificate") and the reason, then the peak bounds."""
+        head = f"certified gamma {self.gamma:.6g}" if self.gamma is not None else "no certificate"
+        s = f"{head}: {self.reason} ({self.solves} solves, {self.solve_time:.3g} s)"
+        if self.peak_bounds:
+            s += "\npeak bounds: " + ", ".join(f"{k} {v:.4g}" for k, v in self.peak_bounds.items())
+        return s
+
+    def as_dict(self) -> dict[str, Any]:
+        """The numbers as plain data (JSON): K, delay, method, gamma, reason, peak bounds, margin, time."""
+        return {
+            "K": [float(v) for v in self.K],
+            "delay": self.delay,
+            "method": self.method,
+            "gamma": self.gamma,
+            "certified": self.certified,
+            "reason": self.reason,
+            "peak_holds": self.peak_holds,
+            "peak_bounds": None if self.peak_bounds is None else dict(self.peak_bounds),
+            "lmi_margin": self.lmi_margin,
+            "solve_time": self.solve_time,
+            "solves": self.solves,
+        }
+
+
+class FixedGainProblem(LMIProblem):
+    """The synthesis problem of a method with K_bar tied to a fixed scaled gain: K_bar = K_s X (or K_s P_bar).
+
+    The LMIs, variables and solve are those of :class:`~.problem.LMIProblem`; only the linear
+    equality is added, and :meth:`check` accepts a point only if the blocks rebuilt with
+    K_bar := K_s X (exactly) are negative definite.
+
+    Parameters
+    ----------
+    method : {"wirtinger", "seed"}
+        The LMI method.
+    plants : sequence of Plant
+        The scaled vertex plants.
+    Ks : numpy.ndarray
+        The fixed gain in the scaled coordinates, (1, n) [-].
+    umax : float or None
+        Bound on the scaled input |v_s| [-]; None: no input bound.
+    eps : float
+        Energy level of the peak bounds [-].
+    solver : str
+        cvxpy SDP solver.
+    margin : float
+        Strictness of the solved LMIs, blocks <= -margin I [-].
+
+    Attributes
+    ----------
+    Ks : numpy.ndarray
+        The fixed scaled gain.
+    """
+
+    def __init__(self, method: str, plants: Sequence[Plant], Ks: np.ndarray, umax, eps, solver, margin) -> None:
+        super().__init__(method, plants, umax, eps, solver, margin)
+        self.Ks = np.asarray(Ks, float).reshape(1, -1)
+        link = self.V["K"] == self.Ks @ self.V[self.congruence]
+        self.problem = self.cp.Problem(self.problem.objective, [*self.problem.constraints, link])
+
+    @property
+    def congruence(self) -> str:
+        """The variable K_bar is K_s times: "X" (Wirtinger) or "P" (P_bar, seed)."""
+        return "X" if self.method == "wirtinger" else "P"
+
+    def check(self, delta: float, tau: float, eps_d: float | None = None) -> tuple[bool, str, dict | None, float]:
+        """Is gamma^2 = delta certified for the fixed K? (as :meth:`LMIProblem.check`, K_bar := K_s X exactly)
+
+        Parameters
+        ----------
+        delta : float
+            gamma^2 [1/s^2].
+        tau : float
+            Delay in scaled time [-].
+        eps_d : float, optional
+            Wirtinger's descriptor slack in scaled time [-].
+
+        Returns
+        -------
+        feasible : bool
+            True if the rebuilt blocks with the exact fixed gain are negative definite.
+        status : str
+            The solver's status.
+        V : dict or None
+            The variables' values, with "K" replaced by K_s X (or K_s P_bar).
+        margin : float
+            The worst eigenvalue of those blocks [-] (nan without values).
+        """
+        _ok, status, V, _m = super().check(delta, tau, eps_d)
+        if V is None:
+            return False, status, None, math.nan
+        Vx = dict(V, K=self.Ks @ V[self.congruence])
+        marg, _ = lmi_margin(self.method, Vx, self.plants, tau, float(delta), self.umax, self.eps, eps_d=eps_d)
+        return marg < 0, status, Vx, marg
+
+
+def _unstable(K: np.ndarray, car, actuator, uncertainty, delay: float) -> list[str]:
+    out = []
+    for ms, mu in uncertainty.vertices(car):
+        m = an.linear_model(car, actuator, ms, mu)
+        r = an.rightmost_root_dde(m.A, m.loop(K), delay)
+        if r.real >= 0:
+            out.append(f"rightmost root {r.real:+.4g}{r.imag:+.4g}j at (ms={ms:g} kg, mu={mu:g} kg)")
+    return out
+
+
+def _peak_bounds(V: dict, method: str, plants: Sequence[Plant], Ks, sc: Scaling, eps, gamma, zmax, fmax) -> dict:
+    """The peak bounds of the certificate's W: |z2_j| <= sqrt(eps C2j W^-1 C2j'), |v| <= sqrt(eps K W^-1 K')."""
+    if method == "wirtinger":
+        X = V["X"]
+        Wi = X @ np.linalg.inv(0.5 * (V["W"] + V["W"].T)) @ X.T
+    else:
+        Wi = 0.5 * (V["P"] + V["P"].T)
+    rows: dict[int, float] = {}
+    for p in plants:
+        for j in range(p.C2.shape[0]):
+            c = p.C2[j]
+            rows[j] = max(rows.get(j, 0.0), math.sqrt(max(eps * float(c @ Wi @ c), 0.0)))
+    out = {"deflection": rows[0] * zmax, "tire_load_ratio": rows[1]}
+    if fmax is not None and 2 in rows:
+        out["force"] = rows[2] * fmax
+    out["u"] = sc.su * math.sqrt(max(eps * float((Ks @ Wi @ Ks.T)[0, 0]), 0.0))
+    out["energy"] = eps / gamma**2
+    return out
+
+
+def _solve(prob: FixedGainProblem, tau_s: float, gamma: float | None, gamma_hi: float, rtol: float, eps_d):
+    """(gamma, V, margin) or None: the bisection, or one check at a given gamma."""
+    if gamma is not None:
+        ok, _st, V, marg = prob.check(float(gamma) ** 2, tau_s, eps_d)
+        return (float(gamma), V, marg) if ok else None
+    d0 = prob.guess(tau_s, eps_d)
+    g, _st, V, marg = bisect_gamma(prob, tau_s, gamma_hi, rtol, None if d0 is None else math.sqrt(d0), eps_d)
+    return None if g is None else (float(g), V, marg)
+
+
+def _check_args(K: np.ndarray, method: str, delay: float, gamma: float | None) -> None:
+    if K.shape != (5,) or not np.all(np.isfinite(K)):
+        raise ValueError(f"K must be 5 finite gains [m*sqrt(Pa) per state unit], got {K!r}")
+    if method not in CERTIFY_METHODS:
+        raise ValueError(f"certify method must be one of {CERTIFY_METHODS}, got {method!r}")
+    if not delay > 0:
+        raise ValueError(f"a delay-dependent certificate needs delay > 0 s, got {delay!r}")
+    if gamma is not None and not (math.isfinite(gamma) and gamma > 0):
+        raise ValueError(f"gamma must be finite and > 0 [1/s], got {gamma!r}")
+
+
+def certify(
+    K: npt.ArrayLike,
+    delay: float = defaults.DELAY,
+    car: QuarterCar = QuarterCar(),
+    actuator: HydraulicActuator = HydraulicActuator(),
+    uncertainty: Uncertainty = Uncertainty(),
+    *,
+    method: str = "wirtinger",
+    zmax: float = defaults.ZMAX,
+    umax: float | None = defaults.UMAX,
+    eps: float = defaults.EPS,
+    fmax: float | None = None,
+    peak: bool = True,
+    gamma: float | None = None,
+    gamma_hi: float = 1e3,
+    rtol: float = 1e-3,
+    eps_d: float | None = None,
+    solver: str = "CLARABEL",
+) -> Certificate:
+    """The smallest certified H-infinity level of the fixed gain v = K x over the whole mass box.
+
+    Parameters
+    ----------
+    K : array_like
+        Master gain (5,) [m*sqrt(Pa) per state unit] (v = K x, seed eq. 30).
+    delay : float
+        Constant input delay tau [s], > 0.
+    car, actuator : QuarterCar, HydraulicActuator
+        The model.
+    uncertainty : Uncertainty
+        The mass box [kg]; its four vertices enter the LMIs, which then hold on the whole box.
+    method : {"wirtinger", "seed"}
+        The condition: the Wirtinger-based functional or the seed's corrected Theorem 2
+        (docs/synthesis.md sec. 3, 5), with K fixed.
+    zmax : float
+        Deflection bound of the first peak row [m].
+    umax : float or None
+        Bound on |K x| of (29) [m*sqrt(Pa)]; None drops it.
+    eps : float
+        Energy level epsilon of (28)-(29) [-].
+    fmax : float, optional
+        Force bound of an extra peak row [N].
+    peak : bool
+        Impose (28)-(29) with the H-infinity LMI, as the synthesis does; when that is
+        infeasible, gamma is certified without them (``peak_holds`` False).
+    gamma : float, optional
+        Check this level only [1/s] (one solve) instead of searching the smallest.
+    gamma_hi : float
+        Largest gamma tried [1/s].
+    rtol : float
+        Relative tolerance of the gamma bisection [-].
+    eps_d : float, optional
+        Wirtinger's descriptor slack [s] (default 3 delay, as the synthesis).
+    solver : str
+        cvxpy SDP solver.
+
+    Returns
+    -------
+    Certificate
+        ``gamma`` None with the reason when the gain is unstable at a vertex or the LMI is
+        infeasible (the LMI is only sufficient).
+
+    Raises
+    ------
+    ValueError
+        Bad arguments (naming them).
+    SolverError
+        If cvxpy or the solver is missing.
+    """
+    t0 = time.perf_counter()
+    K = np.asarray(K, float).ravel()
+    _check_args(K, method, float(delay), gamma)
+    check_spec(uncertainty, car, delay, zmax, umax, eps, fmax, method)
+    delay = float(delay)
+    bad = _unstable(K, car, actuator, uncertainty, delay)
+    if bad:
+        why = f"unstable at delay {delay * 1e3:.4g} ms: " + ", ".join(bad) + "; no certificate can exist"
+        return Certificate(K, delay, method, None, why, solve_time=time.perf_counter() - t0)
+    models = [an.linear_model(car, actuator, ms, mu, zmax=zmax, fmax=fmax) for ms, mu in uncertainty.vertices(car)]
+    sc = Scaling.for_plants(models, umax, t0=delay)
+    plants = [sc.plant(m) for m in models]
+    Ks = sc.scale_gain(K).reshape(1, -1)
+    tau_s, eps_ds = delay / sc.t0, None if eps_d is None else float(eps_d) / sc.t0
+    solves, statuses = 0, list[str]()
+    for with_peak in (True, False) if peak else (False,):
+        used = plants if with_peak else [Plant.make(p.A, p.B, p.B1, p.C1, p.D1) for p in plants]
+        umax_s = None if (umax is None or not with_peak) else float(umax) / sc.su
+        prob = FixedGainProblem(method, used, Ks, umax_s, eps, solver, 1e-8)
+        try:
+            res = _solve(prob, tau_s, gamma, gamma_hi, rtol, eps_ds)
+        except InfeasibleDesignError:  # pragma: no cover - bisect_gamma returns None instead
+            res = None
+        solves, statuses = solves + prob.solves, statuses + list(prob.statuses)
+        if res is not None:
+            g, V, marg = res
+            bounds = _peak_bounds(V, method, plants, Ks, sc, eps, g, zmax, fmax) if with_peak else None
+            why = f"{method} LMIs with K fixed, over the mass box at delay {delay * 1e3:.4g} ms" + (
+                "; (28)-(29) hold" if with_peak else ("; (28)-(29) not certified" if peak else "")
+            )
+            return Certificate(
+                K,
+                delay,
+                method,
+                g,
+                why,
+                with_peak,
+                bounds,
+                float(marg),
+                time.perf_counter() - t0,
+                solves,
+                tuple(statuses),
+                V,
+                sc,
+            )
+    what = f"gamma = {gamma:g}" if gamma is not None else f"any gamma <= {gamma_hi:g}"
+    why = (
+        f"the {method} LMIs with K fixed are infeasible for {what} at delay {delay * 1e3:.4g} ms "
+        "(the loop is stable at the vertices; the LMI is only sufficient)"
+    )
+    return Certificate(
+        K, delay, method, None, why, solve_time=time.perf_counter() - t0, solves=solves, statuses=tuple(statuses)
+    )

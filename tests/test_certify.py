@@ -1,0 +1,92 @@
+"""certify (suspension.synthesis.certificate) for a fixed K against the synthesis and the analysis:
+the gamma that design_master certified for its own K is certifiable, a certified gamma is never below
+the swept H-infinity norm, a gamma below it is refused, the seed's published K is refused at 5 ms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from suspension import analysis as an
+from suspension import synthesis as sy
+from suspension.controllers import SEED_K
+from suspension.params import HydraulicActuator, QuarterCar, Uncertainty
+from suspension.threads import blas_threads
+
+CAR, ACT, UNC = QuarterCar(), HydraulicActuator(), Uncertainty()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_blas_thread():
+    """Tiny matrices: threaded BLAS on a shared 2-core machine is 10-50x slower (scipy is imported above)."""
+    with blas_threads(1):
+        yield
+
+
+@pytest.fixture(scope="module")
+def wirtinger():
+    return sy.design_master(delay=0.005, method="wirtinger")
+
+
+@pytest.fixture(scope="module")
+def cert(wirtinger):
+    return sy.certify(wirtinger.K, 0.005)
+
+
+def test_the_synthesis_gamma_is_certifiable_for_its_own_k(wirtinger):
+    c = sy.certify(wirtinger.K, 0.005, gamma=wirtinger.gamma)
+    assert c.certified and c.gamma == wirtinger.gamma and c.lmi_margin < 0
+    assert c.solves == 1 and c.peak_holds
+
+
+def test_the_smallest_certified_gamma_is_between_the_swept_norm_and_the_synthesis(wirtinger, cert):
+    rep = an.verify(wirtinger.K, delay=0.005, grid=3)
+    assert cert.certified and cert.lmi_margin < 0
+    assert rep.max_hinf <= cert.gamma <= wirtinger.gamma * (1 + 2e-3)
+
+
+def test_the_certificate_is_for_the_given_k(cert):
+    # the variables define exactly the given gain (K_bar = K_s X), read back with the synthesis' own rule
+    K = cert.scaling.unscale_gain(sy.blocks.gain_from_variables("wirtinger", cert.variables))
+    assert np.allclose(K, cert.K, rtol=1e-9, atol=1e-12)
+
+
+def test_peak_bounds_hold_and_are_reported(cert):
+    b = cert.peak_bounds
+    assert cert.peak_holds and b is not None
+    assert 0 < b["deflection"] <= 0.08 * (1 + 1e-6)
+    assert 0 < b["tire_load_ratio"] <= 1 + 1e-6
+    assert 0 < b["u"] <= 1500.0 and b["energy"] == pytest.approx(1.0 / cert.gamma**2)
+    d = cert.as_dict()
+    assert d["certified"] and d["gamma"] == cert.gamma
+
+
+def test_a_gamma_below_the_swept_norm_is_refused(wirtinger):
+    h = an.verify(wirtinger.K, delay=0.005, grid=0).max_hinf
+    c = sy.certify(wirtinger.K, 0.005, gamma=0.95 * h, peak=False)
+    assert not c.certified and "infeasible" in c.reason
+
+
+def test_the_seeds_published_k_is_refused_at_5_ms():
+    c = sy.certify(SEED_K, 0.005)
+    assert not c.certified and c.gamma is None
+    assert "unstable" in c.reason and "no certificate can exist" in c.reason
+    assert c.solves == 0 and "no certificate" in c.summary()
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(K=[1.0, 2.0]), "K must be 5"),
+        (dict(K=[np.nan] * 5), "K must be 5"),
+        (dict(method="brl"), "certify method"),
+        (dict(delay=0.0), "delay > 0"),
+        (dict(gamma=-1.0), "gamma must be"),
+        (dict(zmax=-0.08), "zmax"),
+    ],
+)
+def test_bad_arguments_name_what_is_wrong(kw, match):
+    args = dict(K=SEED_K, delay=0.005)
+    args.update(kw)
+    with pytest.raises(ValueError, match=match):
+        sy.certify(args.pop("K"), args.pop("delay"), **args)
