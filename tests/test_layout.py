@@ -22,6 +22,7 @@ LAYERS = [
     {"analysis"},
     {"synthesis"},
     {"montecarlo"},
+    {"tuning"},
     {"reproduction"},
     {"cli"},
     {"__main__"},

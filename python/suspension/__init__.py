@@ -34,6 +34,9 @@ _NAMES = {
     "DesignVerificationError": ".errors",
     "SolverError": ".errors",
     "reproduce": ".reproduction",
+    "certify": ".synthesis",
+    "tune": ".tuning",
+    "tradeoff": ".tuning",
 }
 #: Subpackages and modules reachable as attributes (``suspension.analysis``).
 _MODULES = (
@@ -42,6 +45,7 @@ _MODULES = (
     "synthesis",
     "montecarlo",
     "reproduction",
+    "tuning",
     "params",
     "controllers",
     "simulation",
@@ -71,6 +75,10 @@ __all__ = [
     "SolverError",
     "reproduce",
     "analysis",
+    "certify",
+    "tune",
+    "tradeoff",
+    "tuning",
 ]
 
 
@@ -89,11 +97,12 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
-    from . import analysis, roads
+    from . import analysis, roads, tuning
     from .controllers import SEED_K, MasterSlave, Passive, ValveCommand
     from .errors import DesignVerificationError, InfeasibleDesignError, SolverError
     from .montecarlo import ISO8608, MonteCarloResult, monte_carlo
     from .params import HydraulicActuator, QuarterCar, Uncertainty
     from .reproduction import reproduce
     from .simulation import Metrics, SimResult, simulate
-    from .synthesis import MasterDesign, design_master
+    from .synthesis import MasterDesign, certify, design_master
+    from .tuning import tradeoff, tune
