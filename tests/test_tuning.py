@@ -6,6 +6,7 @@ nonlinear checks are enforced, and the trade-off family and its CLI write their 
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ import pytest
 import suspension
 from suspension import analysis as an
 from suspension import tuning as tu
+from suspension.cli import main
 from suspension.errors import InfeasibleDesignError
 from suspension.serialize import to_jsonable
 from suspension.synthesis import MasterDesign
@@ -132,3 +134,36 @@ def test_tradeoff_family_is_checked_and_plotted(tmp_path):
     assert len(d["members"]) == 2 and d["members"][0]["certify"]["certified"]
     with pytest.raises(ValueError, match="sweep must be one of"):
         tu.tradeoff([0.2], sweep="comfort")
+
+
+def test_cli_tradeoff_writes_json_and_png(tmp_path, capsys):
+    out = tmp_path / "tr"
+    args = ["tradeoff", "--out", str(out), "--values", "0.22", "--runs", "16", "--t-end", "2", "--passive-cs", "1095"]
+    rc = main(args + ["--grid", "0", "--no-comfort-design", "--lmi", "none", "--max-evals", "40", "--quiet"])
+    assert rc == 0
+    data = json.loads((out / "tradeoff.json").read_text())
+    assert (out / "tradeoff.png").stat().st_size > 10_000
+    m = data["members"][0]
+    assert m["value"] == 0.22 and len(m["K"]) == 5 and m["certificate"] and m["point"]["runs"] == 16
+    assert math.isfinite(m["point"]["wk_median"]) and "tire_load <= 0.22" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--values", "-1"], "--values"),
+        (["--values", "0.2", "--runs", "0"], "--runs"),
+        (["--sweep", "deflection"], "needs --values"),
+        (["--lmi", "lqr"], "--lmi"),
+    ],
+)
+def test_cli_tradeoff_bad_options_exit_2(tmp_path, capsys, extra, match):
+    assert main(["tradeoff", "--out", str(tmp_path / "x"), *extra]) == 2
+    assert match in capsys.readouterr().err
+
+
+def test_cli_tradeoff_refuses_an_unwritable_output_before_work(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("")
+    assert main(["tradeoff", "--out", str(f)]) == 2
+    assert "not a directory" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""The ``suspension`` console script: ``reproduce``, ``design``, ``simulate``, ``montecarlo``.
+"""The ``suspension`` console script: ``reproduce``, ``design``, ``simulate``, ``montecarlo``, ``tradeoff``.
 
 Every subcommand takes ``--config FILE``: a TOML file whose keys are the
 subcommand's long option names with underscores (``t_end = 0.5``), either at
@@ -24,13 +24,13 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..errors import SuspensionError
-from . import design, montecarlo, reproduce, simulate
+from . import design, montecarlo, reproduce, simulate, tradeoff
 from .common import PROG, Command, Parser, UsageError
 
 __all__ = ["main", "COMMANDS", "build_parser"]
 
 #: The subcommands, in the order of ``--help``.
-COMMANDS: list[Command] = [reproduce.COMMAND, design.COMMAND, simulate.COMMAND, montecarlo.COMMAND]
+COMMANDS: list[Command] = [reproduce.COMMAND, design.COMMAND, simulate.COMMAND, montecarlo.COMMAND, tradeoff.COMMAND]
 
 
 def build_parser(commands: list[Command] | None = None) -> tuple[argparse.ArgumentParser, dict[str, Any]]:
