@@ -25,7 +25,7 @@ from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..synthesis import Certificate, MasterDesign, certify, design_master
 from ..threads import blas_threads
 from .checks import CheckResult, CheckRunner
-from .goals import BumpCheck, Check, Comfort, Constraint, RoadCheck
+from .goals import BumpBound, BumpCheck, Check, Comfort, Constraint, HinfBound, RMSBound, RoadCheck, StabilityMargin
 from .presets import default_checks, default_goals
 from .problem import KSCALE, EpigraphProblem
 from .search import StartLog, run_starts
@@ -125,8 +125,6 @@ def check_goals(objective: Any, constraints: Sequence[Any], checks: Sequence[Any
     ValueError
         Naming the object that is not a goal.
     """
-    from .goals import BumpBound, HinfBound, RMSBound, StabilityMargin
-
     if not isinstance(objective, Comfort):
         raise ValueError(f"objective must be a Comfort goal, got {objective!r}")
     for c in constraints:
