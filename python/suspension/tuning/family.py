@@ -22,6 +22,7 @@ from .. import defaults
 from ..errors import InfeasibleDesignError, SuspensionError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..synthesis import MasterDesign, design_master
+from ..threads import blas_threads
 from .checks import CheckResult, CheckRunner, road_numbers
 from .goals import Check, Comfort, Constraint, RoadCheck
 from .presets import default_checks, default_goals
@@ -310,16 +311,17 @@ def tradeoff(
         raise ValueError("tradeoff needs at least one value")
     road = road or RoadCheck("C", 20.0)
     checks = default_checks(bump_ratio=None) if checks is None else list(checks)
-    base = lmi_starts(car, actuator, uncertainty, delay) if starts is None else starts
     runner = CheckRunner(car, actuator, uncertainty, delay, threads)
     kw = dict(car=car, actuator=actuator, uncertainty=uncertainty, delay=delay, threads=threads, **tune_kwargs)
-    c_member = _comfort_member(comfort, base, runner, road, kw)
-    kw.setdefault("perturb", 0)
-    first = None if c_member is None or c_member.design is None else c_member.design.K
-    members = _members(values, sweep, make, base, checks, road, runner, warm, verbose, kw, first)
-    t_design = time.perf_counter() - t0
-    passive = tuple(_passive_point(runner, cs, road) for cs in passive_cs)
-    lmi = tuple(p for p in (_lmi_point(runner, m, road) for m in lmi_methods) if p)
+    with blas_threads(1):  # tiny matrices: threaded BLAS only contends (the LMI designs and their verification)
+        base = lmi_starts(car, actuator, uncertainty, delay) if starts is None else starts
+        c_member = _comfort_member(comfort, base, runner, road, kw)
+        kw.setdefault("perturb", 0)
+        first = None if c_member is None or c_member.design is None else c_member.design.K
+        members = _members(values, sweep, make, base, checks, road, runner, warm, verbose, kw, first)
+        t_design = time.perf_counter() - t0
+        passive = tuple(_passive_point(runner, cs, road) for cs in passive_cs)
+        lmi = tuple(p for p in (_lmi_point(runner, m, road) for m in lmi_methods) if p)
     return Tradeoff(sweep, tuple(members), passive, lmi, road, c_member, time.perf_counter() - t0, t_design)
 
 
