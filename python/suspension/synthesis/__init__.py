@@ -10,6 +10,9 @@ Methods (``method=`` of :func:`design_master`), derived in docs/synthesis.md:
   vertex-dependent Lyapunov-Krasovskii matrices; less conservative;
 * ``"direct"`` -- structured direct search over K (hinfstruct-like); not a certificate.
 
+:func:`certify` (:mod:`.certificate`) certifies a given K: the same LMIs with K fixed, convex in
+the Lyapunov-Krasovskii variables (docs/tuning.md).
+
 Modules: :mod:`.scaling` (vertex data and scaling), :mod:`.blocks` (the LMI
 blocks of each method), :mod:`.problem` (the compiled problem, the gamma
 bisection), :mod:`.direct` (the direct search), :mod:`.design`
@@ -21,6 +24,7 @@ rebuilt in numpy from the returned variables.
 from __future__ import annotations
 
 from .blocks import lmi_margin
+from .certificate import CERTIFY_METHODS, Certificate, FixedGainProblem, certify
 from .design import METHODS, design_master, verify_design
 from .designfile import load_design
 from .problem import lmi_design
@@ -28,6 +32,10 @@ from .result import MasterDesign
 from .scaling import Plant, Scaling
 
 __all__ = [
+    "certify",
+    "Certificate",
+    "FixedGainProblem",
+    "CERTIFY_METHODS",
     "MasterDesign",
     "verify_design",
     "Plant",
