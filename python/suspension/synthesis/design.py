@@ -24,7 +24,7 @@ from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..validation import check_nonnegative, check_positive
 from .blocks import gain_from_variables, lmi_margin
 from .direct import direct_search
-from .problem import LMIProblem, largest_certified_delay, lmi_design, search_eps_d
+from .problem import largest_certified_delay, lmi_design, make_problem, search_eps_d
 from .scaling import Scaling
 
 __all__ = ["METHODS", "MasterDesign", "design_master", "verify_design", "check_spec"]
@@ -180,7 +180,7 @@ def _lmi_branch(
         raise ValueError(f"method {method!r} needs delay > 0; use method='brl' for delay 0")
     eps_d = opts.pop("eps_d", None) if method == "wirtinger" else None
     delay_s = delay / sc.t0
-    prob = LMIProblem(method, plants, umax_s, eps, solver, 1e-8, **opts)
+    prob = make_problem(method, plants, umax_s, eps, solver, 1e-8, opts)  # takes opts['backend'] out
     if isinstance(eps_d, str):
         if eps_d != "search":
             raise ValueError(f"eps_d must be a time [s], None or 'search', got {eps_d!r}")
@@ -259,16 +259,10 @@ def _direct_branch(
         K0 = None
         for mth in ("wirtinger", "seed"):
             try:
-                r0 = lmi_design(
-                    plants,
-                    max(delay, 1e-4) / sc.t0,
-                    method=mth,
-                    umax=umax_s,
-                    eps=eps,
-                    solver=solver,
-                    gamma_hi=gamma_hi,
-                    rtol=1e-2,
-                )
+                # start from the two-solve scheme's central point, not a min-gamma point at the edge of the set
+                kw: dict[str, Any] = dict(method=mth, umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi, rtol=1e-2)
+                kw["backend"] = "conic-2" if solver.upper() == "CLARABEL" else "cvxpy"
+                r0 = lmi_design(plants, max(delay, 1e-4) / sc.t0, **kw)
                 K0 = sc.unscale_gain(r0["K"])
                 break
             except (InfeasibleDesignError, SolverError):
@@ -354,7 +348,7 @@ def design_master(
     grid : int
         Mass grid n x n of the verification (and of the direct search) [-].
     **opts
-        To the LMI builder: ``rho``, ``qbar`` for "seed"; ``eps_d`` [s] or "search" for "wirtinger".
+        ``rho``, ``qbar`` ("seed"), ``eps_d`` [s] or "search" ("wirtinger"); ``backend`` (problem.make_problem).
 
     Returns
     -------

@@ -1,87 +1,52 @@
-"""The LMI problem of a method, compiled once and re-solved (the gamma bisection, the delay search)."""
+"""The gamma bisection, the delay search and the eps_d search over an LMI problem of a method.
+
+The problem is built once per design and re-solved (:func:`make_problem`): by default as
+Clarabel's conic data built directly (:mod:`.conic`), with one min-gamma solve and a numpy
+re-check; ``backend="cvxpy"`` or another solver gives the cvxpy problem (:mod:`.cvxlmi`).
+"""
 
 from __future__ import annotations
 
 import math
 import time
-import warnings
 from collections.abc import Sequence
 
-import numpy as np
-
-from ..errors import InfeasibleDesignError, SolverError
-from .blocks import BUILDERS, CvxpyOps, delay_scalars, gain_from_variables, lmi_margin, make_variables
+from ..errors import InfeasibleDesignError
+from .blocks import BUILDERS, gain_from_variables
+from .conic import GUESS_MARGIN, ConicLMIProblem
+from .cvxlmi import LMIProblem, check_solver, import_cvxpy
 from .scaling import Plant
 
 __all__ = [
     "import_cvxpy",
     "check_solver",
     "LMIProblem",
+    "ConicLMIProblem",
+    "BACKENDS",
+    "make_problem",
     "bisect_gamma",
     "lmi_design",
     "search_eps_d",
     "largest_certified_delay",
 ]
 
+#: How a problem is built: "conic" (Clarabel's data built directly; one min-gamma solve and a
+#: numpy re-check, two solves for "brl"), "conic-2" (the same data, the two-solve scheme of the
+#: cvxpy path) or "cvxpy" (a cvxpy problem; any cvxpy SDP solver).
+BACKENDS = ("conic", "conic-2", "cvxpy")
 
-def import_cvxpy():
-    """cvxpy, imported on first use (so that the package imports, and simulates, without it).
-
-    Returns
-    -------
-    module
-        The ``cvxpy`` module.
-
-    Raises
-    ------
-    SolverError
-        If cvxpy is not installed (the message names ``pip install cvxpy clarabel``).
-    """
-    try:
-        import cvxpy as cp
-    except ImportError as exc:  # pragma: no cover - depends on the machine
-        raise SolverError("the LMI methods need cvxpy and the clarabel SDP solver: pip install cvxpy clarabel") from exc
-    return cp
+Problem = LMIProblem | ConicLMIProblem
 
 
-def check_solver(cp, solver: str) -> None:
-    """Check that cvxpy has the SDP solver, before a problem is built for it.
-
-    Parameters
-    ----------
-    cp : module
-        The imported ``cvxpy`` module.
-    solver : str
-        The solver's name (case-insensitive), e.g. "CLARABEL" or "SCS".
-
-    Raises
-    ------
-    SolverError
-        If the solver is not installed, with the command that installs it.
-    """
-    if solver.upper() not in cp.installed_solvers():
-        hint = (
-            "pip install clarabel"
-            if solver.upper() == "CLARABEL"
-            else f"install the {solver} solver or use solver='CLARABEL' (pip install clarabel)"
-        )
-        raise SolverError(f"SDP solver {solver!r} is not installed: {hint}", solver=solver)
-
-
-class LMIProblem:
-    """min delta s.t. the LMIs(delta), delta >= delta_lb: compiled once (cvxpy Parameters for
-    delta_lb and the delay scalars), re-solved by the gamma bisection and the delay search.
-
-    With delta_lb = 0 it is the direct min of delta = gamma^2 (its status is often
-    optimal_inaccurate: the LMIs are tight there), used only as a starting guess.
-    With delta_lb = delta_c above the optimum the solver stops at delta = delta_c with
-    strictly feasible LMIs: a feasibility test at gamma^2 = delta_c that Clarabel
-    solves to status optimal (docs/synthesis.md, sec. 6).
+def make_problem(
+    method: str, plants: Sequence[Plant], umax: float | None, eps: float, solver: str, margin: float, opts: dict
+) -> Problem:
+    """The LMI problem of a design; takes ``opts["backend"]`` out of ``opts`` (the rest go to the builder).
 
     Parameters
     ----------
     method : {"seed", "brl", "wirtinger"}
-        The LMI method (:data:`~suspension.synthesis.blocks.BUILDERS`).
+        The LMI method.
     plants : sequence of Plant
         The scaled vertex plants.
     umax : float or None
@@ -89,156 +54,40 @@ class LMIProblem:
     eps : float
         Energy level epsilon of the peak bounds [-].
     solver : str
-        cvxpy SDP solver.
+        SDP solver: "CLARABEL" for the conic backends; any cvxpy solver for "cvxpy".
     margin : float
-        Every block is imposed <= -margin I [-] (scaled units), strictly negative definite.
-    **opts
-        To the block builder (``rho``, ``qbar`` of "seed").
+        Strictness of the LMIs, blocks <= -margin I [-].
+    opts : dict
+        Builder options (``rho``, ``qbar``) and ``backend`` (one of :data:`BACKENDS`; default
+        "conic", or "cvxpy" for a solver other than Clarabel). ``backend`` is removed from it.
 
-    Attributes
-    ----------
-    problem : cvxpy.Problem
-        The compiled problem.
-    V : dict of str to cvxpy.Variable
-        The decision variables (:func:`~suspension.synthesis.blocks.make_variables`).
-    delta, delta_lb : cvxpy.Variable, cvxpy.Parameter
-        gamma^2 [1/s^2] and its lower bound.
-    par : dict of str to cvxpy.Parameter
-        The delay scalars (:func:`~suspension.synthesis.blocks.delay_scalars`).
-    solves : int
-        Solves so far.
-    solve_time : float
-        Wall time of those solves [s].
-    statuses : list of str
-        The status of each solve ("solver_error" when the solver raised).
+    Returns
+    -------
+    ConicLMIProblem or LMIProblem
 
     Raises
     ------
+    ValueError
+        For an unknown backend, or a conic backend with another solver.
     SolverError
-        If cvxpy or the solver is missing.
+        If the solver (or cvxpy) is missing.
     """
-
-    def __init__(self, method: str, plants: Sequence[Plant], umax, eps: float, solver: str, margin: float, **opts):
-        cp = import_cvxpy()
-        check_solver(cp, solver)
-        self.cp, self.method, self.plants, self.umax, self.eps, self.solver, self.opts = (
-            cp,
-            method,
-            plants,
-            umax,
-            eps,
-            solver,
-            opts,
-        )
-        p0 = plants[0]
-        n, m, nw = p0.A.shape[0], p0.B.shape[1], p0.B1.shape[1]
-        self.V = make_variables(cp, method, n, m, nw, len(plants))
-        self.delta = cp.Variable(nonneg=True, name="delta")
-        self.delta_lb = cp.Parameter(nonneg=True, name="delta_lb")
-        keys = ("h", "h2", "eps_d") if method == "wirtinger" else ("st",)
-        self.par = {k: cp.Parameter(nonneg=True, name=k) for k in keys}
-        cons = [self.delta >= self.delta_lb]
-        for _name, M in BUILDERS[method](self.V, plants, self.par, self.delta, umax, eps, CvxpyOps(cp), **opts):
-            cons.append(0.5 * (M + M.T) << -margin * np.eye(M.shape[0]))
-        self.problem = cp.Problem(cp.Minimize(self.delta), cons)
-        self.solves = 0
-        self.solve_time = 0.0
-        self.statuses: list = []
-
-    def values(self) -> dict:
-        """The variables' values of the last solve, as float numpy arrays keyed like ``V``."""
-        return {k: np.array(v.value, float) for k, v in self.V.items()}
-
-    def _solve(self, delta_lb: float, tau: float, eps_d: float | None) -> str:
-        self.delta_lb.value = float(delta_lb)
-        for k, v in delay_scalars(self.method, tau, eps_d).items():
-            self.par[k].value = v
-        t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():
-                # cvxpy warns on optimal_inaccurate; the status is recorded and the point checked in numpy
-                warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=self.solver)
-            status = self.problem.status
-        except self.cp.error.SolverError:
-            status = "solver_error"
-        self.solve_time += time.perf_counter() - t0
-        self.solves += 1
-        self.statuses.append(status)
-        return status
-
-    def guess(self, tau: float, eps_d: float | None = None) -> float | None:
-        """Direct min of delta (delta_lb = 0): a starting guess only.
-
-        The LMIs are tight at the minimum, so the solver often stops there at
-        optimal_inaccurate; the value is used to start the bisection, never as a result.
-
-        Parameters
-        ----------
-        tau : float
-            Delay in scaled time [-].
-        eps_d : float, optional
-            Wirtinger's descriptor slack in scaled time [-] (default rule when None).
-
-        Returns
-        -------
-        float or None
-            The minimum of delta = gamma^2 [1/s^2], or None if the solve gave no usable value.
-        """
-        status = self._solve(0.0, tau, eps_d)
-        d = self.delta.value
-        if status in ("optimal", "optimal_inaccurate") and d is not None and np.isfinite(d) and d > 0:
-            return float(d)
-        return None
-
-    def check(self, delta: float, tau: float, eps_d: float | None = None) -> tuple[bool, str, dict | None, float]:
-        """Is gamma^2 = delta certified at delay tau?  Feasible only if the rebuilt blocks are negative definite.
-
-        A solver status is never trusted alone: 'optimal' points are checked in
-        numpy, 'optimal_inaccurate' ones count only if that check passes, and a
-        solver failure counts as infeasible (conservative).
-
-        Parameters
-        ----------
-        delta : float
-            gamma^2 to test [1/s^2] (the lower bound delta_lb of the solve).
-        tau : float
-            Delay in scaled time [-].
-        eps_d : float, optional
-            Wirtinger's descriptor slack in scaled time [-] (default rule when None).
-
-        Returns
-        -------
-        feasible : bool
-            True if the solver returned a point with delta <= delta (1 + 1e-7) whose
-            rebuilt blocks are all negative definite.
-        status : str
-            The solver's status.
-        V : dict or None
-            The variables' values (None when the status or the values are unusable).
-        margin : float
-            The worst eigenvalue of the rebuilt blocks [-] (nan without values).
-        """
-        status = self._solve(delta, tau, eps_d)
-        if status not in ("optimal", "optimal_inaccurate"):
-            return False, status, None, math.nan
-        d = self.delta.value
-        V = self.values()
-        if (
-            d is None
-            or not np.isfinite(d)
-            or d > delta * (1 + 1e-7)
-            or any(not np.all(np.isfinite(v)) for v in V.values())
-        ):
-            return False, status, None, math.nan
-        marg, _ = lmi_margin(
-            self.method, V, self.plants, tau, float(delta), self.umax, self.eps, eps_d=eps_d, **self.opts
-        )
-        return marg < 0, status, V, marg
+    clarabel = solver.upper() == "CLARABEL"
+    backend = opts.pop("backend", "conic" if clarabel else "cvxpy")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "cvxpy":
+        return LMIProblem(method, plants, umax, eps, solver, margin, **opts)
+    if not clarabel:
+        raise ValueError(f"backend {backend!r} builds Clarabel's data: it needs solver='CLARABEL', got {solver!r}")
+    # brl's min-gamma face runs out to high gains (no delay limits K, and z1 = C1 x does not weigh
+    # the input): its one-solve K is ~65 times today's, so brl keeps the two solves (docs/synthesis.md)
+    guess_margin = None if backend == "conic-2" or method == "brl" else GUESS_MARGIN
+    return ConicLMIProblem(method, plants, umax, eps, margin, guess_margin=guess_margin, **opts)
 
 
 def bisect_gamma(
-    prob: LMIProblem,
+    prob: Problem,
     tau: float,
     gamma_hi: float = 1e3,
     rtol: float = 1e-3,
@@ -253,7 +102,7 @@ def bisect_gamma(
 
     Parameters
     ----------
-    prob : LMIProblem
+    prob : LMIProblem or ConicLMIProblem
         The compiled problem.
     tau : float
         Delay in scaled time [-].
@@ -262,7 +111,7 @@ def bisect_gamma(
     rtol : float
         Relative width of the final bracket [-].
     guess : float, optional
-        A starting gamma [1/s] (the square root of :meth:`LMIProblem.guess`).
+        A starting gamma [1/s] (the square root of the problem's ``guess``).
     eps_d : float, optional
         Wirtinger's descriptor slack in scaled time [-].
     max_iter : int
@@ -324,7 +173,7 @@ def lmi_design(
     margin: float = 1e-8,
     eps_d: float | None = None,
     guess: bool = True,
-    problem: LMIProblem | None = None,
+    problem: Problem | None = None,
     **opts,
 ) -> dict:
     """Minimum-gamma LMI design for generic vertex plants (already scaled by the caller).
@@ -342,7 +191,7 @@ def lmi_design(
     eps : float
         Energy level epsilon of the peak bounds [-].
     solver : str
-        cvxpy SDP solver.
+        SDP solver: "CLARABEL" (Clarabel's data built directly by default), or any cvxpy SDP solver.
     gamma_hi : float
         Largest gamma searched [1/s].
     rtol : float
@@ -353,16 +202,16 @@ def lmi_design(
         Wirtinger's descriptor slack in scaled time [-] (default 3 tau).
     guess : bool
         Start the bisection from a direct min-delta solve.
-    problem : LMIProblem, optional
+    problem : LMIProblem or ConicLMIProblem, optional
         A compiled problem to re-use (its method and plants must be these).
     **opts
-        To the block builder (``rho``, ``qbar`` of "seed").
+        To the block builder (``rho``, ``qbar`` of "seed"), and ``backend`` (:func:`make_problem`).
 
     Returns
     -------
     dict
         "K" (m x n, scaled), "gamma" [1/s], "variables", "status", "lmi_margin" [-],
-        "solves", "solve_time" [s], "problem" (the LMIProblem) and "eps_d".
+        "solves", "solve_time" [s], "problem" (the problem solved) and "eps_d".
 
     Raises
     ------
@@ -379,7 +228,7 @@ def lmi_design(
     if method != "brl" and tau <= 0:
         raise ValueError(f"method {method!r} needs delay > 0 (use method='brl' for delay 0), got {delay!r}")
     t0 = time.perf_counter()
-    prob = problem or LMIProblem(method, plants, umax, eps, solver, margin, **opts)
+    prob = problem or make_problem(method, plants, umax, eps, solver, margin, opts)
     g0 = None
     if guess:
         d0 = prob.guess(tau, eps_d)
@@ -404,7 +253,7 @@ def lmi_design(
     }
 
 
-def search_eps_d(prob: LMIProblem, tau_s: float, lo: float = 0.5, hi: float = 10.0, iters: int = 8) -> float | None:
+def search_eps_d(prob: Problem, tau_s: float, lo: float = 0.5, hi: float = 10.0, iters: int = 8) -> float | None:
     """Golden-section search of the Wirtinger slack eps_d in [lo, hi] * tau on log scale, by the min-delta value.
 
     gamma is flat in eps_d over a wide range but rises steeply at its ends
@@ -412,7 +261,7 @@ def search_eps_d(prob: LMIProblem, tau_s: float, lo: float = 0.5, hi: float = 10
 
     Parameters
     ----------
-    prob : LMIProblem
+    prob : LMIProblem or ConicLMIProblem
         A compiled "wirtinger" problem.
     tau_s : float
         Delay in scaled time [-].
@@ -448,7 +297,7 @@ def search_eps_d(prob: LMIProblem, tau_s: float, lo: float = 0.5, hi: float = 10
     return math.exp(best) * tau_s if math.isfinite(cache[best]) else None
 
 
-def largest_certified_delay(prob: LMIProblem, delay: float, gamma_hi: float, steps: int = 7) -> float:
+def largest_certified_delay(prob: Problem, delay: float, gamma_hi: float, steps: int = 7) -> float:
     """Bisection on the delay of feasibility at gamma_hi.
 
     The effort is capped at ``steps`` solves; eps_d follows the default rule.
@@ -456,7 +305,7 @@ def largest_certified_delay(prob: LMIProblem, delay: float, gamma_hi: float, ste
 
     Parameters
     ----------
-    prob : LMIProblem
+    prob : LMIProblem or ConicLMIProblem
         The compiled problem.
     delay : float
         The upper end of the search, in scaled time [-].
