@@ -19,10 +19,25 @@ the delayed closed loop is dx/dt = A x + B K x(t - tau) + B1 w, w = dxr/dt.
 from __future__ import annotations
 
 from .curves import GammaDelayCurve, gamma_vs_delay
-from .frequency import closed_loop_response, frequency_response, hinf_norm, hinf_norm_dde, passive_response
+from .frequency import (
+    ModalForm,
+    closed_loop_response,
+    frequency_response,
+    hinf_norm,
+    hinf_norm_dde,
+    hinf_norm_rank1,
+    passive_response,
+)
 from .margins import delay_margin, delay_margin_dde
 from .model import LinearModel, linear_model, vertex_models
-from .spectrum import characteristic_roots_dde, quick_abscissa, refine_root, rightmost_root, rightmost_root_dde
+from .spectrum import (
+    characteristic_roots_dde,
+    quick_abscissa,
+    refine_root,
+    rightmost_root,
+    rightmost_root_and_modes,
+    rightmost_root_dde,
+)
 from .verify import VerificationReport, verify
 
 __all__ = [
@@ -31,6 +46,7 @@ __all__ = [
     "vertex_models",
     "characteristic_roots_dde",
     "rightmost_root_dde",
+    "rightmost_root_and_modes",
     "rightmost_root",
     "refine_root",
     "quick_abscissa",
@@ -38,6 +54,8 @@ __all__ = [
     "closed_loop_response",
     "passive_response",
     "hinf_norm_dde",
+    "hinf_norm_rank1",
+    "ModalForm",
     "hinf_norm",
     "delay_margin_dde",
     "delay_margin",

@@ -14,7 +14,19 @@ from ..params import HydraulicActuator, QuarterCar
 from .model import LinearModel, linear_model
 from .spectrum import mode_frequencies, rightmost_root_dde
 
-__all__ = ["frequency_response", "closed_loop_response", "passive_response", "sigma_max", "hinf_norm_dde", "hinf_norm"]
+__all__ = [
+    "frequency_response",
+    "closed_loop_response",
+    "passive_response",
+    "sigma_max",
+    "hinf_norm_dde",
+    "hinf_norm",
+    "ModalForm",
+    "hinf_norm_rank1",
+]
+
+#: Largest condition number of the eigenvector matrix for which the modal form is used [-].
+MODAL_COND_MAX = 1e8
 
 
 def frequency_response(
@@ -180,21 +192,151 @@ def hinf_norm_dde(
         if r.real >= 0:
             return math.inf, math.nan
         extra_freqs = tuple(extra_freqs) + (abs(r.imag),) + tuple(mode_frequencies(A0, A1, tau))
+
+    def gain(w: np.ndarray) -> np.ndarray:
+        return sigma_max(frequency_response(A0, A1, Bw, Cz, Dk, tau, w))
+
+    return _sweep_peak(gain, wmin, wmax, points, extra_freqs)
+
+
+def _sweep_peak(gain: Any, wmin: float, wmax: float, points: int, extra_freqs: Sequence[float]) -> tuple[float, float]:
+    """Peak of gain(w) over a log sweep plus ``extra_freqs`` and w = 0, refined in log w around it."""
     ex = [abs(float(f)) for f in extra_freqs if math.isfinite(f) and abs(f) > wmin]
     w = np.unique(np.concatenate([[0.0], np.logspace(math.log10(wmin), math.log10(wmax), points), ex]))
-    s = sigma_max(frequency_response(A0, A1, Bw, Cz, Dk, tau, w))
+    s = gain(w)
     i = int(np.argmax(s))
     best, wbest = float(s[i]), float(w[i])
     if 0 < i < len(w) - 1:
         lo, hi = math.log(max(w[i - 1], wmin / 10)), math.log(w[i + 1])
 
         def f(lw: float) -> float:
-            return -float(sigma_max(frequency_response(A0, A1, Bw, Cz, Dk, tau, np.array([math.exp(lw)])))[0])
+            return -float(gain(np.array([math.exp(lw)]))[0])
 
         r = minimize_scalar(f, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
         if -r.fun > best:
             best, wbest = float(-r.fun), float(math.exp(r.x))
     return best, wbest
+
+
+class ModalForm:
+    """Transfer functions u (sI - A)^-1 v of a diagonalisable A in its modal form.
+
+    u (sI - A)^-1 v = sum_i (u V)_i (V^-1 v)_i / (s - lambda_i), A = V diag(lambda) V^-1:
+    a few complex operations per frequency instead of a linear solve.
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        (n, n) state matrix (time in s).
+
+    Attributes
+    ----------
+    ok : bool
+        True if the eigenvalues are finite and cond(V) < ``MODAL_COND_MAX`` (else do not use it).
+    lam : numpy.ndarray
+        The eigenvalues of A [1/s].
+    """
+
+    def __init__(self, A: np.ndarray):
+        lam, V = np.linalg.eig(np.asarray(A, float))
+        self.lam = lam
+        self.ok = bool(np.all(np.isfinite(lam))) and bool(np.linalg.cond(V) < MODAL_COND_MAX)
+        self.V = V
+        self.Vi = np.linalg.inv(V) if self.ok else V
+
+    def residues(self, u: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
+        """The residues (u V)_i (V^-1 v)_i of u (sI - A)^-1 v.
+
+        Parameters
+        ----------
+        u, v : array_like
+            A row (n entries) and a column (n entries).
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) complex residues, in the unit of u times that of v.
+        """
+        uV = (np.asarray(u, float).reshape(1, -1) @ self.V).ravel()
+        return uV * (self.Vi @ np.asarray(v, float).reshape(-1, 1)).ravel()
+
+    def tf(self, r: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """sum_i r_i / (s - lambda_i) at each s.
+
+        Parameters
+        ----------
+        r : numpy.ndarray
+            Residues (:meth:`residues`).
+        s : numpy.ndarray
+            Complex frequencies [1/s], 1-D.
+
+        Returns
+        -------
+        numpy.ndarray
+            The transfer function at each s.
+        """
+        return (r[None, :] / (s[:, None] - self.lam[None, :])).sum(axis=1)
+
+
+def hinf_norm_rank1(
+    A: np.ndarray,
+    b: np.ndarray,
+    k: np.ndarray,
+    B1: np.ndarray,
+    C1: np.ndarray,
+    tau: float,
+    *,
+    wmin: float = 1e-3,
+    wmax: float = 1e5,
+    points: int = 3000,
+    extra_freqs: Sequence[float] = (),
+) -> tuple[float, float]:
+    """:func:`hinf_norm_dde` of x' = A x + b k x(t - tau) + B1 w, z = C1 x (one input, one w, one z).
+
+    The delayed term is rank one, so by Sherman-Morrison, with e = exp(-j w tau),
+
+        C1 (jw I - A - e b k)^-1 B1 = g_cB1 + e g_cb g_kB1 / (1 - e g_kb),
+
+    where g_uv = u (jw I - A)^-1 v are delay-free transfer functions, evaluated in the
+    modal form of A (:class:`ModalForm`). Same sweep, extra frequencies and refinement as
+    :func:`hinf_norm_dde`, to which it falls back when A's eigenvectors are ill conditioned.
+    The caller checks stability first (an unstable loop has no norm).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        (n, n) state matrix.
+    b, k : numpy.ndarray
+        (n, 1) input column and (1, n) gain of the delayed term b k.
+    B1, C1 : numpy.ndarray
+        (n, 1) disturbance column and (1, n) output row.
+    tau : float
+        Delay [s].
+    wmin, wmax, points, extra_freqs
+        As in :func:`hinf_norm_dde` [rad/s], [-].
+
+    Returns
+    -------
+    norm : float
+        The swept norm, in the unit of z per unit of w ([1/s] for the suspension).
+    peak : float
+        Frequency of the peak [rad/s].
+    """
+    A = np.atleast_2d(np.asarray(A, float))
+    b, k = np.asarray(b, float).reshape(-1, 1), np.asarray(k, float).reshape(1, -1)
+    md = ModalForm(A)
+    if not md.ok:
+        return hinf_norm_dde(
+            A, b @ k, B1, C1, tau, wmin=wmin, wmax=wmax, points=points, check_stability=False, extra_freqs=extra_freqs
+        )
+    r_cB1, r_cb, r_kB1, r_kb = (md.residues(u, v) for u, v in ((C1, B1), (C1, b), (k, B1), (k, b)))
+
+    def gain(w: np.ndarray) -> np.ndarray:
+        s = 1j * w
+        e = np.exp(-1j * w * tau)
+        return np.abs(md.tf(r_cB1, s) + e * md.tf(r_cb, s) * md.tf(r_kB1, s) / (1.0 - e * md.tf(r_kb, s)))
+
+    return _sweep_peak(gain, wmin, wmax, points, extra_freqs)
 
 
 def hinf_norm(

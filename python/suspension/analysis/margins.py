@@ -11,17 +11,22 @@ import numpy.typing as npt
 from scipy.optimize import brentq
 
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
+from .frequency import ModalForm
 from .model import linear_model
 from .spectrum import rightmost_root_dde
 
 __all__ = ["delay_margin_dde", "delay_margin"]
 
 
-def _crossing_margin(A: np.ndarray, b: np.ndarray, k: np.ndarray, points: int, wmin: float, wmax: float) -> float:
+def _crossing_margin(
+    A: np.ndarray, b: np.ndarray, k: np.ndarray, points: int, wmin: float, wmax: float, modal: bool = True
+) -> float:
     """First delay at which x' = A x + b k x(t-tau) loses stability, for a stable delay-free loop.
 
     det(sI - A - b k e^{-s tau}) = det(sI - A) (1 - e^{-s tau} L(s)), L(s) = k (sI - A)^-1 b,
-    so an imaginary root jw needs |L(jw)| = 1 and w tau = arg L(jw) (mod 2 pi).
+    so an imaginary root jw needs |L(jw)| = 1 and w tau = arg L(jw) (mod 2 pi). The sweep
+    that brackets the crossings evaluates L in the modal form of A (``modal``, when A's
+    eigenvectors are well conditioned); brentq and the phase use the linear solve.
     """
     n = A.shape[0]
 
@@ -31,7 +36,8 @@ def _crossing_margin(A: np.ndarray, b: np.ndarray, k: np.ndarray, points: int, w
         return (k[None] @ X)[:, 0, 0]
 
     w = np.logspace(math.log10(wmin), math.log10(wmax), points)
-    g = np.abs(L(w)) - 1.0
+    md = ModalForm(A) if modal else None
+    g = (np.abs(md.tf(md.residues(k, b), 1j * w)) if md is not None and md.ok else np.abs(L(w))) - 1.0
     taus = []
     idx = np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) <= 0)[0]
     for i in idx:
@@ -58,6 +64,7 @@ def delay_margin_dde(
     wmin: float = 1e-4,
     wmax: float = 1e6,
     tau_max: float = 1.0,
+    modal: bool = True,
 ) -> float:
     """Largest delay tau_m such that x' = A0 x + A1 x(t-tau) is stable for every tau in [0, tau_m).
 
@@ -76,6 +83,9 @@ def delay_margin_dde(
         Sweep range of the crossing method [rad/s].
     tau_max : float
         End of the scan of the general (rank > 1) case [s].
+    modal : bool
+        Sweep |L(jw)| in the modal form of A0 (:class:`~.frequency.ModalForm`; the crossings
+        are still refined on the linear solve); False: a linear solve at every frequency.
 
     Returns
     -------
@@ -96,7 +106,7 @@ def delay_margin_dde(
         prev = None
         p = points
         for _ in range(5):
-            tm = _crossing_margin(A0, b, k, p, wmin, wmax)
+            tm = _crossing_margin(A0, b, k, p, wmin, wmax, modal)
             if prev is not None and (tm == prev or abs(tm - prev) <= 1e-9 * abs(tm)):
                 return tm
             prev, p = tm, 2 * p

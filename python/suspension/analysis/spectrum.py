@@ -21,6 +21,7 @@ from .model import linear_model
 __all__ = [
     "characteristic_roots_dde",
     "rightmost_root_dde",
+    "rightmost_root_and_modes",
     "rightmost_root",
     "refine_root",
     "mode_frequencies",
@@ -216,13 +217,56 @@ def rightmost_root_dde(
     RuntimeError
         If the root has not converged by ``max_nodes``.
     """
+    return rightmost_root_and_modes(A0, A1, tau, n_nodes=n_nodes, max_nodes=max_nodes, tol=tol, candidates=candidates)[
+        0
+    ]
+
+
+def rightmost_root_and_modes(
+    A0: np.ndarray,
+    A1: np.ndarray,
+    tau: float,
+    *,
+    n_nodes: int = 10,
+    max_nodes: int = 256,
+    tol: float = 1e-7,
+    candidates: int = 4,
+    k: int = 12,
+) -> tuple[complex, list[float]]:
+    """:func:`rightmost_root_dde`, and the |Im| of the 2 k rightmost eigenvalues of its last collocation.
+
+    The frequencies are those :func:`mode_frequencies` gives (the lightly damped peaks that a
+    sweep must not miss), taken from the converged collocation instead of a separate one.
+
+    Parameters
+    ----------
+    A0, A1, tau, n_nodes, max_nodes, tol, candidates
+        As in :func:`rightmost_root_dde`.
+    k : int
+        Root pairs whose frequencies are returned [-].
+
+    Returns
+    -------
+    root : complex
+        The rightmost root [1/s] (Im >= 0).
+    freqs : list of float
+        Distinct non-zero |Im| [rad/s] (rounded to 1e-9), sorted (all the eigenvalues of
+        A0 + A1 when tau = 0 or A1 = 0).
+
+    Raises
+    ------
+    ValueError
+        If tau is negative or not finite.
+    RuntimeError
+        If the root has not converged by ``max_nodes``.
+    """
     A0 = np.atleast_2d(np.asarray(A0, dtype=float))
     A1 = np.atleast_2d(np.asarray(A1, dtype=float))
     if tau < 0 or not math.isfinite(tau):
         raise ValueError(f"delay must be finite and >= 0, got {tau!r}")
     if tau == 0.0 or not np.any(A1):
         ev = np.linalg.eigvals(A0 + A1)
-        return complex(ev[np.argmax(ev.real)])
+        return complex(ev[np.argmax(ev.real)]), _freqs(ev)
     A0b, A1b = balance(A0, A1)
     prev: complex | None = None
     N = int(n_nodes)
@@ -237,10 +281,14 @@ def rightmost_root_dde(
         # the conjugate pair: report the one with Im >= 0
         best = complex(best.real, abs(best.imag))
         if prev is not None and abs(best - prev) <= tol * (1.0 + abs(best)):
-            return best
+            return best, _freqs(ev[: 2 * k])
         prev = best
         N = int(math.ceil(N * 1.5))
     raise RuntimeError(f"rightmost root did not converge up to {max_nodes} nodes (last {prev})")
+
+
+def _freqs(ev: np.ndarray) -> list[float]:
+    return sorted({round(abs(float(z.imag)), 9) for z in ev if abs(z.imag) > 0})
 
 
 def rightmost_root(
@@ -298,8 +346,7 @@ def mode_frequencies(A0: np.ndarray, A1: np.ndarray, tau: float, k: int = 12, N:
     list of float
         Distinct non-zero |Im| [rad/s] (rounded to 1e-9), sorted.
     """
-    ev = characteristic_roots_dde(A0, A1, tau, N)[: 2 * k]
-    return sorted({round(abs(float(z.imag)), 9) for z in ev if abs(z.imag) > 0})
+    return _freqs(characteristic_roots_dde(A0, A1, tau, N)[: 2 * k])
 
 
 def quick_abscissa(A0: np.ndarray, A1: np.ndarray, tau: float, N: int = 12) -> tuple[float, list]:

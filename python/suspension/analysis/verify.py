@@ -17,10 +17,10 @@ import numpy.typing as npt
 from .. import defaults
 from ..errors import DesignVerificationError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
-from .frequency import hinf_norm_dde
+from .frequency import hinf_norm_dde, hinf_norm_rank1
 from .margins import delay_margin
 from .model import linear_model
-from .spectrum import mode_frequencies, rightmost_root_dde
+from .spectrum import rightmost_root_and_modes
 
 __all__ = ["VerificationReport", "verify"]
 
@@ -168,20 +168,17 @@ def verify(
     for ms, mu in pts:
         m = linear_model(car, actuator, ms, mu)
         A1 = m.loop(K)
-        r = rightmost_root_dde(m.A, A1, delay)
+        # the mode frequencies come from the rightmost root's converged collocation
+        r, modes = rightmost_root_and_modes(m.A, A1, delay)
         roots.append(r)
-        if r.real < 0:
-            h, wpk = hinf_norm_dde(
-                m.A,
-                A1,
-                m.B1,
-                m.C1,
-                delay,
-                check_stability=False,
-                extra_freqs=[r.imag] + mode_frequencies(m.A, A1, delay),
-            )
-        else:
+        if r.real >= 0:
             h, wpk = math.inf, math.nan
+        elif np.any(m.D1):
+            h, wpk = hinf_norm_dde(
+                m.A, A1, m.B1, m.C1, delay, m.D1 @ K.reshape(1, -1), check_stability=False, extra_freqs=[r.imag, *modes]
+            )
+        else:  # one input: Sherman-Morrison over the modal form (hinf_norm_dde's sweep, fewer operations)
+            h, wpk = hinf_norm_rank1(m.A, m.B, K, m.B1, m.C1, delay, extra_freqs=[r.imag, *modes])
         norms.append(h)
         freqs.append(wpk)
     dm = delay_margin(car, actuator, K, uncertainty)
