@@ -182,6 +182,39 @@ def test_adaptation_and_plot_helper(repro):
     plt.close(fig)
 
 
+def _numbers(r):
+    """The report without its wall times."""
+    if isinstance(r, dict):
+        return {k: _numbers(v) for k, v in r.items() if k not in ("timing", "seconds", "solve_time")}
+    if isinstance(r, list):
+        return [_numbers(v) for v in r]
+    return r
+
+
+def test_numbers_and_figures_do_not_depend_on_the_pool(repro, tmp_path):
+    """The same configuration run in this process alone (workers=1) and on the process pool: the same
+    report.json (wall times aside) and byte-identical figures; nothing of the first run is reused."""
+    from suspension.reproduction.parallel import default_workers
+    from suspension.reproduction.run import FIGURE_KEYS
+
+    assert FIGURE_KEYS == list(FIGURES)
+    pooled, out = repro
+    if default_workers() < 2:  # the fixture ran in-process: run the pool explicitly
+        out = str(tmp_path / "pool")
+        pooled = run_reproduction(out, workers=2, **SMALL)
+    serial = run_reproduction(str(tmp_path / "serial"), workers=1, **SMALL)
+    assert serial.report["timing"] and pooled.report["timing"]
+    reports = []
+    for d in (out, tmp_path / "serial"):
+        with open(os.path.join(d, "report.json"), encoding="utf-8") as f:
+            reports.append(_numbers(json.load(f)))
+    assert reports[0]["designs"] and reports[0]["delay_sweep"]["certified_gamma"]
+    assert reports[0] == reports[1]
+    for fname, _ in FIGURES.values():
+        with open(os.path.join(out, fname), "rb") as f1, open(tmp_path / "serial" / fname, "rb") as f2:
+            assert f1.read() == f2.read(), fname
+
+
 def test_bad_overrides():
     with pytest.raises(ValueError, match="unknown option 'nope'"):
         check_config({"nope": 1})

@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import math
 import os
+import pickle
 import time
+import uuid
 from collections.abc import Callable
 from typing import Any
 
@@ -28,79 +30,91 @@ import numpy as np
 from .. import analysis as an
 from .. import defaults
 from ..controllers import SEED_K, MasterSlave, Passive, ValveCommand
-from ..errors import DesignVerificationError, InfeasibleDesignError, SolverError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..roads import KMH, bump
 from ..serialize import finite_or_none
 from ..simulation import SimResult, simulate
-from ..synthesis import MasterDesign, design_master
 from ..threads import blas_threads
 from .config import SEED_CLAIMS, check_config
+from .parallel import TaskPool, curve_gamma, default_workers, design_outcome, draw_figure, sweep_gain
 from .report import build_report, write_report
 from .result import CLOSED, PASSIVE, PUBLISHED, DesignEntry, Reproduction, floor_delay, verification_dict
 
 __all__ = ["reproduce", "run_reproduction"]
 
 
-def _design(
-    car: QuarterCar,
-    act: HydraulicActuator,
-    unc: Uncertainty,
-    cfg: dict[str, Any],
-    method: str,
-    delay: float,
-    search_delay: bool = True,
-) -> MasterDesign:
-    return design_master(
-        car,
-        act,
-        unc,
-        delay=delay,
-        zmax=cfg["zmax"],
-        umax=cfg["umax"],
-        eps=cfg["eps"],
-        method=method,
-        grid=cfg["verify_grid"],
-        search_delay=search_delay,
+#: Task priorities (lower first): the chain seed at the spec -> seed at its largest delay sets the
+#: wall time, so it goes first; the curve points and the delay sweep fill the cores around it; the
+#: figures of the runs follow; the gamma-against-delay figure, which needs all of it, jumps the queue.
+_CRITICAL, _DESIGNS, _ANALYSIS, _FIGURES = 0, 1, 2, 3
+
+#: The figures, in the order of figures.FIGURES (read without importing matplotlib); those that
+#: draw the delay sweep (the others need only the designs and the runs); and the order in which
+#: they are queued, the slowest first (measured), so that the last one to start is a short one.
+FIGURE_KEYS = ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "freq", "delay", "published"]
+_SWEEP_FIGURES = ("delay",)
+_SLOWEST_FIRST = ["freq", "fig4", "fig5", "fig6", "delay", "fig2", "published", "fig3", "fig8", "fig7"]
+
+
+def _queue(pool: TaskPool, car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg: dict) -> dict[str, Any]:
+    """Queue every computation whose inputs are the options alone, the critical path first: the seed's
+    method at the spec delay (then, if it fails, at its largest certified delay), the other designs, the
+    published K's verification and the certified-gamma curve (each method re-solved at each delay).
+
+    A curve point that is also a design (same method and delay) is read from the design's outcome:
+    the design's solve is the curve point's, followed by a verification."""
+    tau = cfg["delay"]
+    d_chk = floor_delay(cfg["seed_check_delay"], cfg["dt"])
+    q: dict[str, Any] = {"spec": pool.submit(_CRITICAL, design_outcome, car, act, unc, cfg, "seed", tau, True)}
+    q["check"] = (
+        (d_chk, pool.submit(_DESIGNS, design_outcome, car, act, unc, cfg, "seed", d_chk, False)) if d_chk > 0 else None
     )
+    q["methods"] = [
+        (m, pool.submit(_DESIGNS, design_outcome, car, act, unc, cfg, m, tau, False)) for m in cfg["methods"]
+    ]
+    pub = (SEED_K, car, act, unc, tau, SEED_CLAIMS["gamma_min"])
+    q["published"] = pool.submit(_DESIGNS, an.verify, *pub, grid=cfg["verify_grid"], raise_on_fail=False)
+    same = {("seed", tau): q["spec"]} | {(m, tau): t for m, t in q["methods"]}
+    if q["check"] is not None:
+        same[("seed", d_chk)] = q["check"][1]
+    q["curves"] = {}
+    n = cfg["gamma_curve_points"]
+    if n > 0:
+        delays = [float(t) for t in np.linspace(0.0, cfg["delay_sweep_max"], n + 1)[1:]]  # tau > 0
+        for m in ["seed"] + [m for m in cfg["methods"] if m in ("wirtinger",)]:
+            q["curves"][m] = [
+                (t, same.get((m, t)) or pool.submit(_ANALYSIS, curve_gamma, car, act, unc, cfg, m, t)) for t in delays
+            ]
+    return q
+
+
+def _curve_point(pool: TaskPool, task: Any, args: tuple) -> float:
+    """A curve point's gamma [1/s] (nan: no certificate): from its own task, or from a design's outcome."""
+    got = pool.result(task)
+    if not isinstance(got, tuple):
+        return float(got)
+    _d, out = got
+    if "gamma" in out:
+        return float(out["gamma"])
+    if out["status"] in ("infeasible", "solver error"):  # the same solve as the curve point's
+        return math.nan
+    return float(pool.result(pool.submit(_ANALYSIS, curve_gamma, *args)))  # it failed verification only
 
 
 def _certified_gamma_curves(
-    car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg: dict[str, Any], bar: Callable[..., Any]
+    pool: TaskPool, car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg: dict, tasks: dict, bar: Callable
 ) -> dict[str, Any]:
-    """Certified gamma against delay: each method re-solved at each delay of the
-    grid (analysis.gamma_vs_delay). The LMI certificate is kept only where its
-    blocks, rebuilt in numpy, are negative definite (synthesis does that check);
-    the full verification of the designs actually used is done elsewhere."""
-    n = cfg["gamma_curve_points"]
-    if n == 0:
-        return {}
-    delays = np.linspace(0.0, cfg["delay_sweep_max"], n + 1)[1:]  # the delay methods need tau > 0
-    methods = ["seed"] + [m for m in cfg["methods"] if m in ("wirtinger",)]
+    """Certified gamma against delay (analysis.gamma_vs_delay over the solved points). The LMI
+    certificate is kept only where its blocks, rebuilt in numpy, are negative definite (synthesis
+    does that check); the full verification of the designs actually used is done elsewhere."""
     out = {}
-    with bar(len(methods) * n, "certified gamma") as b:
-        for m in methods:
-
-            def g(t, m=m):
-                try:
-                    return design_master(
-                        car,
-                        act,
-                        unc,
-                        delay=float(t),
-                        zmax=cfg["zmax"],
-                        umax=cfg["umax"],
-                        eps=cfg["eps"],
-                        method=m,
-                        verify=False,
-                        search_delay=False,
-                    ).gamma
-                except SolverError:
-                    return None
-                finally:
-                    b.update(1)
-
-            c = an.gamma_vs_delay(g, delays, refine=0)
+    with bar(sum(len(v) for v in tasks.values()), "certified gamma") as b:
+        for m, pts in tasks.items():
+            got: dict[float, float] = {}
+            for t, task in pts:
+                got[t] = _curve_point(pool, task, (car, act, unc, cfg, m, t))
+                b.update(1)
+            c = an.gamma_vs_delay(got.__getitem__, list(got), refine=0)
             out[m] = {
                 "delays": [float(v) for v in c.delays],
                 "gamma": [finite_or_none(v) for v in c.gammas],
@@ -109,70 +123,8 @@ def _certified_gamma_curves(
     return out
 
 
-def _outcome(method: str, delay: float, fn: Callable) -> tuple[Any, dict]:
-    t0 = time.perf_counter()
-    out: dict[str, Any] = {"method": method, "delay": delay}
-    try:
-        d = fn()
-    except InfeasibleDesignError as e:
-        out.update(certified=False, status="infeasible", message=str(e), largest_certified_delay=e.largest_delay)
-        d = None
-    except DesignVerificationError as e:
-        out.update(
-            certified=False,
-            status="verification failed",
-            message=str(e).splitlines()[0],
-            verification=verification_dict(e.report),
-        )
-        d = None
-    except SolverError as e:
-        out.update(certified=False, status="solver error", message=str(e))
-        d = None
-    else:
-        out.update(
-            certified=bool(d.certificate and d.verification is not None and d.verification.passed),
-            verified=bool(d.verification is not None and d.verification.passed),
-            status=d.status,
-            gamma=d.gamma,
-            K=d.K,
-            certificate=d.certificate,
-            verification=verification_dict(d.verification),
-            solve_time=d.solve_time,
-            notes=d.notes,
-        )
-    out["seconds"] = time.perf_counter() - t0
-    return d, out
-
-
-def _sweep(
-    car: QuarterCar, act: HydraulicActuator, verts: list, Ks: dict[str, Any], delays: np.ndarray, points: int, bar: Any
-) -> dict[str, Any]:
-    """Max over the vertices of the rightmost root and the swept Hinf norm of each gain, per delay."""
-    models = [an.linear_model(car, act, ms, mu) for ms, mu in verts]
-    out: dict[str, Any] = {"delays": delays}
-    for name, K in Ks.items():
-        k = np.asarray(K, float).reshape(1, -1)
-        roots, norms = [], []
-        for d in delays:
-            worst, hmax = -math.inf, 0.0
-            for m in models:
-                A1 = m.B @ k
-                if d == 0:
-                    r = complex(np.max(np.linalg.eigvals(m.A + A1).real))
-                else:
-                    r = an.characteristic_roots_dde(m.A, A1, float(d), N=20)[0]
-                worst = max(worst, r.real)
-                if worst < 0:
-                    h, _ = an.hinf_norm_dde(m.A, A1, m.B1, m.C1, float(d), points=points, check_stability=False)
-                    hmax = max(hmax, h)
-            roots.append(worst)
-            norms.append(hmax if worst < 0 else math.inf)
-            bar.update(1)
-        out[name] = {"rightmost_root": np.array(roots), "hinf": np.array(norms)}
-    return out
-
-
 def _seed_at_largest(
+    pool: TaskPool,
     car: QuarterCar,
     act: HydraulicActuator,
     unc: Uncertainty,
@@ -191,7 +143,7 @@ def _seed_at_largest(
         if d_cert <= 0:
             break
         say(f"[2/{n_stages}] seed method at its largest certified delay {d_cert * 1e3:g} ms")
-        d2, o2 = _outcome("seed", d_cert, lambda d=d_cert: _design(car, act, unc, cfg, "seed", d, search_delay=False))
+        d2, o2 = pool.result(pool.submit(_CRITICAL, design_outcome, car, act, unc, cfg, "seed", d_cert, False))
         other.append(o2)
         if d2 is not None and o2.get("verified"):
             designs.append(
@@ -206,15 +158,20 @@ def _seed_at_largest(
 
 
 def _design_stage(
+    pool: TaskPool,
     car: QuarterCar,
     act: HydraulicActuator,
     unc: Uncertainty,
     cfg: dict[str, Any],
+    queued: dict[str, Any],
     say: Callable[[str], None],
     n_stages: int,
     timing: dict[str, float],
 ) -> tuple[dict, list, list, DesignEntry | None]:
-    """Stages 1-2: the seed's method at the spec, then the certified designs and the primary one."""
+    """Stages 1-2: the seed's method at the spec, then the certified designs and the primary one.
+
+    The designs were queued at once (the check delay's even if it turns out not to be needed);
+    their outcomes are taken in the serial order, so the report does not depend on the pool."""
     t0 = time.perf_counter()
     tau = cfg["delay"]
     tau_run = floor_delay(tau, cfg["dt"])
@@ -222,7 +179,7 @@ def _design_stage(
         f"[1/{n_stages}] synthesis at the seed spec: method seed, delay {tau * 1e3:g} ms, "
         f"mass box +-{unc.ms:g}/+-{unc.mu:g} kg"
     )
-    seed_d, spec = _outcome("seed", tau, lambda: _design(car, act, unc, cfg, "seed", tau))
+    seed_d, spec = pool.result(queued["spec"])
     timing["synthesis_spec"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     designs: list[DesignEntry] = []
@@ -230,12 +187,12 @@ def _design_stage(
     if seed_d is not None:
         designs.append(DesignEntry("seed", "seed", seed_d, tau_run, "seed method at the spec delay"))
     else:
-        designs, other = _seed_at_largest(car, act, unc, cfg, spec, say, n_stages)
-    d_chk = floor_delay(cfg["seed_check_delay"], cfg["dt"])
-    if d_chk > 0 and all(abs(de.run_delay - d_chk) > 1e-12 for de in designs):
+        designs, other = _seed_at_largest(pool, car, act, unc, cfg, spec, say, n_stages)
+    if queued["check"] is not None and all(abs(de.run_delay - queued["check"][0]) > 1e-12 for de in designs):
+        d_chk = queued["check"][0]
         say(f"[2/{n_stages}] seed method at the check delay {d_chk * 1e3:g} ms (to compare with the published K)")
-        d4, o4 = _outcome("seed", d_chk, lambda: _design(car, act, unc, cfg, "seed", d_chk, search_delay=False))
-        o4["role"] = "check"
+        d4, o4 = pool.result(queued["check"][1])
+        o4 = dict(o4, role="check")
         other.append(o4)
         if d4 is not None and o4.get("verified"):
             designs.append(
@@ -247,9 +204,9 @@ def _design_stage(
                     "seed method at the check delay (compare with the published K)",
                 )
             )
-    for m in cfg["methods"]:
+    for m, task in queued["methods"]:
         say(f"[2/{n_stages}] method {m} at the spec delay {tau * 1e3:g} ms")
-        d3, o3 = _outcome(m, tau, lambda m=m: _design(car, act, unc, cfg, m, tau, search_delay=False))
+        d3, o3 = pool.result(task)
         other.append(o3)
         if d3 is not None and o3.get("verified"):
             designs.append(DesignEntry(m, m, d3, tau_run, f"{m} method at the spec delay"))
@@ -320,23 +277,10 @@ def _bump_stage(
     return runs, adaptation
 
 
-def _analysis_stage(
-    car: QuarterCar,
-    act: HydraulicActuator,
-    unc: Uncertainty,
-    verts: list,
-    cfg: dict[str, Any],
-    designs: list,
-    runs: dict,
-    bar: Callable[..., Any],
-) -> tuple[dict, dict]:
-    """Stage 4: the published K's verdict, gamma and rightmost root against delay, certified gamma curves."""
-    tau = cfg["delay"]
-    pub_rep = an.verify(
-        SEED_K, car, act, unc, tau, SEED_CLAIMS["gamma_min"], grid=cfg["verify_grid"], raise_on_fail=False
-    )
+def _published(pub_rep: an.VerificationReport, runs: dict, verts: list, tau: float) -> dict[str, Any]:
+    """The published K's verdict at the spec delay, from its verification and its bump runs."""
     pub_runs = [runs[(PUBLISHED, i)] for i in range(len(verts))]
-    published = {
+    return {
         "K": SEED_K,
         "delay": tau,
         "stable": bool(pub_rep.worst_root < 0),
@@ -347,17 +291,78 @@ def _analysis_stage(
         "runs_diverged": [r.diverged for r in pub_runs],
         "diverged_at": [r.diverged_at for r in pub_runs],
     }
+
+
+def _analysis_stage(
+    pool: TaskPool,
+    car: QuarterCar,
+    act: HydraulicActuator,
+    unc: Uncertainty,
+    verts: list,
+    cfg: dict[str, Any],
+    designs: list,
+    runs: dict,
+    queued: dict[str, Any],
+    bar: Callable[..., Any],
+) -> tuple[dict, dict]:
+    """Stage 4: the published K's verdict, gamma and rightmost root against delay, certified gamma curves."""
     Ks = {de.name: de.K for de in designs}
     Ks[PUBLISHED] = SEED_K
     delays = np.linspace(0.0, cfg["delay_sweep_max"], cfg["delay_sweep_points"])
+    tasks = {name: pool.submit(_ANALYSIS, sweep_gain, car, act, verts, K, delays, 300) for name, K in Ks.items()}
+    published = _published(pool.result(queued["published"]), runs, verts, cfg["delay"])
+    sweep: dict[str, Any] = {"delays": delays}
     with bar(len(Ks) * len(delays), "delay sweep") as b:
-        sweep = _sweep(car, act, verts, Ks, delays, 300, b)
-    sweep["certified_gamma"] = _certified_gamma_curves(car, act, unc, cfg, bar)
+        for name, task in tasks.items():
+            sweep[name] = pool.result(task)
+            b.update(len(delays))
+    sweep["certified_gamma"] = _certified_gamma_curves(pool, car, act, unc, cfg, queued["curves"], bar)
     return published, sweep
 
 
+def _figure_tasks(pool: TaskPool, rep: Reproduction, out_dir: str, keys: list[str], priority: int) -> list:
+    """Queue figures (the Reproduction pickled once, unpickled once per worker)."""
+    from .figures import FIGURES
+
+    token = uuid.uuid4().hex
+    data = pickle.dumps(rep, protocol=pickle.HIGHEST_PROTOCOL)
+    return [(k, pool.submit(priority, draw_figure, data, token, k, out_dir)) for k in keys if k in FIGURES]
+
+
+def _stages(pool: TaskPool, cfg: dict, out_dir: str | None, say: Callable, bar: Callable, timing: dict) -> tuple:
+    """Stages 1-4 (and the figures' tasks on a pool): every independent computation is queued as soon
+    as its inputs are known; the results are taken in the serial order."""
+    car, act = QuarterCar(), HydraulicActuator()
+    unc = Uncertainty(cfg["ms_uncertainty"], cfg["mu_uncertainty"])
+    verts = unc.vertices(car)
+    n_stages = 6 if cfg["figures"] else 5
+    queued = _queue(pool, car, act, unc, cfg)
+    spec, other, designs, primary = _design_stage(pool, car, act, unc, cfg, queued, say, n_stages, timing)
+    t0 = time.perf_counter()
+    runs, adaptation = _bump_stage(car, act, verts, cfg, designs, primary, bar, say, n_stages)
+    timing["bump_runs"] = time.perf_counter() - t0
+    figs: list = []
+    early = [k for k in _SLOWEST_FIRST if k not in _SWEEP_FIGURES]
+    if pool.workers > 1 and cfg["figures"] and out_dir is not None:  # the figures of the runs, while stage 4 runs
+        part = Reproduction(cfg, car, act, unc, verts, designs, primary, runs, {}, adaptation, {})
+        figs = _figure_tasks(pool, part, out_dir, early, _FIGURES)
+    t0 = time.perf_counter()
+    say(f"[4/{n_stages}] analysis: published K at {cfg['delay'] * 1e3:g} ms, gamma and rightmost root against delay")
+    published, sweep = _analysis_stage(pool, car, act, unc, verts, cfg, designs, runs, queued, bar)
+    timing["analysis"] = time.perf_counter() - t0
+    rep = Reproduction(cfg, car, act, unc, verts, designs, primary, runs, published, adaptation, sweep)
+    if figs:
+        figs += _figure_tasks(pool, rep, out_dir or "", [k for k in _SLOWEST_FIRST if k not in early], _DESIGNS)
+    return rep, spec, other, figs
+
+
 def run_reproduction(
-    out_dir: str | None = None, *, log: Callable[[str], None] | None = None, progress: bool = False, **overrides: Any
+    out_dir: str | None = None,
+    *,
+    log: Callable[[str], None] | None = None,
+    progress: bool = False,
+    workers: int | None = None,
+    **overrides: Any,
 ) -> Reproduction:
     """Run the steps of the reproduction and write its report and figures.
 
@@ -369,6 +374,10 @@ def run_reproduction(
         Receives one line per stage.
     progress : bool
         Show tqdm bars.
+    workers : int, optional
+        Worker processes for the designs, the curve points, the delay sweep and the figures [-]
+        (default :func:`~.parallel.default_workers`, the cores up to 2); 0 or 1: all in this
+        process. The numbers of the report do not depend on it.
     **overrides
         Any key of :data:`~suspension.reproduction.config.DEFAULTS`.
 
@@ -387,32 +396,24 @@ def run_reproduction(
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)
     timing: dict[str, float] = {}
-    car, act = QuarterCar(), HydraulicActuator()
-    unc = Uncertainty(cfg["ms_uncertainty"], cfg["mu_uncertainty"])
-    verts = unc.vertices(car)
     n_stages = 6 if cfg["figures"] else 5
-    with blas_threads(1):
-        spec, other, designs, primary = _design_stage(car, act, unc, cfg, say, n_stages, timing)
-        t0 = time.perf_counter()
-        runs, adaptation = _bump_stage(car, act, verts, cfg, designs, primary, bar, say, n_stages)
-        timing["bump_runs"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        say(
-            f"[4/{n_stages}] analysis: published K at {cfg['delay'] * 1e3:g} ms, gamma and rightmost root against delay"
-        )
-        published, sweep = _analysis_stage(car, act, unc, verts, cfg, designs, runs, bar)
-        timing["analysis"] = time.perf_counter() - t0
-    rep = Reproduction(cfg, car, act, unc, verts, designs, primary, runs, published, adaptation, sweep)
-    say(f"[5/{n_stages}] report")
-    rep.report = build_report(rep, spec, other, timing)
-    if cfg["figures"] and out_dir is not None:
-        t0 = time.perf_counter()
-        say(f"[6/{n_stages}] figures")
-        from .figures import write_all
+    with blas_threads(1), TaskPool(default_workers() if workers is None else workers) as pool:
+        rep, spec, other, figs = _stages(pool, cfg, out_dir, say, bar, timing)
+        say(f"[5/{n_stages}] report")
+        rep.report = build_report(rep, spec, other, timing)
+        if cfg["figures"] and out_dir is not None:
+            t0 = time.perf_counter()
+            say(f"[6/{n_stages}] figures")
+            if figs:
+                with bar(len(figs), "figures") as b:
+                    paths = [pool.result(task) for _k, task in sorted(figs, key=lambda f: FIGURE_KEYS.index(f[0]))]
+                    b.update(len(figs))
+            else:
+                from .figures import write_all
 
-        paths = write_all(rep, out_dir, progress=progress)
-        rep.report["figures"] = [os.path.basename(p) for p in paths]
-        timing["figures"] = time.perf_counter() - t0
+                paths = write_all(rep, out_dir, progress=progress)
+            rep.report["figures"] = [os.path.basename(p) for p in paths]
+            timing["figures"] = time.perf_counter() - t0
     rep.report["timing"] = dict(timing, total=sum(timing.values()))
     if out_dir is not None:
         write_report(rep.report, out_dir)
