@@ -26,7 +26,15 @@ from __future__ import annotations
 
 from .comfort import LoopFigures, evaluate, plant_rules, rms
 from .curves import GammaDelayCurve, gamma_vs_delay
-from .frequency import closed_loop_response, frequency_response, hinf_norm, hinf_norm_dde, passive_response
+from .frequency import (
+    ModalForm,
+    closed_loop_response,
+    frequency_response,
+    hinf_norm,
+    hinf_norm_dde,
+    hinf_norm_rank1,
+    passive_response,
+)
 from .margins import delay_margin, delay_margin_dde
 from .model import LinearModel, linear_model, vertex_models
 from .response import (
@@ -40,7 +48,14 @@ from .response import (
     rightmost_root_grad,
 )
 from .spectra import RoadSpectrum, gd_n0, road_velocity_psd, wk_magnitude
-from .spectrum import characteristic_roots_dde, quick_abscissa, refine_root, rightmost_root, rightmost_root_dde
+from .spectrum import (
+    characteristic_roots_dde,
+    quick_abscissa,
+    refine_root,
+    rightmost_root,
+    rightmost_root_and_modes,
+    rightmost_root_dde,
+)
 from .transient import BumpFigures, BumpInput, bump_response
 from .verify import VerificationReport, verify
 
@@ -50,6 +65,7 @@ __all__ = [
     "vertex_models",
     "characteristic_roots_dde",
     "rightmost_root_dde",
+    "rightmost_root_and_modes",
     "rightmost_root",
     "refine_root",
     "quick_abscissa",
@@ -57,6 +73,8 @@ __all__ = [
     "closed_loop_response",
     "passive_response",
     "hinf_norm_dde",
+    "hinf_norm_rank1",
+    "ModalForm",
     "hinf_norm",
     "delay_margin_dde",
     "delay_margin",
