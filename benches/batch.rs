@@ -9,7 +9,6 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
 use std::time::Duration;
 use suspension::batch::{simulate_batch_with, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};
-use suspension::params::Gain;
 use suspension::params::SlaveParams;
 
 /// Row i of a 10,000-run mass / time-constant / delay sweep on the seed's bump.
@@ -22,14 +21,7 @@ fn row(i: usize, n: usize) -> BatchRow {
         delay: (i % 3) as f64 * 1e-3,
         road: RoadSpec::Bump { height: 0.06, freq: 8.0, t0: 0.0 },
         ctrl: CtrlKind::MasterSlave,
-        slave: SlaveParams {
-            k: Gain::from_column_slice(&suspension::params::SEED_K),
-            h1: 200.0,
-            gamma_tau: 0.05,
-            tau_hat0: 1.0 / 30.0,
-            tau_min: 0.01,
-            tau_max: 0.1,
-        },
+        slave: SlaveParams::with_gain(suspension::params::SEED_K),
         run_index: i as u64,
     }
 }

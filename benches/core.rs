@@ -11,7 +11,6 @@ use std::hint::black_box;
 use std::time::Duration;
 use suspension::delay::DelayLine;
 use suspension::lanes::{simulate_lanes_using, Kernel, LaneJob};
-use suspension::params::Gain;
 use suspension::params::SlaveParams;
 use suspension::params::{Actuator, Car};
 use suspension::road::Road;
@@ -23,14 +22,7 @@ use suspension::params::SEED_K;
 
 fn slave_params(k: [f64; 5]) -> SlaveParams {
     // The Python defaults: MasterSlave(SEED_K, h1=200, gamma_tau=0.05).
-    SlaveParams {
-        k: Gain::from_column_slice(&k),
-        h1: 200.0,
-        gamma_tau: 0.05,
-        tau_hat0: 1.0 / 30.0,
-        tau_min: 0.01,
-        tau_max: 0.1,
-    }
+    SlaveParams::with_gain(k)
 }
 
 /// The seed's 60 mm, 8 Hz bump, 3 s at dt = 1e-4, delay 2 ms (20 steps), metrics only.

@@ -384,14 +384,7 @@ mod tests {
     use crate::sim::simulate;
 
     fn slave() -> SlaveParams {
-        SlaveParams {
-            k: Gain::from_column_slice(&crate::params::SEED_K),
-            h1: 200.0,
-            gamma_tau: 0.05,
-            tau_hat0: 1.0 / 30.0,
-            tau_min: 0.01,
-            tau_max: 0.1,
-        }
+        SlaveParams::with_gain(crate::params::SEED_K)
     }
 
     fn rows(n: usize) -> Vec<BatchRow> {

@@ -131,6 +131,19 @@ pub struct SlaveParams {
 }
 
 impl SlaveParams {
+    /// The law with gain `k` and the package's defaults (docs/model.md sec. 6.3):
+    /// h1 = 200 1/s, gamma_tau = 0.05, tau_hat0 = 1/30 s, bounds (0.01, 0.1) s.
+    pub fn with_gain(k: [f64; 5]) -> Self {
+        SlaveParams {
+            k: Gain::from_column_slice(&k),
+            h1: 200.0,
+            gamma_tau: 0.05,
+            tau_hat0: 1.0 / 30.0,
+            tau_min: 0.01,
+            tau_max: 0.1,
+        }
+    }
+
     pub fn validated(self) -> CoreResult<Self> {
         for i in 0..5 {
             finite(&format!("K[{i}]"), self.k[i])?;
