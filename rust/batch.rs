@@ -1,10 +1,12 @@
 //! Many runs in parallel (issue 5): N parameter rows, one closed-loop run
-//! each, per-run [`Metrics`] only (no trajectories, memory O(N)).
+//! each, per-run [`Metrics`] only (no trajectories; memory O(N) for the
+//! results and O(delay + lanes) per run in flight, whatever n_steps).
 //!
 //! * Every row is validated before any run starts; an error names the row
 //!   and the parameter (`row 17: ms must be > 0, got -3`).
 //! * Runs are independent: each one builds its own car, actuator, controller
-//!   and road from its row, and an ISO 8608 road is generated from
+//!   and road from its row, and an ISO 8608 road is streamed (generated as the
+//!   run goes, O(1) memory: rust/road.rs) from
 //!   `run_seed(row.seed, row.run_index)` — the *global* run index carried by
 //!   the row, never a position inside a chunk. The result of a row therefore
 //!   does not depend on the thread count, on the chunking, or on which other
@@ -137,8 +139,7 @@ fn prepare(row: &BatchRow, cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<P
     let sim = sim_config(cfg, steps);
     let ctrl = match row.ctrl {
         CtrlKind::Passive => Controller::Passive,
-        // Validation only looks at the command's length and values.
-        CtrlKind::ClosedValve => Controller::Valve(Vec::new()),
+        CtrlKind::ClosedValve => Controller::ClosedValve,
         CtrlKind::MasterSlave => Controller::MasterSlave(row.slave),
     };
     let road = match &row.road {
@@ -158,10 +159,7 @@ fn prepare(row: &BatchRow, cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<P
             Road::Flat
         }
     };
-    match ctrl {
-        Controller::Valve(_) => validate(&car, &act, &Controller::Passive, &road, &sim)?,
-        _ => validate(&car, &act, &ctrl, &road, &sim)?,
-    }
+    validate(&car, &act, &ctrl, &road, &sim)?;
     Ok(Prepared { car, act, delay_steps: steps })
 }
 
@@ -206,12 +204,12 @@ fn prepare_all(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -> CoreR
 }
 
 /// One row, already validated.
-fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road], closed: &Controller) -> Metrics {
+fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road]) -> Metrics {
     let sim = sim_config(cfg, p.delay_steps);
     let slave;
     let ctrl = match row.ctrl {
         CtrlKind::Passive => &Controller::Passive,
-        CtrlKind::ClosedValve => closed,
+        CtrlKind::ClosedValve => &Controller::ClosedValve,
         CtrlKind::MasterSlave => {
             slave = Controller::MasterSlave(row.slave);
             &slave
@@ -229,16 +227,24 @@ fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road], c
             &owned
         }
         RoadSpec::Profile(j) => &profiles[*j],
-        RoadSpec::Iso8608 { class, speed, cutoff, seed } => {
-            // Validated in `prepare`, so neither call can fail.
-            let gen = Iso8608::new(*class, *speed, *cutoff).expect("validated ISO 8608 road");
-            let heights =
-                gen.generate_run(cfg.dt, cfg.n_steps + 1, *seed, row.run_index).expect("validated ISO 8608 road");
-            owned = Road::Profile { heights };
+        RoadSpec::Iso8608 { .. } => {
+            owned = iso_road(row);
             &owned
         }
     };
     run(&p.car, &p.act, ctrl, road, &sim).metrics
+}
+
+/// The streamed ISO 8608 road of a validated row (`prepare` checked it):
+/// `Road::iso8608_run`, the heights `generate_run(dt, n + 1, seed, run_index)`
+/// generated as the run goes, O(1) memory per run.
+fn iso_road(row: &BatchRow) -> Road {
+    match row.road {
+        RoadSpec::Iso8608 { class, speed, cutoff, seed } => {
+            Road::iso8608_run(Iso8608::new(class, speed, cutoff).expect("validated ISO 8608 road"), seed, row.run_index)
+        }
+        _ => unreachable!("iso_road of a row that is not ISO 8608"),
+    }
 }
 
 /// How the runs of a batch are stepped.
@@ -253,7 +259,7 @@ pub enum Lanes {
     Width(usize),
 }
 
-/// Groups of this many lane-widths go to one rayon task (amortises the road tables).
+/// Groups of this many lane-widths go to one rayon task.
 const GROUPS_PER_TASK: usize = 2;
 
 /// Run every row; `out[i]` is the metrics of `rows[i]`. Nothing runs unless
@@ -292,13 +298,12 @@ pub fn simulate_batch_with(
             w
         }
     };
-    let closed = Controller::Valve(vec![0.0; cfg.n_steps + 1]);
     let work = || -> Vec<Metrics> {
         if width == 1 {
             rows.par_iter()
                 .zip(prepared.par_iter())
                 .with_max_len(1)
-                .map(|(r, p)| run_row(r, p, cfg, profiles, &closed))
+                .map(|(r, p)| run_row(r, p, cfg, profiles))
                 .collect()
         } else {
             let task = width * GROUPS_PER_TASK;
@@ -306,7 +311,7 @@ pub fn simulate_batch_with(
                 .par_chunks(task)
                 .zip(prepared.par_chunks(task))
                 .with_max_len(1)
-                .map(|(r, p)| run_lanes(r, p, cfg, profiles, &closed, kernel, width))
+                .map(|(r, p)| run_lanes(r, p, cfg, profiles, kernel, width))
                 .collect();
             parts.into_iter().flatten().collect()
         }
@@ -329,7 +334,6 @@ fn run_lanes(
     prep: &[Prepared],
     cfg: &BatchConfig,
     profiles: &[Road],
-    closed: &Controller,
     kernel: Kernel,
     width: usize,
 ) -> Vec<Metrics> {
@@ -338,7 +342,8 @@ fn run_lanes(
         .iter()
         .map(|r| match r.ctrl {
             CtrlKind::MasterSlave => Controller::MasterSlave(r.slave),
-            _ => Controller::Passive,
+            CtrlKind::ClosedValve => Controller::ClosedValve,
+            CtrlKind::Passive => Controller::Passive,
         })
         .collect();
     let roads: Vec<Option<Road>> = rows
@@ -350,19 +355,14 @@ fn run_lanes(
                 Some(Road::Sine { amplitude: *amplitude, freq: *freq, phase: *phase })
             }
             RoadSpec::Profile(_) => None,
-            RoadSpec::Iso8608 { class, speed, cutoff, seed } => {
-                let gen = Iso8608::new(*class, *speed, *cutoff).expect("validated ISO 8608 road");
-                let heights =
-                    gen.generate_run(cfg.dt, cfg.n_steps + 1, *seed, r.run_index).expect("validated ISO 8608 road");
-                Some(Road::Profile { heights })
-            }
+            RoadSpec::Iso8608 { .. } => Some(iso_road(r)),
         })
         .collect();
     let jobs: Vec<LaneJob<'_>> = (0..rows.len())
         .map(|i| LaneJob {
             car: &prep[i].car,
             act: &prep[i].act,
-            ctrl: if rows[i].ctrl == CtrlKind::ClosedValve { closed } else { &ctrls[i] },
+            ctrl: &ctrls[i],
             road: match &rows[i].road {
                 RoadSpec::Profile(j) => &profiles[*j],
                 _ => roads[i].as_ref().expect("built above"),

@@ -13,8 +13,8 @@
 //!   independent dependency chains. No global `-C target-cpu`, so the wheel
 //!   stays portable.
 //! * Branch-free sgn, w0 floor, valve-travel clamp and tau_hat projection
-//!   (selects); no allocation per step (tables and the delay ring are
-//!   allocated once per call and reused across groups).
+//!   (selects); no allocation per step (the road blocks and the delay ring
+//!   are allocated once per call and reused across groups).
 //! * Delay ring laid out `[slot][lane]`: one vector store per step, one load
 //!   per lane at its own delay (lanes may have different delays).
 //! * Every job parameter may differ per lane: car, actuator, controller
@@ -23,9 +23,11 @@
 //!   that step; the group runs until its last lane ends. A partial last group
 //!   is padded with copies of one of its jobs whose results are dropped.
 //!
-//! Roads: Flat/Bump/Sine are tabulated once per distinct (road, dt, n_steps)
-//! at the half-step stage times, by `Road::at` itself (so the values are the
-//! scalar path's); a Profile is read directly (its slope is constant over a step).
+//! Roads: one `RoadFeed` (rust/road.rs) per distinct (road, dt, n_steps) of a
+//! group, read a block of `FEED_BLOCK` steps at a time, the values of
+//! `Road::step` itself (so they are the scalar path's) and an ISO 8608 road
+//! generated as the group runs: a group holds O(lanes x block) road values,
+//! not O(n_steps) (issue 11 sec. 3).
 //! Only metrics are produced (`cfg.record` / `decimate` are ignored).
 #![allow(clippy::needless_range_loop)] // per-lane / per-component index loops are the clearest form here
 
@@ -37,7 +39,7 @@ use crate::iso2631::{biquad_step, WkFilter};
 use crate::limits::DIVERGENCE_BOUND;
 use crate::metrics::{Metrics, Scales, Totals};
 use crate::params::{Actuator, Car};
-use crate::road::Road;
+use crate::road::{Road, RoadFeed, FEED_BLOCK};
 use crate::sim::{validate, Controller, SimConfig};
 use crate::slave::{adapt, law};
 use crate::step::{advance, dot5, start, Coef};
@@ -143,12 +145,11 @@ pub fn simulate_lanes_using(
             Err(e) => out.push(Some(Err(e))),
         }
     }
-    let tables = RoadTables::build(jobs, &valid);
     let max_delay = valid.iter().map(|&i| delay_of(&jobs[i])).max().unwrap_or(0);
-    let mut ring = Ring { cap: max_delay + 1, buf: Vec::new() };
+    let mut ring = Ring { cap: max_delay + 1, buf: Vec::new(), road: Vec::new() };
     let mut metrics = vec![Metrics::empty(); 32];
     for chunk in valid.chunks(lanes) {
-        let g = Group { jobs, idx: chunk, tables: &tables };
+        let g = Group { jobs, idx: chunk };
         dispatch(kernel, lanes, &g, &mut ring, &mut metrics);
         for (slot, &i) in chunk.iter().enumerate() {
             out[i] = Some(Ok(metrics[slot]));
@@ -159,59 +160,31 @@ pub fn simulate_lanes_using(
 
 fn delay_of(j: &LaneJob<'_>) -> usize {
     if matches!(j.ctrl, Controller::MasterSlave(_)) {
-        j.cfg.delay_steps
+        crate::sim::ring_len(j.cfg.delay_steps, j.cfg.n_steps)
     } else {
         0
     }
 }
 
-/// xr' at the half-step stage times t = j dt / 2, j = 0..=2 n + 2, by `Road::at`.
-struct RoadTables {
-    /// Per job index: which table (None: Flat or Profile).
-    of_job: Vec<Option<usize>>,
-    tables: Vec<Vec<f64>>,
-}
-
-impl RoadTables {
-    fn build(jobs: &[LaneJob<'_>], valid: &[usize]) -> Self {
-        let mut of_job = vec![None; jobs.len()];
-        let mut keys: Vec<(usize, u64, usize)> = Vec::new(); // (job index of first use, dt bits, n)
-        let mut tables: Vec<Vec<f64>> = Vec::new();
-        for &i in valid {
-            let j = &jobs[i];
-            if matches!(j.road, Road::Flat | Road::Profile { .. }) {
-                continue;
-            }
-            let (dt, n) = (j.cfg.dt, j.cfg.n_steps);
-            let found = keys.iter().position(|&(f, d, m)| {
-                d == dt.to_bits() && m == n && (std::ptr::eq(jobs[f].road, j.road) || jobs[f].road == j.road)
-            });
-            let t = match found {
-                Some(t) => t,
-                None => {
-                    let v: Vec<f64> =
-                        (0..=2 * n + 2).map(|s| j.road.at(s / 2, if s % 2 == 1 { 0.5 } else { 0.0 }, dt).1).collect();
-                    keys.push((i, dt.to_bits(), n));
-                    tables.push(v);
-                    tables.len() - 1
-                }
-            };
-            of_job[i] = Some(t);
-        }
-        RoadTables { of_job, tables }
+/// Whether two lanes read the same road (a profile by identity, not by its samples).
+fn same_road(a: &Road, b: &Road) -> bool {
+    match (a, b) {
+        (Road::Profile { heights: x }, Road::Profile { heights: y }) => std::ptr::eq(x.as_slice(), y.as_slice()),
+        _ => std::ptr::eq(a, b) || a == b,
     }
 }
 
 struct Group<'g, 'a> {
     jobs: &'g [LaneJob<'a>],
     idx: &'g [usize],
-    tables: &'g RoadTables,
 }
 
-/// Delay ring, `[slot][lane]`, values and derivatives; reused across groups.
+/// Delay ring, `[slot][lane]`, values and derivatives, and the road blocks
+/// (`FEED_BLOCK` steps per distinct road of the group); reused across groups.
 struct Ring {
     cap: usize,
     buf: Vec<f64>,
+    road: Vec<[f64; 4]>,
 }
 
 /// The kernel copies: `run_simd` compiled for one instruction set and width.
@@ -276,14 +249,6 @@ fn arr(v: [f64; MAXW]) -> [f64; MAXW] {
     v
 }
 
-/// Road source of one lane.
-#[derive(Clone, Copy)]
-enum LaneRoad<'a> {
-    Zero,
-    Table(&'a [f64]),
-    Profile(&'a [f64]),
-}
-
 /// The kernel; MIXED = the group has passive or valve lanes (else every
 /// lane is master-slave and the per-lane controller selects are skipped).
 #[inline(always)]
@@ -332,32 +297,31 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
     let dt_l = f(&|j| j.cfg.dt);
     let n: [usize; MAXW] = std::array::from_fn(|l| jobs[l].cfg.n_steps);
     let n_max = n[..w].iter().copied().max().unwrap_or(0);
-    let roads: [LaneRoad<'_>; MAXW] = std::array::from_fn(|l| {
-        let i = g.idx[l.min(live - 1)];
-        match (jobs[l].road, g.tables.of_job[i]) {
-            (Road::Profile { heights }, _) => LaneRoad::Profile(heights.as_slice()),
-            (_, Some(t)) => LaneRoad::Table(g.tables.tables[t].as_slice()),
-            _ => LaneRoad::Zero,
-        }
-    });
+    // One feed per distinct (road, dt, n) of the group; `src[l]` is lane l's.
+    let mut feeds: Vec<(RoadFeed<'_>, &Road, u64, usize)> = Vec::new();
+    let mut src = [0usize; MAXW];
+    for l in 0..w {
+        let j = jobs[l];
+        let (dt, n) = (j.cfg.dt, j.cfg.n_steps);
+        src[l] = match feeds.iter().position(|f| f.2 == dt.to_bits() && f.3 == n && same_road(f.1, j.road)) {
+            Some(i) => i,
+            None => {
+                feeds.push((j.road.feed(dt, n).expect("validated road"), j.road, dt.to_bits(), n));
+                feeds.len() - 1
+            }
+        };
+    }
+    let shared_road = src[..w].iter().all(|&i| i == 0);
+    let blk = &mut ring.road;
+    blk.clear();
+    blk.resize(feeds.len() * FEED_BLOCK, [0.0; 4]);
+    let (mut blk_k0, mut blk_end) = (0usize, 0usize);
     let valve: [Option<&[f64]>; MAXW] = std::array::from_fn(|l| match jobs[l].ctrl {
         Controller::Valve(u) => Some(u.as_slice()),
+        Controller::ClosedValve => Some(&[0.0][..]),
         _ => None,
     });
     let any_valve = valve[..w].iter().any(|v| v.is_some());
-    let same_n = n[..w].iter().all(|&m| m == n[0]);
-    let shared_road: Option<LaneRoad<'_>> = match roads[0] {
-        LaneRoad::Zero if roads[..w].iter().all(|r| matches!(r, LaneRoad::Zero)) => Some(LaneRoad::Zero),
-        LaneRoad::Table(t0)
-            if same_n
-                && roads[..w]
-                    .iter()
-                    .all(|r| matches!(r, LaneRoad::Table(t) if std::ptr::eq(t.as_ptr(), t0.as_ptr()))) =>
-        {
-            Some(LaneRoad::Table(t0))
-        }
-        _ => None,
-    };
     let scales: Vec<Scales> =
         (0..w).map(|l| Scales::new(jobs[l].car, jobs[l].act, jobs[l].cfg.zmax, jobs[l].cfg.force_limit)).collect();
 
@@ -424,34 +388,24 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
     }
 
     for k in 0..=n_max {
-        let (r0, rm, re) = match shared_road {
-            Some(LaneRoad::Zero) => (z, z, z),
-            Some(LaneRoad::Table(t)) => {
-                let kk = k.min(n[0]);
-                (S::splat(t[2 * kk]), S::splat(t[2 * kk + 1]), S::splat(t[2 * kk + 2]))
+        if k == blk_end {
+            for (i, f) in feeds.iter_mut().enumerate() {
+                f.0.fill(&mut blk[i * FEED_BLOCK..(i + 1) * FEED_BLOCK]);
             }
-            _ => {
-                let (mut a, mut b, mut c) = ([0.0; MAXW], [0.0; MAXW], [0.0; MAXW]);
-                for l in 0..w {
-                    let kk = k.min(n[l]);
-                    match roads[l] {
-                        LaneRoad::Zero => {}
-                        LaneRoad::Table(t) => {
-                            a[l] = t[2 * kk];
-                            b[l] = t[2 * kk + 1];
-                            c[l] = t[2 * kk + 2];
-                        }
-                        LaneRoad::Profile(h) => {
-                            let s = kk.min(n[l] - 1);
-                            let q = (h[s + 1] - h[s]) / dt_l[l];
-                            a[l] = q;
-                            b[l] = q;
-                            c[l] = q;
-                        }
-                    }
-                }
-                (S::load(&a), S::load(&b), S::load(&c))
+            (blk_k0, blk_end) = (k, k + FEED_BLOCK);
+        }
+        let j = k - blk_k0;
+        // xr' at the stage times of step k (RoadFeed: `Road::step`, the scalar path's values).
+        let (r0, rm, re) = if shared_road {
+            let v = blk[j];
+            (S::splat(v[1]), S::splat(v[2]), S::splat(v[3]))
+        } else {
+            let (mut a, mut b, mut c) = ([0.0; MAXW], [0.0; MAXW], [0.0; MAXW]);
+            for l in 0..w {
+                let v = &blk[src[l] * FEED_BLOCK + j];
+                (a[l], b[l], c[l]) = (v[1], v[2], v[3]);
             }
+            (S::load(&a), S::load(&b), S::load(&c))
         };
 
         let st = start::<S, false>(&c, &x, r0);
@@ -641,6 +595,33 @@ mod tests {
                 ..Default::default()
             },
         });
+        // The closed valve (no command samples held) on a bump, another n_steps.
+        v.push(Case {
+            car: Car::default(),
+            act: Actuator::default(),
+            ctrl: Controller::ClosedValve,
+            road: Road::bump(0.05, 9.0, 0.02).unwrap(),
+            cfg: SimConfig { n_steps: 4500, record: false, ..Default::default() },
+        });
+        // Streamed ISO 8608 roads (class D, two runs of one batch), master-slave and passive.
+        let iso = crate::iso8608::Iso8608::new(crate::iso8608::RoadClass::D, 25.0, 0.01).unwrap();
+        for (i, ctrl) in [ms(SEED_K, 200.0, 0.05), Controller::Passive].into_iter().enumerate() {
+            v.push(Case {
+                car: Car::default(),
+                act: Actuator::default(),
+                ctrl,
+                road: Road::iso8608_run(iso, 11, i as u64),
+                cfg: SimConfig { n_steps: 2600 + 700 * i, delay_steps: 20, record: false, ..Default::default() },
+            });
+        }
+        // A delay far longer than the run (its ring is cut to n_steps + 1).
+        v.push(Case {
+            car: Car::default(),
+            act: Actuator::default(),
+            ctrl: ms(SEED_K, 200.0, 0.05),
+            road: Road::bump(0.06, 8.0, 0.0).unwrap(),
+            cfg: SimConfig { n_steps: 2500, delay_steps: 10_000_000, record: false, ..Default::default() },
+        });
         // Diverges: an absurd gain.
         v.push(Case {
             car: Car::default(),
@@ -670,7 +651,7 @@ mod tests {
             && a.samples == b.samples
     }
 
-    /// Every lane, every kernel and width, partial last groups included (16 jobs
+    /// Every lane, every kernel and width, partial last groups included (20 jobs
     /// in groups of 32, 16, 8 and 4 lanes), bit-identical to the scalar path.
     #[test]
     fn lanes_equal_scalar_bitwise() {

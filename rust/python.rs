@@ -291,13 +291,14 @@ fn simulate<'py>(
             )?,
             RoadKind::Iso8608 => {
                 need(&road_params, 3, road)?;
+                // Streamed as the run goes (O(1) memory); the bits of iso8608_profile's heights.
                 let g = Iso8608::new(road_class(road_params[0])?, road_params[1], road_params[2])?;
-                Road::profile(g.generate_run(dt, n_steps.saturating_add(1), seed, run_index)?)?
+                Road::iso8608_run(g, seed, run_index)
             }
         };
         let ctrl = match controller {
             ControllerKind::Passive => Controller::Passive,
-            ControllerKind::ClosedValve => Controller::Valve(vec![0.0; n_steps.max(1)]),
+            ControllerKind::ClosedValve => Controller::ClosedValve,
             ControllerKind::ValveCommand => {
                 Controller::Valve(valve.ok_or_else(|| CoreError::invalid("valve", "None", "is required"))?)
             }

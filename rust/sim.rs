@@ -9,7 +9,7 @@ use crate::metrics::{Metrics, MetricsAcc, Scales};
 use crate::params::SlaveParams;
 use crate::params::State;
 use crate::params::{Actuator, Car};
-use crate::road::Road;
+use crate::road::{Road, RoadFeed, FEED_BLOCK};
 use crate::slave::{adapt, law};
 use crate::step::{advance, dot5, start, start_exact, Coef, Start};
 
@@ -18,9 +18,11 @@ use crate::step::{advance, dot5, start, start_exact, Coef, Start};
 pub enum Controller {
     /// A conventional suspension: no actuator force at all (x5 = x6 = 0).
     Passive,
-    /// A prescribed valve input u_k, one sample per step (u = 0: closed valve,
-    /// the seed's "open-loop" case).
+    /// A prescribed valve input u_k, one sample per step.
     Valve(Vec<f64>),
+    /// u = 0 throughout: the closed valve, the seed's "open-loop" case (the
+    /// bits of `Valve(vec![0.0; n_steps])`, without holding n_steps samples).
+    ClosedValve,
     /// The master-slave law (docs/model.md sec. 6).
     MasterSlave(SlaveParams),
 }
@@ -122,9 +124,9 @@ pub fn validate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: 
     for i in 0..6 {
         crate::error::finite(&format!("x0[{i}]"), cfg.x0[i])?;
     }
-    road.check_covers(cfg.n_steps)?;
+    road.check_run(cfg.n_steps, cfg.dt)?;
     match ctrl {
-        Controller::Passive => {}
+        Controller::Passive | Controller::ClosedValve => {}
         Controller::Valve(u) => {
             if u.len() < cfg.n_steps {
                 return Err(CoreError::invalid(
@@ -166,37 +168,54 @@ pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg
         c: Coef::new(car, act, slave.as_ref(), passive, cfg.dt),
         act,
         ctrl,
-        road,
+        feed: road.feed(cfg.dt, cfg.n_steps).expect("validated road"),
         cfg,
         x,
         tau_hat: slave.map_or(f64::NAN, |p| p.tau_hat0),
-        delay: DelayLine::new(if slave.is_some() { cfg.delay_steps } else { 0 }),
+        delay: DelayLine::new(if slave.is_some() { ring_len(cfg.delay_steps, cfg.n_steps) } else { 0 }),
         acc: MetricsAcc::new(cfg.dt, Scales::new(car, act, cfg.zmax, cfg.force_limit)),
         traj: if cfg.record { Some(Trajectory::with_capacity(cfg.n_steps / cfg.decimate + 1)) } else { None },
         diverged_at: f64::NAN,
     };
     let isa = Isa::detect();
-    // The loop runs speculative steps (step.rs, SPEC) until a guess fails, then
-    // that step is finished exactly and the loop resumes. The exact code lives
-    // outside the hot loop, which keeps it small enough for the registers.
+    let n = cfg.n_steps;
+    // The road comes in blocks of FEED_BLOCK steps (road.rs, RoadFeed): O(block)
+    // memory whatever the run's length. Within a block the loop runs speculative
+    // steps (step.rs, SPEC) until a guess fails, then that step is finished
+    // exactly and the loop resumes. The exact code lives outside the hot loop,
+    // which keeps it small enough for the registers.
     let mut k = 0;
-    // SAFETY (the calls): `Isa::detect` picked copies this CPU runs.
-    loop {
-        match unsafe { (isa.hot)(&mut r, k) } {
-            Stop::End | Stop::Continue => break,
-            Stop::Restart(kk) => match unsafe { (isa.exact)(&mut r, kk) } {
-                Stop::Continue => k = kk + 1,
-                _ => break,
-            },
-            Stop::Pending(kk, p) => {
-                if unsafe { (isa.finish)(&mut r, kk, p) } {
-                    break;
+    'run: while k <= n {
+        // The last block holds the last two samples (RoadFeed::next_window).
+        let k1 = if k + FEED_BLOCK >= n { n + 1 } else { k + FEED_BLOCK };
+        r.feed.next_window(k, k1);
+        while k < k1 {
+            // SAFETY (the calls): `Isa::detect` picked copies this CPU runs.
+            match unsafe { (isa.hot)(&mut r, k, k1) } {
+                Stop::End => break 'run,
+                Stop::Continue => k = k1,
+                Stop::Restart(kk) => match unsafe { (isa.exact)(&mut r, kk) } {
+                    Stop::Continue => k = kk + 1,
+                    _ => break 'run,
+                },
+                Stop::Pending(kk, p) => {
+                    if unsafe { (isa.finish)(&mut r, kk, p) } {
+                        break 'run;
+                    }
+                    k = kk + 1;
                 }
-                k = kk + 1;
             }
         }
     }
     SimOutput { trajectory: r.traj, metrics: r.acc.finish(r.tau_hat, r.diverged_at) }
+}
+
+/// Entries of a run's delay line: the delay, but at most n_steps + 1. A longer
+/// delay only ever returns the zero history (M17: the master's output reaches
+/// the slave after the run has ended), which a line of n_steps + 1 entries also
+/// does, with the same bits: memory O(min(delay, steps)).
+pub(crate) fn ring_len(delay_steps: usize, n_steps: usize) -> usize {
+    delay_steps.min(n_steps.saturating_add(1))
 }
 
 /// A run's state between steps, and what it needs.
@@ -204,7 +223,9 @@ struct Run<'a> {
     c: Coef<f64>,
     act: &'a Actuator,
     ctrl: &'a Controller,
-    road: &'a Road,
+    /// The road, a block at a time (`RoadFeed::window`: the road itself, or a
+    /// streamed road's heights of the block).
+    feed: RoadFeed<'a>,
     cfg: &'a SimConfig,
     x: [f64; 6],
     tau_hat: f64,
@@ -218,7 +239,7 @@ struct Run<'a> {
 enum Stop {
     /// The run is over (n_steps reached or diverged).
     End,
-    /// k_end reached, the run goes on.
+    /// k_end reached (the end of a road block, or the one exact step), the run goes on.
     Continue,
     /// Step k's start guessed the w0 floor wrong; nothing of step k was done.
     Restart(usize),
@@ -237,7 +258,7 @@ struct Pending {
 
 /// The copies of the loop for one instruction set.
 struct Isa {
-    hot: unsafe fn(&mut Run<'_>, usize) -> Stop,
+    hot: unsafe fn(&mut Run<'_>, usize, usize) -> Stop,
     exact: unsafe fn(&mut Run<'_>, usize) -> Stop,
     finish: unsafe fn(&mut Run<'_>, usize, Pending) -> bool,
 }
@@ -249,8 +270,8 @@ macro_rules! by_kind {
         match ($r.ctrl, $r.traj.is_some()) {
             (Controller::MasterSlave(_), false) => steps::<$spec, MS, false>($r, $k0, $k1),
             (Controller::MasterSlave(_), true) => steps::<$spec, MS, true>($r, $k0, $k1),
-            (Controller::Valve(_), false) => steps::<$spec, VALVE, false>($r, $k0, $k1),
-            (Controller::Valve(_), true) => steps::<$spec, VALVE, true>($r, $k0, $k1),
+            (Controller::Valve(_) | Controller::ClosedValve, false) => steps::<$spec, VALVE, false>($r, $k0, $k1),
+            (Controller::Valve(_) | Controller::ClosedValve, true) => steps::<$spec, VALVE, true>($r, $k0, $k1),
             (Controller::Passive, false) => steps::<$spec, PASSIVE, false>($r, $k0, $k1),
             (Controller::Passive, true) => steps::<$spec, PASSIVE, true>($r, $k0, $k1),
         }
@@ -264,8 +285,8 @@ const MS: u8 = 2;
 macro_rules! isa_copies {
     ($hot:ident, $exact:ident, $finish:ident $(, $feat:literal)?) => {
         $(#[cfg(target_arch = "x86_64")] #[target_feature(enable = $feat)])?
-        unsafe fn $hot(r: &mut Run<'_>, k: usize) -> Stop {
-            by_kind!(r, true, k, usize::MAX)
+        unsafe fn $hot(r: &mut Run<'_>, k: usize, k_end: usize) -> Stop {
+            by_kind!(r, true, k, k_end)
         }
         $(#[cfg(target_arch = "x86_64")] #[target_feature(enable = $feat)])?
         unsafe fn $exact(r: &mut Run<'_>, k: usize) -> Stop {
@@ -321,11 +342,13 @@ fn commit(
     false
 }
 
-/// Steps k0.. until k_end (exclusive), the run's end, or (SPEC) a wrong guess.
-/// The state is held in locals inside the loop and written back on return.
+/// Steps k0.. until k_end (exclusive; within the road's block), the
+/// run's end, or (SPEC) a wrong guess. The state is held in locals inside the
+/// loop and written back on return.
 #[inline(always)]
 fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0: usize, k_end: usize) -> Stop {
-    let (c, act, ctrl, road, cfg) = (r.c, r.act, r.ctrl, r.road, r.cfg);
+    let (c, act, ctrl, cfg) = (r.c, r.act, r.ctrl, r.cfg);
+    let (road, base) = r.feed.window();
     let (dt, n) = (cfg.dt, cfg.n_steps);
     let (mut x, mut tau_hat, mut diverged_at) = (r.x, r.tau_hat, r.diverged_at);
     macro_rules! ret {
@@ -335,13 +358,13 @@ fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0:
         }};
     }
     // SAFETY (every `unsafe` below): `Arith` for f64 is plain f64 arithmetic.
-    for k in k0..k_end.min(n + 1) {
+    for k in k0..k_end {
         // Road at the three stage times of step k; the last sample (k = n) is the
-        // end of step n - 1 (a profile has no segment n).
+        // end of step n - 1 (a profile has no segment n). `base`: RoadFeed::window.
         let [xr, xrd0, rd_mid, rd_end] = if k < n {
-            road.step(k, dt)
+            road.step(k - base, dt)
         } else {
-            let (xr, v) = road.at(n - 1, 1.0, dt);
+            let (xr, v) = road.at(n - 1 - base, 1.0, dt);
             [xr, v, 0.0, 0.0]
         };
         let st = unsafe { start::<f64, SPEC>(&c, &x, xrd0) };
@@ -354,8 +377,11 @@ fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0:
 
         let (u, du, ud, e, tau_hat_dot) = match (KIND, ctrl) {
             (PASSIVE, _) => (0.0, 0.0 - x[5], 0.0, f64::NAN, 0.0),
-            (VALVE, Controller::Valve(cmd)) => {
-                let u = cmd[k.min(cmd.len() - 1)];
+            (VALVE, Controller::Valve(_) | Controller::ClosedValve) => {
+                let u = match ctrl {
+                    Controller::Valve(cmd) => cmd[k.min(cmd.len() - 1)],
+                    _ => 0.0,
+                };
                 (u, u - x[5], 0.0, f64::NAN, 0.0)
             }
             _ => unsafe {
@@ -419,6 +445,57 @@ mod tests {
         let tr = out.trajectory.unwrap();
         assert!(tr.states.iter().all(|v| *v == 0.0));
         assert_eq!(out.metrics.samples, 1001);
+    }
+
+    /// A streamed ISO 8608 road is its sampled profile, bit for bit, trajectory
+    /// included, for run lengths around the road's block size.
+    #[test]
+    fn streamed_iso_road_is_its_profile() {
+        use crate::iso8608::{Iso8608, RoadClass};
+        use crate::road::FEED_BLOCK;
+        let iso = Iso8608::new(RoadClass::D, 20.0, 0.01).unwrap();
+        let p = SlaveParams::with_gain([-77.996, 73.812, -15.5066, -7.5846, -0.8079]);
+        let b = FEED_BLOCK;
+        for n in [1, 2, 5, b - 1, b, b + 1, 3 * b - 1, 3 * b, 3 * b + 1, 7919] {
+            let heights = iso.generate_run(1e-4, n + 1, 5, 2).unwrap();
+            let profile = Road::profile(heights).unwrap();
+            let streamed = Road::iso8608_run(iso, 5, 2);
+            for ctrl in [Controller::Passive, Controller::MasterSlave(p)] {
+                let cfg = SimConfig { n_steps: n, delay_steps: 50, ..Default::default() };
+                let a = simulate(&Car::default(), &Actuator::default(), &ctrl, &profile, &cfg).unwrap();
+                let s = simulate(&Car::default(), &Actuator::default(), &ctrl, &streamed, &cfg).unwrap();
+                assert_eq!(format!("{a:?}"), format!("{s:?}"), "n {n}");
+            }
+        }
+    }
+
+    /// A delay longer than the run is the silent master (K = 0), bit for bit, and
+    /// allocates no line of its length (1e8 steps would be 1.6 GB).
+    #[test]
+    fn delay_longer_than_the_run_is_a_silent_master() {
+        let road = Road::bump(0.06, 8.0, 0.0).unwrap();
+        let p = SlaveParams::with_gain(crate::params::SEED_K);
+        let long = SimConfig { n_steps: 2000, delay_steps: crate::limits::MAX_DELAY_STEPS, ..Default::default() };
+        let a = simulate(&Car::default(), &Actuator::default(), &Controller::MasterSlave(p), &road, &long).unwrap();
+        let silent = Controller::MasterSlave(SlaveParams { k: Gain::zeros(), ..p });
+        let b = simulate(&Car::default(), &Actuator::default(), &silent, &road, &SimConfig { delay_steps: 0, ..long })
+            .unwrap();
+        assert!(a.metrics.max_force > 100.0);
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+
+    /// The closed valve is the zero valve command, bit for bit, recorded and not.
+    #[test]
+    fn closed_valve_is_the_zero_command() {
+        let road = Road::bump(0.06, 8.0, 0.0).unwrap();
+        for record in [true, false] {
+            let cfg = SimConfig { n_steps: 3000, record, ..Default::default() };
+            let a = simulate(&Car::default(), &Actuator::default(), &Controller::ClosedValve, &road, &cfg).unwrap();
+            let zeros = Controller::Valve(vec![0.0; 3000]);
+            let b = simulate(&Car::default(), &Actuator::default(), &zeros, &road, &cfg).unwrap();
+            assert!(a.metrics.max_force > 1000.0);
+            assert_eq!(format!("{a:?}"), format!("{b:?}"));
+        }
     }
 
     #[test]
