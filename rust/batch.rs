@@ -186,8 +186,8 @@ fn prepare_all(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -> CoreR
     if cfg.n_steps == 0 {
         return Err(CoreError::invalid("n_steps", cfg.n_steps, "must be >= 1"));
     }
-    // Each run in flight holds O(n_steps) road tables (one lane group per thread):
-    // bound it so a long run is an error, not an allocator abort.
+    // A guard against absurd t_end / dt (limits.rs): a run in flight holds
+    // O(delay + lanes) memory whatever its length (the roads stream).
     if cfg.n_steps > MAX_BATCH_STEPS {
         return Err(CoreError::invalid(
             "n_steps",
@@ -531,6 +531,14 @@ mod tests {
         r[0].slave.tau_hat0 = 1.0;
         let e = simulate_batch(&r, &c, &p, Some(1)).unwrap_err().to_string();
         assert!(e.contains("row 0") && e.contains("tau_hat0"), "{e}");
+    }
+
+    /// The step limit is a guard against absurd t_end / dt, an error before anything is allocated.
+    #[test]
+    fn absurd_length_is_an_error() {
+        let c = BatchConfig { n_steps: MAX_BATCH_STEPS + 1, ..cfg() };
+        let e = simulate_batch(&rows(4), &c, &[], Some(1)).unwrap_err().to_string();
+        assert!(e.contains("n_steps") && e.contains(&MAX_BATCH_STEPS.to_string()), "{e}");
     }
 
     #[test]

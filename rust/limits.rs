@@ -9,8 +9,12 @@ pub const MAX_STEPS: usize = 10_000_000_000;
 /// decimate. Without it a huge request would abort the process in the allocator.
 pub const MAX_RECORDED: usize = 50_000_000;
 
-/// Most steps one batch run may take (2e7: 2000 s at dt = 1e-4).
-pub const MAX_BATCH_STEPS: usize = 20_000_000;
+/// Most steps one batch run may take: the same guard as [`MAX_STEPS`]. It
+/// was 2e7 while every run in flight held its road as O(n_steps) tables; roads
+/// now stream (rust/road.rs, `RoadFeed`) and metrics are online, so a batch run
+/// holds O(delay + lanes) memory and its length costs only time (and a long
+/// batch stops on Ctrl-C). Kept as its own constant for the Python layer.
+pub const MAX_BATCH_STEPS: usize = MAX_STEPS;
 
 /// Most steps of input delay (the delay line holds two f64 per step).
 pub const MAX_DELAY_STEPS: usize = 100_000_000;
