@@ -8,7 +8,8 @@
 //! `docs/architecture.md` has the module map.
 //!
 //! * `params` — car, actuator and slave parameters, the state and gain types;
-//! * `road`, `iso8608` — bump, sine, sampled profiles; ISO 8608 random roads;
+//! * `road`, `iso8608` — bump, sine, sampled and streamed profiles (read in blocks
+//!   by `RoadFeed`); ISO 8608 random roads;
 //! * `delay`, `slave` — the master's input-delay line; the adaptive backstepping law;
 //! * `arith`, `step` — the closed-loop RK4 step, written once over f64 and SIMD lanes;
 //! * `metrics`, `iso2631` — online metrics of a run; the ISO 2631-1 Wk filter;
