@@ -23,10 +23,11 @@
 
 use rayon::prelude::*;
 
+use crate::cancel::Cancel;
 use crate::delay::delay_steps;
 use crate::error::{CoreError, CoreResult};
 use crate::iso8608::{Iso8608, RoadClass};
-use crate::lanes::{simulate_lanes_using, Kernel, LaneJob, SUPPORTED_LANES};
+use crate::lanes::{simulate_lanes_cancellable, Kernel, LaneJob, SUPPORTED_LANES};
 use crate::limits::MAX_BATCH_STEPS;
 use crate::metrics::Metrics;
 use crate::params::SlaveParams;
@@ -121,6 +122,7 @@ fn in_row(i: usize, e: CoreError) -> CoreError {
         CoreError::InvalidParameter { name, value, reason } => {
             CoreError::InvalidParameter { name: format!("row {i}: {name}"), value, reason }
         }
+        other => other,
     }
 }
 
@@ -203,8 +205,8 @@ fn prepare_all(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -> CoreR
     rows.iter().enumerate().map(|(i, r)| prepare(r, cfg, profiles).map_err(|e| in_row(i, e))).collect()
 }
 
-/// One row, already validated.
-fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road]) -> Metrics {
+/// One row, already validated; None if cancelled.
+fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road], cancel: &Cancel) -> Option<Metrics> {
     let sim = sim_config(cfg, p.delay_steps);
     let slave;
     let ctrl = match row.ctrl {
@@ -232,7 +234,7 @@ fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road]) -
             &owned
         }
     };
-    run(&p.car, &p.act, ctrl, road, &sim).metrics
+    run(&p.car, &p.act, ctrl, road, &sim, cancel).map(|o| o.metrics)
 }
 
 /// The streamed ISO 8608 road of a validated row (`prepare` checked it):
@@ -283,6 +285,21 @@ pub fn simulate_batch_with(
     threads: Option<usize>,
     lanes: Lanes,
 ) -> CoreResult<Vec<Metrics>> {
+    simulate_batch_cancellable(rows, cfg, profiles, threads, lanes, Cancel::never())
+}
+
+/// [`simulate_batch_with`] that stops with `Err(CoreError::Interrupted)`
+/// (and no metrics) soon after `cancel` is set: every run or lane group in
+/// flight polls it once per road block (`road::FEED_BLOCK` steps), and a
+/// task that has not started returns at once.
+pub fn simulate_batch_cancellable(
+    rows: &[BatchRow],
+    cfg: &BatchConfig,
+    profiles: &[Road],
+    threads: Option<usize>,
+    lanes: Lanes,
+    cancel: &Cancel,
+) -> CoreResult<Vec<Metrics>> {
     let prepared = prepare_all(rows, cfg, profiles)?;
     if threads == Some(0) {
         return Err(CoreError::invalid("threads", 0, "must be >= 1 (or None for all cores)"));
@@ -298,12 +315,13 @@ pub fn simulate_batch_with(
             w
         }
     };
-    let work = || -> Vec<Metrics> {
+    // A task returns None once cancelled (rayon then stops handing out the rest).
+    let work = || -> Option<Vec<Metrics>> {
         if width == 1 {
             rows.par_iter()
                 .zip(prepared.par_iter())
                 .with_max_len(1)
-                .map(|(r, p)| run_row(r, p, cfg, profiles))
+                .map(|(r, p)| if cancel.is_cancelled() { None } else { run_row(r, p, cfg, profiles, cancel) })
                 .collect()
         } else {
             let task = width * GROUPS_PER_TASK;
@@ -311,24 +329,25 @@ pub fn simulate_batch_with(
                 .par_chunks(task)
                 .zip(prepared.par_chunks(task))
                 .with_max_len(1)
-                .map(|(r, p)| run_lanes(r, p, cfg, profiles, kernel, width))
-                .collect();
-            parts.into_iter().flatten().collect()
+                .map(|(r, p)| run_lanes(r, p, cfg, profiles, kernel, width, cancel))
+                .collect::<Option<_>>()?;
+            Some(parts.into_iter().flatten().collect())
         }
     };
-    match threads {
-        None => Ok(work()),
+    let out = match threads {
+        None => work(),
         Some(n) => {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
                 .build()
                 .map_err(|e| CoreError::invalid("threads", n, format!("could not start a thread pool: {e}")))?;
-            Ok(pool.install(work))
+            pool.install(work)
         }
-    }
+    };
+    out.ok_or(CoreError::Interrupted)
 }
 
-/// A few rows, already validated, through the lane kernel.
+/// A few rows, already validated, through the lane kernel; None if cancelled.
 fn run_lanes(
     rows: &[BatchRow],
     prep: &[Prepared],
@@ -336,7 +355,11 @@ fn run_lanes(
     profiles: &[Road],
     kernel: Kernel,
     width: usize,
-) -> Vec<Metrics> {
+    cancel: &Cancel,
+) -> Option<Vec<Metrics>> {
+    if cancel.is_cancelled() {
+        return None;
+    }
     let sims: Vec<SimConfig> = prep.iter().map(|p| sim_config(cfg, p.delay_steps)).collect();
     let ctrls: Vec<Controller> = rows
         .iter()
@@ -370,11 +393,15 @@ fn run_lanes(
             cfg: &sims[i],
         })
         .collect();
-    simulate_lanes_using(&jobs, kernel, width)
-        .expect("detected kernel and a supported width")
-        .into_iter()
-        .map(|m| m.expect("rows are validated before any run"))
-        .collect()
+    match simulate_lanes_cancellable(&jobs, kernel, width, cancel) {
+        Err(CoreError::Interrupted) => None,
+        r => Some(
+            r.expect("detected kernel and a supported width")
+                .into_iter()
+                .map(|m| m.expect("rows are validated before any run"))
+                .collect(),
+        ),
+    }
 }
 
 #[cfg(test)]

@@ -1,5 +1,6 @@
-//! One error type for the core. The binding maps every variant to a Python
-//! `ValueError` (bad input) or `RuntimeError` (internal), never a panic.
+//! One error type for the core. The binding maps `InvalidParameter` to a
+//! Python `ValueError` and `Interrupted` to `KeyboardInterrupt` (a panic
+//! becomes a `RuntimeError`, never a PanicException).
 
 use thiserror::Error;
 
@@ -8,6 +9,10 @@ pub enum CoreError {
     /// A parameter is out of its domain. The message names it and its value.
     #[error("{name} {reason}, got {value}")]
     InvalidParameter { name: String, value: String, reason: String },
+    /// The caller's `Cancel` flag was set (rust/cancel.rs): the work stopped
+    /// and returned nothing.
+    #[error("interrupted")]
+    Interrupted,
 }
 
 impl CoreError {

@@ -34,6 +34,7 @@
 use crate::arith::{Arith, Pair};
 #[cfg(target_arch = "x86_64")]
 use crate::arith::{F4, F8};
+use crate::cancel::Cancel;
 use crate::error::{CoreError, CoreResult};
 use crate::iso2631::{biquad_step, WkFilter};
 use crate::limits::DIVERGENCE_BOUND;
@@ -128,6 +129,18 @@ pub fn simulate_lanes_using(
     kernel: Kernel,
     lanes: usize,
 ) -> CoreResult<Vec<CoreResult<Metrics>>> {
+    simulate_lanes_cancellable(jobs, kernel, lanes, Cancel::never())
+}
+
+/// [`simulate_lanes_using`] that stops with `Err(CoreError::Interrupted)`
+/// (and nothing else) soon after `cancel` is set: every group polls it once
+/// per road block (`road::FEED_BLOCK` steps).
+pub fn simulate_lanes_cancellable(
+    jobs: &[LaneJob<'_>],
+    kernel: Kernel,
+    lanes: usize,
+    cancel: &Cancel,
+) -> CoreResult<Vec<CoreResult<Metrics>>> {
     if !kernel.available() {
         return Err(CoreError::invalid("kernel", format!("{kernel:?}"), "is not supported by this CPU"));
     }
@@ -149,8 +162,10 @@ pub fn simulate_lanes_using(
     let mut ring = Ring { cap: max_delay + 1, buf: Vec::new(), road: Vec::new() };
     let mut metrics = vec![Metrics::empty(); 32];
     for chunk in valid.chunks(lanes) {
-        let g = Group { jobs, idx: chunk };
-        dispatch(kernel, lanes, &g, &mut ring, &mut metrics);
+        let g = Group { jobs, idx: chunk, cancel };
+        if !dispatch(kernel, lanes, &g, &mut ring, &mut metrics) {
+            return Err(CoreError::Interrupted);
+        }
         for (slot, &i) in chunk.iter().enumerate() {
             out[i] = Some(Ok(metrics[slot]));
         }
@@ -177,6 +192,7 @@ fn same_road(a: &Road, b: &Road) -> bool {
 struct Group<'g, 'a> {
     jobs: &'g [LaneJob<'a>],
     idx: &'g [usize],
+    cancel: &'g Cancel,
 }
 
 /// Delay ring, `[slot][lane]`, values and derivatives, and the road blocks
@@ -192,7 +208,7 @@ macro_rules! copies {
     ($($name:ident: $feat:literal => $s:ty;)*) => {$(
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $feat)]
-        unsafe fn $name(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+        unsafe fn $name(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) -> bool {
             run_simd::<$s>(g, ring, out)
         }
     )*};
@@ -211,9 +227,10 @@ copies! {
 
 type P2<S> = Pair<Pair<S>>;
 
-fn dispatch(kernel: Kernel, lanes: usize, g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+/// False if the group was cancelled (its metrics are then incomplete).
+fn dispatch(kernel: Kernel, lanes: usize, g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) -> bool {
     // SAFETY: Portable is plain f64 arithmetic; the others were checked by
-    // `simulate_lanes_using` (`kernel.available()`).
+    // `simulate_lanes_cancellable` (`kernel.available()`).
     unsafe {
         match (kernel, lanes) {
             (Kernel::Portable, 4) => run_simd::<P2<f64>>(g, ring, out),
@@ -252,7 +269,7 @@ fn arr(v: [f64; MAXW]) -> [f64; MAXW] {
 /// The kernel; MIXED = the group has passive or valve lanes (else every
 /// lane is master-slave and the per-lane controller selects are skipped).
 #[inline(always)]
-unsafe fn run_simd<S: Arith>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+unsafe fn run_simd<S: Arith>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) -> bool {
     let all_ms = g.idx.iter().all(|&i| matches!(g.jobs[i].ctrl, Controller::MasterSlave(_)));
     if all_ms {
         run_simd_k::<S, false>(g, ring, out)
@@ -262,7 +279,7 @@ unsafe fn run_simd<S: Arith>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metr
 }
 
 #[inline(always)]
-unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) {
+unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut Ring, out: &mut [Metrics]) -> bool {
     let w = S::W;
     let live = g.idx.len();
     let jobs: [&LaneJob<'_>; MAXW] = std::array::from_fn(|l| &g.jobs[g.idx[l.min(live - 1)]]);
@@ -389,6 +406,9 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
 
     for k in 0..=n_max {
         if k == blk_end {
+            if g.cancel.is_cancelled() {
+                return false;
+            }
             for (i, f) in feeds.iter_mut().enumerate() {
                 f.0.fill(&mut blk[i * FEED_BLOCK..(i + 1) * FEED_BLOCK]);
             }
@@ -508,6 +528,7 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool>(g: &Group<'_, '_>, ring: &mut 
             }
         }
     }
+    true
 }
 
 #[cfg(test)]

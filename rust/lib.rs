@@ -14,10 +14,12 @@
 //! * `arith`, `step` — the closed-loop RK4 step, written once over f64 and SIMD lanes;
 //! * `metrics`, `iso2631` — online metrics of a run; the ISO 2631-1 Wk filter;
 //! * `sim`, `lanes`, `batch` — one run; many runs in SIMD lanes; batches on rayon;
-//! * `error` — the one error type; `limits` — the bounds every entry point enforces.
+//! * `error` — the one error type; `limits` — the bounds every entry point enforces;
+//!   `cancel` — the flag that stops a long call (Ctrl-C).
 
 pub mod arith;
 pub mod batch;
+pub mod cancel;
 pub mod delay;
 pub mod error;
 pub mod iso2631;
@@ -37,5 +39,6 @@ mod reference;
 #[cfg(feature = "python")]
 mod python;
 
+pub use cancel::Cancel;
 pub use error::CoreError;
 pub use params::{Actuator, Car, Gain, SlaveParams, State};

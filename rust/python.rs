@@ -397,6 +397,7 @@ fn row_err(i: usize) -> impl Fn(CoreError) -> CoreError {
         CoreError::InvalidParameter { name, value, reason } => {
             CoreError::InvalidParameter { name: format!("row {i}: {name}"), value, reason }
         }
+        other => other,
     }
 }
 

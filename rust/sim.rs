@@ -2,6 +2,7 @@
 //! controller is evaluated and held, the delay line advances, metrics and the
 //! (optional, decimated) trajectory are sampled, then RK4 advances the plant.
 
+use crate::cancel::Cancel;
 use crate::delay::DelayLine;
 use crate::error::{positive, CoreError, CoreResult};
 use crate::limits::{DIVERGENCE_BOUND, MAX_RECORDED, MAX_STEPS};
@@ -149,11 +150,32 @@ pub fn validate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: 
 /// One run. Inputs are validated first; the loop itself cannot fail, and a
 /// run whose state blows up ends early with `metrics.diverged_at` set.
 pub fn simulate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> CoreResult<SimOutput> {
-    validate(car, act, ctrl, road, cfg)?;
-    Ok(run(car, act, ctrl, road, cfg))
+    simulate_cancellable(car, act, ctrl, road, cfg, Cancel::never())
 }
 
-pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> SimOutput {
+/// [`simulate`] that stops with `CoreError::Interrupted` (and nothing else)
+/// soon after `cancel` is set: it is polled every `road::FEED_BLOCK` steps.
+pub fn simulate_cancellable(
+    car: &Car,
+    act: &Actuator,
+    ctrl: &Controller,
+    road: &Road,
+    cfg: &SimConfig,
+    cancel: &Cancel,
+) -> CoreResult<SimOutput> {
+    validate(car, act, ctrl, road, cfg)?;
+    run(car, act, ctrl, road, cfg, cancel).ok_or(CoreError::Interrupted)
+}
+
+/// One validated run; None if `cancel` was set before it ended.
+pub(crate) fn run(
+    car: &Car,
+    act: &Actuator,
+    ctrl: &Controller,
+    road: &Road,
+    cfg: &SimConfig,
+    cancel: &Cancel,
+) -> Option<SimOutput> {
     let passive = matches!(ctrl, Controller::Passive);
     let slave = match ctrl {
         Controller::MasterSlave(p) => Some(*p),
@@ -183,9 +205,13 @@ pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg
     // memory whatever the run's length. Within a block the loop runs speculative
     // steps (step.rs, SPEC) until a guess fails, then that step is finished
     // exactly and the loop resumes. The exact code lives outside the hot loop,
-    // which keeps it small enough for the registers.
+    // which keeps it small enough for the registers. The cancellation flag is
+    // polled once a block (a relaxed load every FEED_BLOCK steps: free).
     let mut k = 0;
     'run: while k <= n {
+        if cancel.is_cancelled() {
+            return None;
+        }
         // The last block holds the last two samples (RoadFeed::next_window).
         let k1 = if k + FEED_BLOCK >= n { n + 1 } else { k + FEED_BLOCK };
         r.feed.next_window(k, k1);
@@ -207,7 +233,7 @@ pub(crate) fn run(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg
             }
         }
     }
-    SimOutput { trajectory: r.traj, metrics: r.acc.finish(r.tau_hat, r.diverged_at) }
+    Some(SimOutput { trajectory: r.traj, metrics: r.acc.finish(r.tau_hat, r.diverged_at) })
 }
 
 /// Entries of a run's delay line: the delay, but at most n_steps + 1. A longer
