@@ -3,15 +3,26 @@
 //! read by attribute name) into the core's structs, releases the GIL around
 //! the work, and maps core errors to `ValueError` and any panic to
 //! `RuntimeError` (a bug). No physics here.
+//!
+//! Ctrl-C (issue 11 sec. 4): Python runs signal handlers only on its main
+//! thread, and only when it asks (`check_signals`); rayon's threads never can.
+//! So a long `simulate` / `simulate_batch` runs on a worker thread while the
+//! calling thread waits with the GIL released and, every `POLL`, takes the GIL
+//! back for one `check_signals`. When that raises (KeyboardInterrupt), it sets
+//! the core's `Cancel` flag, waits for the work to stop (the core polls the
+//! flag every road block, microseconds) and returns the error: nothing partial.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::mpsc;
+use std::time::Duration;
 
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::batch::{simulate_batch_with, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};
+use crate::batch::{simulate_batch_cancellable, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};
+use crate::cancel::Cancel;
 use crate::delay::delay_steps;
 use crate::error::CoreError;
 use crate::iso2631::WkFilter;
@@ -20,7 +31,7 @@ use crate::limits;
 use crate::metrics::Metrics;
 use crate::params::{Actuator, Car, Gain, SlaveParams, State};
 use crate::road::Road;
-use crate::sim::{simulate as core_simulate, Controller, SimConfig, Trajectory};
+use crate::sim::{simulate_cancellable, Controller, SimConfig, Trajectory};
 
 // ------------------------------------------------------------ parameter structs
 
@@ -180,12 +191,16 @@ fn need(params: &[f64], n: usize, kind: RoadKind) -> Result<(), CoreError> {
 // -------------------------------------------------------------------- plumbing
 
 fn value_error(e: CoreError) -> PyErr {
-    PyValueError::new_err(e.to_string())
+    match e {
+        CoreError::Interrupted => PyKeyboardInterrupt::new_err("interrupted"),
+        e => PyValueError::new_err(e.to_string()),
+    }
 }
 
-/// Run `f` without the GIL; a panic inside becomes a RuntimeError, never a PanicException.
-fn detached<T: Send, F: FnOnce() -> Result<T, CoreError> + Send>(py: Python<'_>, f: F) -> PyResult<T> {
-    let out = py.detach(|| catch_unwind(AssertUnwindSafe(f)));
+/// The outcome of the work: its value, its error, or the panic that ended it.
+type Outcome<T> = std::thread::Result<Result<T, CoreError>>;
+
+fn outcome<T>(out: Outcome<T>) -> PyResult<T> {
     match out {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(e)) => Err(value_error(e)),
@@ -198,6 +213,71 @@ fn detached<T: Send, F: FnOnce() -> Result<T, CoreError> + Send>(py: Python<'_>,
             Err(PyRuntimeError::new_err(format!("internal error in the suspension core (please report): {msg}")))
         }
     }
+}
+
+/// Run `f` without the GIL; a panic inside becomes a RuntimeError, never a PanicException.
+fn detached<T: Send, F: FnOnce() -> Result<T, CoreError> + Send>(py: Python<'_>, f: F) -> PyResult<T> {
+    outcome(py.detach(|| catch_unwind(AssertUnwindSafe(f))))
+}
+
+/// How often the waiting thread runs Python's signal handlers.
+const POLL: Duration = Duration::from_millis(50);
+
+/// Work below this many (trajectory-)steps (a few ms to ~40 ms) runs on the
+/// calling thread, uninterruptible: a worker thread would cost more than it.
+const INTERRUPTIBLE_STEPS: u64 = 1_000_000;
+
+/// Stack of the worker thread: that of a main thread (the lane kernel's frames
+/// hold a few tens of KB of lane arrays; the default 2 MiB would do).
+const WORKER_STACK: usize = 8 << 20;
+
+/// [`detached`], interruptible by Ctrl-C (module docs): `f` runs on a worker
+/// thread with a `Cancel` flag, and this thread runs `check_signals` every
+/// `POLL` with the GIL taken back only for it. A signal handler's exception
+/// (KeyboardInterrupt) cancels the work, which is waited for and dropped, and
+/// is returned. `steps` (the work's size) below `INTERRUPTIBLE_STEPS`: no thread.
+fn interruptible<T: Send, F: FnOnce(&Cancel) -> Result<T, CoreError> + Send>(
+    py: Python<'_>,
+    steps: u64,
+    f: F,
+) -> PyResult<T> {
+    if steps < INTERRUPTIBLE_STEPS {
+        return detached(py, || f(Cancel::never()));
+    }
+    let cancel = Cancel::new();
+    let (tx, rx) = mpsc::sync_channel::<Outcome<T>>(1);
+    std::thread::scope(|s| {
+        let c = &cancel;
+        let worker = std::thread::Builder::new().name("suspension-core".into()).stack_size(WORKER_STACK);
+        // Nothing that fails here can leave the worker running: a failed spawn runs nothing.
+        worker
+            .spawn_scoped(s, move || {
+                let _ = tx.send(catch_unwind(AssertUnwindSafe(|| f(c))));
+            })
+            .map_err(|e| PyRuntimeError::new_err(format!("could not start the core's worker thread: {e}")))?;
+        let mut rx = rx;
+        loop {
+            // The Receiver goes into the GIL-free closure and comes back (it is Send, not Sync).
+            let (back, got) = py.detach(move || {
+                let got = rx.recv_timeout(POLL);
+                (rx, got)
+            });
+            rx = back;
+            match got {
+                Ok(out) => return outcome(out),
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err(PyRuntimeError::new_err("the core's worker thread ended without a result"))
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+            }
+            if let Err(e) = py.check_signals() {
+                cancel.cancel();
+                // The work stops at its next poll; wait for it without the GIL, drop what it returns.
+                let _ = py.detach(move || rx.recv());
+                return Err(e);
+            }
+        }
+    })
 }
 
 fn to_vec(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vec<f64>> {
@@ -274,7 +354,7 @@ fn simulate<'py>(
     let profile = profile.map(|a| to_vec("profile", &a)).transpose()?;
     let valve = valve.map(|a| to_vec("valve command", &a)).transpose()?;
     let (car, act) = (Car::from(car), Actuator::from(actuator));
-    let out = detached(py, move || {
+    let out = interruptible(py, n_steps as u64, move |cancel| {
         crate::error::positive("dt", dt)?;
         let road = match road {
             RoadKind::Flat => Road::Flat,
@@ -316,7 +396,7 @@ fn simulate<'py>(
             force_limit,
             x0: State::from_column_slice(&x0.unwrap_or([0.0; 6])),
         };
-        core_simulate(&car, &act, &ctrl, &road, &cfg)
+        simulate_cancellable(&car, &act, &ctrl, &road, &cfg, cancel)
     })?;
     let res = PyDict::new(py);
     res.set_item("metrics", metrics_dict(py, &out.metrics)?)?;
@@ -518,7 +598,8 @@ fn simulate_batch<'py>(
         .collect::<PyResult<Vec<_>>>()?;
     let base = slave.map(|s| s.params()).transpose().map_err(value_error)?;
     let (car, act) = (Car::from(car), Actuator::from(actuator));
-    let out = detached(py, move || {
+    let work = (n as u64).saturating_mul(n_steps as u64);
+    let out = interruptible(py, work, move |cancel| {
         let profiles = profiles.into_iter().map(Road::profile).collect::<Result<Vec<_>, _>>()?;
         let rows = batch_rows(&cols, base.as_ref())?;
         let cfg = BatchConfig {
@@ -535,7 +616,7 @@ fn simulate_batch<'py>(
             Some(1) => Lanes::Scalar,
             Some(w) => Lanes::Width(w),
         };
-        simulate_batch_with(&rows, &cfg, &profiles, threads, lanes)
+        simulate_batch_cancellable(&rows, &cfg, &profiles, threads, lanes, cancel)
     })?;
     let d = PyDict::new(py);
     macro_rules! col {
