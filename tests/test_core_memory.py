@@ -21,41 +21,19 @@ import sys
 import textwrap
 
 import pytest
+from _core_child import PRELUDE
 
 LIMIT_MB = 200
 
-_CHILD = textwrap.dedent("""
-    import json, sys
-    from types import SimpleNamespace as NS
-    import numpy as np
-    from suspension import _core
-
-    case = json.loads(sys.argv[1])
-    car = NS(ms=973.0, mu=114.0, ks=42720.0, kt=101115.0, cs=1095.0, ct=14.6, g=9.81)
-    act = NS(ps=10342500.0, area=3.35e-4, eta=1e-7, alpha=4.515e13, beta=1.0, sigma=1.545e9, tau=1 / 30,
-             xv_max=None, w0_floor=1.0)
-    K5 = [-77.996, 73.812, -15.5066, -7.5846, -0.8079]
-    slave = NS(K=np.array(K5), h1=200.0, gamma_tau=0.05, tau_hat0=1 / 30, tau_bounds=(0.01, 0.1))
-    dt, n_steps = 1e-4, int(round(case["t_end"] / 1e-4))
-    iso_c = [2.0, 20.0, 0.01]  # class C at 20 m/s, cut-off 0.01 cycles/m
+_CHILD = PRELUDE + textwrap.dedent("""
     if case["kind"] == "batch":
-        n = case["runs"]
-        out = _core.simulate_batch(
-            car, act, slave,
-            ms=np.linspace(778.0, 1168.0, n), mu=np.linspace(89.0, 139.0, n), tau=np.full(n, 1 / 30),
-            delay=np.full(n, 0.005), controller=np.full(n, int(_core.ControllerKind.MASTER_SLAVE)),
-            h1=np.full(n, 200.0), gamma_tau=np.full(n, 0.05), tau_hat0=np.full(n, 1 / 30),
-            road=np.full(n, int(_core.RoadKind.ISO8608)), road_params=np.tile(iso_c, (n, 1)),
-            road_seed=np.full(n, 7, np.uint64), run_index=np.arange(n, dtype=np.uint64),
-            dt=dt, n_steps=n_steps, threads=case["threads"], lanes=case.get("lanes"))
+        out = batch(case["runs"], _core.RoadKind.ISO8608, ISO_C, case["threads"], case.get("lanes"))
         samples = [int(v) for v in out["samples"]]
         diverged = int(np.sum(~np.isnan(out["diverged_at"])))
     else:
-        out = _core.simulate(car, act, _core.ControllerKind.MASTER_SLAVE, road=_core.RoadKind.ISO8608,
-                             road_params=iso_c, seed=7, run_index=0, slave=slave, dt=dt, n_steps=n_steps,
-                             delay=0.005, decimate=case["decimate"], record=case["decimate"] > 0)
-        samples = [int(out["metrics"]["samples"])]
-        diverged = int(out["metrics"]["diverged_at"] == out["metrics"]["diverged_at"])
+        m = iso_simulate(case["decimate"])["metrics"]
+        samples = [int(m["samples"])]
+        diverged = int(m["diverged_at"] == m["diverged_at"])
     with open("/proc/self/status") as f:
         peak_mb = next(int(line.split()[1]) for line in f if line.startswith("VmHWM:")) / 1024  # kB
     print(json.dumps(dict(peak_mb=peak_mb, samples=samples, diverged=diverged, n_steps=n_steps)))
