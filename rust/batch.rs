@@ -1,10 +1,12 @@
 //! Many runs in parallel (issue 5): N parameter rows, one closed-loop run
-//! each, per-run [`Metrics`] only (no trajectories, memory O(N)).
+//! each, per-run [`Metrics`] only (no trajectories; memory O(N) for the
+//! results and O(delay + lanes) per run in flight, whatever n_steps).
 //!
 //! * Every row is validated before any run starts; an error names the row
 //!   and the parameter (`row 17: ms must be > 0, got -3`).
 //! * Runs are independent: each one builds its own car, actuator, controller
-//!   and road from its row, and an ISO 8608 road is generated from
+//!   and road from its row, and an ISO 8608 road is streamed (generated as the
+//!   run goes, O(1) memory: rust/road.rs) from
 //!   `run_seed(row.seed, row.run_index)` — the *global* run index carried by
 //!   the row, never a position inside a chunk. The result of a row therefore
 //!   does not depend on the thread count, on the chunking, or on which other
@@ -21,10 +23,11 @@
 
 use rayon::prelude::*;
 
+use crate::cancel::Cancel;
 use crate::delay::delay_steps;
 use crate::error::{CoreError, CoreResult};
 use crate::iso8608::{Iso8608, RoadClass};
-use crate::lanes::{simulate_lanes_using, Kernel, LaneJob, SUPPORTED_LANES};
+use crate::lanes::{simulate_lanes_cancellable, Kernel, LaneJob, SUPPORTED_LANES};
 use crate::limits::MAX_BATCH_STEPS;
 use crate::metrics::Metrics;
 use crate::params::SlaveParams;
@@ -119,6 +122,7 @@ fn in_row(i: usize, e: CoreError) -> CoreError {
         CoreError::InvalidParameter { name, value, reason } => {
             CoreError::InvalidParameter { name: format!("row {i}: {name}"), value, reason }
         }
+        other => other,
     }
 }
 
@@ -137,8 +141,7 @@ fn prepare(row: &BatchRow, cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<P
     let sim = sim_config(cfg, steps);
     let ctrl = match row.ctrl {
         CtrlKind::Passive => Controller::Passive,
-        // Validation only looks at the command's length and values.
-        CtrlKind::ClosedValve => Controller::Valve(Vec::new()),
+        CtrlKind::ClosedValve => Controller::ClosedValve,
         CtrlKind::MasterSlave => Controller::MasterSlave(row.slave),
     };
     let road = match &row.road {
@@ -158,10 +161,7 @@ fn prepare(row: &BatchRow, cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<P
             Road::Flat
         }
     };
-    match ctrl {
-        Controller::Valve(_) => validate(&car, &act, &Controller::Passive, &road, &sim)?,
-        _ => validate(&car, &act, &ctrl, &road, &sim)?,
-    }
+    validate(&car, &act, &ctrl, &road, &sim)?;
     Ok(Prepared { car, act, delay_steps: steps })
 }
 
@@ -188,8 +188,8 @@ fn prepare_all(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -> CoreR
     if cfg.n_steps == 0 {
         return Err(CoreError::invalid("n_steps", cfg.n_steps, "must be >= 1"));
     }
-    // Each run in flight holds O(n_steps) road tables (one lane group per thread):
-    // bound it so a long run is an error, not an allocator abort.
+    // A guard against absurd t_end / dt (limits.rs): a run in flight holds
+    // O(delay + lanes) memory whatever its length (the roads stream).
     if cfg.n_steps > MAX_BATCH_STEPS {
         return Err(CoreError::invalid(
             "n_steps",
@@ -205,13 +205,13 @@ fn prepare_all(rows: &[BatchRow], cfg: &BatchConfig, profiles: &[Road]) -> CoreR
     rows.iter().enumerate().map(|(i, r)| prepare(r, cfg, profiles).map_err(|e| in_row(i, e))).collect()
 }
 
-/// One row, already validated.
-fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road], closed: &Controller) -> Metrics {
+/// One row, already validated; None if cancelled.
+fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road], cancel: &Cancel) -> Option<Metrics> {
     let sim = sim_config(cfg, p.delay_steps);
     let slave;
     let ctrl = match row.ctrl {
         CtrlKind::Passive => &Controller::Passive,
-        CtrlKind::ClosedValve => closed,
+        CtrlKind::ClosedValve => &Controller::ClosedValve,
         CtrlKind::MasterSlave => {
             slave = Controller::MasterSlave(row.slave);
             &slave
@@ -229,16 +229,24 @@ fn run_row(row: &BatchRow, p: &Prepared, cfg: &BatchConfig, profiles: &[Road], c
             &owned
         }
         RoadSpec::Profile(j) => &profiles[*j],
-        RoadSpec::Iso8608 { class, speed, cutoff, seed } => {
-            // Validated in `prepare`, so neither call can fail.
-            let gen = Iso8608::new(*class, *speed, *cutoff).expect("validated ISO 8608 road");
-            let heights =
-                gen.generate_run(cfg.dt, cfg.n_steps + 1, *seed, row.run_index).expect("validated ISO 8608 road");
-            owned = Road::Profile { heights };
+        RoadSpec::Iso8608 { .. } => {
+            owned = iso_road(row);
             &owned
         }
     };
-    run(&p.car, &p.act, ctrl, road, &sim).metrics
+    run(&p.car, &p.act, ctrl, road, &sim, cancel).map(|o| o.metrics)
+}
+
+/// The streamed ISO 8608 road of a validated row (`prepare` checked it):
+/// `Road::iso8608_run`, the heights `generate_run(dt, n + 1, seed, run_index)`
+/// generated as the run goes, O(1) memory per run.
+fn iso_road(row: &BatchRow) -> Road {
+    match row.road {
+        RoadSpec::Iso8608 { class, speed, cutoff, seed } => {
+            Road::iso8608_run(Iso8608::new(class, speed, cutoff).expect("validated ISO 8608 road"), seed, row.run_index)
+        }
+        _ => unreachable!("iso_road of a row that is not ISO 8608"),
+    }
 }
 
 /// How the runs of a batch are stepped.
@@ -253,7 +261,7 @@ pub enum Lanes {
     Width(usize),
 }
 
-/// Groups of this many lane-widths go to one rayon task (amortises the road tables).
+/// Groups of this many lane-widths go to one rayon task.
 const GROUPS_PER_TASK: usize = 2;
 
 /// Run every row; `out[i]` is the metrics of `rows[i]`. Nothing runs unless
@@ -277,6 +285,21 @@ pub fn simulate_batch_with(
     threads: Option<usize>,
     lanes: Lanes,
 ) -> CoreResult<Vec<Metrics>> {
+    simulate_batch_cancellable(rows, cfg, profiles, threads, lanes, Cancel::never())
+}
+
+/// [`simulate_batch_with`] that stops with `Err(CoreError::Interrupted)`
+/// (and no metrics) soon after `cancel` is set: every run or lane group in
+/// flight polls it once per road block (`road::FEED_BLOCK` steps), and a
+/// task that has not started returns at once.
+pub fn simulate_batch_cancellable(
+    rows: &[BatchRow],
+    cfg: &BatchConfig,
+    profiles: &[Road],
+    threads: Option<usize>,
+    lanes: Lanes,
+    cancel: &Cancel,
+) -> CoreResult<Vec<Metrics>> {
     let prepared = prepare_all(rows, cfg, profiles)?;
     if threads == Some(0) {
         return Err(CoreError::invalid("threads", 0, "must be >= 1 (or None for all cores)"));
@@ -292,13 +315,13 @@ pub fn simulate_batch_with(
             w
         }
     };
-    let closed = Controller::Valve(vec![0.0; cfg.n_steps + 1]);
-    let work = || -> Vec<Metrics> {
+    // A task returns None once cancelled (rayon then stops handing out the rest).
+    let work = || -> Option<Vec<Metrics>> {
         if width == 1 {
             rows.par_iter()
                 .zip(prepared.par_iter())
                 .with_max_len(1)
-                .map(|(r, p)| run_row(r, p, cfg, profiles, &closed))
+                .map(|(r, p)| if cancel.is_cancelled() { None } else { run_row(r, p, cfg, profiles, cancel) })
                 .collect()
         } else {
             let task = width * GROUPS_PER_TASK;
@@ -306,39 +329,44 @@ pub fn simulate_batch_with(
                 .par_chunks(task)
                 .zip(prepared.par_chunks(task))
                 .with_max_len(1)
-                .map(|(r, p)| run_lanes(r, p, cfg, profiles, &closed, kernel, width))
-                .collect();
-            parts.into_iter().flatten().collect()
+                .map(|(r, p)| run_lanes(r, p, cfg, profiles, kernel, width, cancel))
+                .collect::<Option<_>>()?;
+            Some(parts.into_iter().flatten().collect())
         }
     };
-    match threads {
-        None => Ok(work()),
+    let out = match threads {
+        None => work(),
         Some(n) => {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
                 .build()
                 .map_err(|e| CoreError::invalid("threads", n, format!("could not start a thread pool: {e}")))?;
-            Ok(pool.install(work))
+            pool.install(work)
         }
-    }
+    };
+    out.ok_or(CoreError::Interrupted)
 }
 
-/// A few rows, already validated, through the lane kernel.
+/// A few rows, already validated, through the lane kernel; None if cancelled.
 fn run_lanes(
     rows: &[BatchRow],
     prep: &[Prepared],
     cfg: &BatchConfig,
     profiles: &[Road],
-    closed: &Controller,
     kernel: Kernel,
     width: usize,
-) -> Vec<Metrics> {
+    cancel: &Cancel,
+) -> Option<Vec<Metrics>> {
+    if cancel.is_cancelled() {
+        return None;
+    }
     let sims: Vec<SimConfig> = prep.iter().map(|p| sim_config(cfg, p.delay_steps)).collect();
     let ctrls: Vec<Controller> = rows
         .iter()
         .map(|r| match r.ctrl {
             CtrlKind::MasterSlave => Controller::MasterSlave(r.slave),
-            _ => Controller::Passive,
+            CtrlKind::ClosedValve => Controller::ClosedValve,
+            CtrlKind::Passive => Controller::Passive,
         })
         .collect();
     let roads: Vec<Option<Road>> = rows
@@ -350,19 +378,14 @@ fn run_lanes(
                 Some(Road::Sine { amplitude: *amplitude, freq: *freq, phase: *phase })
             }
             RoadSpec::Profile(_) => None,
-            RoadSpec::Iso8608 { class, speed, cutoff, seed } => {
-                let gen = Iso8608::new(*class, *speed, *cutoff).expect("validated ISO 8608 road");
-                let heights =
-                    gen.generate_run(cfg.dt, cfg.n_steps + 1, *seed, r.run_index).expect("validated ISO 8608 road");
-                Some(Road::Profile { heights })
-            }
+            RoadSpec::Iso8608 { .. } => Some(iso_road(r)),
         })
         .collect();
     let jobs: Vec<LaneJob<'_>> = (0..rows.len())
         .map(|i| LaneJob {
             car: &prep[i].car,
             act: &prep[i].act,
-            ctrl: if rows[i].ctrl == CtrlKind::ClosedValve { closed } else { &ctrls[i] },
+            ctrl: &ctrls[i],
             road: match &rows[i].road {
                 RoadSpec::Profile(j) => &profiles[*j],
                 _ => roads[i].as_ref().expect("built above"),
@@ -370,11 +393,15 @@ fn run_lanes(
             cfg: &sims[i],
         })
         .collect();
-    simulate_lanes_using(&jobs, kernel, width)
-        .expect("detected kernel and a supported width")
-        .into_iter()
-        .map(|m| m.expect("rows are validated before any run"))
-        .collect()
+    match simulate_lanes_cancellable(&jobs, kernel, width, cancel) {
+        Err(CoreError::Interrupted) => None,
+        r => Some(
+            r.expect("detected kernel and a supported width")
+                .into_iter()
+                .map(|m| m.expect("rows are validated before any run"))
+                .collect(),
+        ),
+    }
 }
 
 #[cfg(test)]
@@ -384,14 +411,7 @@ mod tests {
     use crate::sim::simulate;
 
     fn slave() -> SlaveParams {
-        SlaveParams {
-            k: Gain::from_column_slice(&crate::params::SEED_K),
-            h1: 200.0,
-            gamma_tau: 0.05,
-            tau_hat0: 1.0 / 30.0,
-            tau_min: 0.01,
-            tau_max: 0.1,
-        }
+        SlaveParams::with_gain(crate::params::SEED_K)
     }
 
     fn rows(n: usize) -> Vec<BatchRow> {
@@ -538,6 +558,14 @@ mod tests {
         r[0].slave.tau_hat0 = 1.0;
         let e = simulate_batch(&r, &c, &p, Some(1)).unwrap_err().to_string();
         assert!(e.contains("row 0") && e.contains("tau_hat0"), "{e}");
+    }
+
+    /// The step limit is a guard against absurd t_end / dt, an error before anything is allocated.
+    #[test]
+    fn absurd_length_is_an_error() {
+        let c = BatchConfig { n_steps: MAX_BATCH_STEPS + 1, ..cfg() };
+        let e = simulate_batch(&rows(4), &c, &[], Some(1)).unwrap_err().to_string();
+        assert!(e.contains("n_steps") && e.contains(&MAX_BATCH_STEPS.to_string()), "{e}");
     }
 
     #[test]

@@ -8,15 +8,18 @@
 //! `docs/architecture.md` has the module map.
 //!
 //! * `params` — car, actuator and slave parameters, the state and gain types;
-//! * `road`, `iso8608` — bump, sine, sampled profiles; ISO 8608 random roads;
+//! * `road`, `iso8608` — bump, sine, sampled and streamed profiles (read in blocks
+//!   by `RoadFeed`); ISO 8608 random roads;
 //! * `delay`, `slave` — the master's input-delay line; the adaptive backstepping law;
 //! * `arith`, `step` — the closed-loop RK4 step, written once over f64 and SIMD lanes;
 //! * `metrics`, `iso2631` — online metrics of a run; the ISO 2631-1 Wk filter;
 //! * `sim`, `lanes`, `batch` — one run; many runs in SIMD lanes; batches on rayon;
-//! * `error` — the one error type; `limits` — the bounds every entry point enforces.
+//! * `error` — the one error type; `limits` — the bounds every entry point enforces;
+//!   `cancel` — the flag that stops a long call (Ctrl-C).
 
 pub mod arith;
 pub mod batch;
+pub mod cancel;
 pub mod delay;
 pub mod error;
 pub mod iso2631;
@@ -36,5 +39,6 @@ mod reference;
 #[cfg(feature = "python")]
 mod python;
 
+pub use cancel::Cancel;
 pub use error::CoreError;
 pub use params::{Actuator, Car, Gain, SlaveParams, State};
