@@ -547,7 +547,8 @@ def test_killed_process_keeps_chunks_and_resume_is_identical(tmp_path):
     assert not list(out.glob(".tmp-*"))
 
 
-def test_too_long_runs_are_refused_before_anything_runs():
-    # 1e9 steps per run would need GBs of road table per run in flight.
+def test_absurdly_long_runs_are_refused_before_anything_runs():
+    # Roads are streamed (memory per run in flight O(delay + lanes)), so only the step guard remains:
+    # 1e11 steps per run is refused at once, naming t_end.
     with pytest.raises(ValueError, match="t_end"):
-        mc.monte_carlo(SEED_K, 2, road=roads.iso8608("C"), t_end=1e5, progress=False)
+        mc.monte_carlo(SEED_K, 2, road=roads.iso8608("C"), t_end=1e7, progress=False)

@@ -200,8 +200,7 @@ def _check_settings(
     n_steps = steps_of(t_end, dt)
     if n_steps > MAX_BATCH_STEPS:
         raise ValueError(
-            f"t_end={t_end!r} at dt={dt!r} is {n_steps} steps per run, more than the batch limit "
-            f"{MAX_BATCH_STEPS:.0e} (each run in flight holds O(steps) road tables)"
+            f"t_end={t_end!r} at dt={dt!r} is {n_steps} steps per run, more than the batch limit {MAX_BATCH_STEPS:.0e}"
         )
     check_positive("zmax", zmax)
     check_positive("force_limit", force_limit)
