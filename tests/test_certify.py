@@ -90,3 +90,18 @@ def test_bad_arguments_name_what_is_wrong(kw, match):
     args.update(kw)
     with pytest.raises(ValueError, match=match):
         sy.certify(args.pop("K"), args.pop("delay"), **args)
+
+
+def test_the_conic_and_cvxpy_paths_certify_the_same_gamma(wirtinger, cert):
+    # the same LMIs built twice, by hand for Clarabel and through cvxpy: one bisection each
+    other = sy.certify(wirtinger.K, 0.005, backend="cvxpy")
+    assert other.certified and cert.certified
+    assert other.gamma == pytest.approx(cert.gamma, rel=2e-3)  # both bisect to rtol 1e-3
+    assert other.peak_bounds["deflection"] == pytest.approx(cert.peak_bounds["deflection"], rel=2e-2)
+
+
+def test_an_unknown_certify_backend_is_named():
+    with pytest.raises(ValueError, match="certify backend.*'mosek'"):
+        sy.certify(SEED_K, 0.005, backend="mosek")
+    with pytest.raises(ValueError, match="needs solver='CLARABEL'.*'SCS'"):
+        sy.certify(SEED_K, 0.005, solver="SCS", backend="conic")

@@ -11,7 +11,7 @@ latency is that stamp minus the parent's stamp just before ``send_signal``.
 Before the core polled for signals, a 600 s ``simulate`` ignored Ctrl-C until
 it finished (8.9 s late in the issue) and a 20,000-run chunk 4.8 s.
 
-Run from outside the source tree:  cd /tmp && python -m pytest /work/main/tests/test_core_interrupt.py
+Run from outside the source tree:  cd /tmp && python -m pytest <checkout>/tests/test_core_interrupt.py
 """
 from __future__ import annotations
 
@@ -23,6 +23,7 @@ import textwrap
 import time
 
 import pytest
+
 from _core_child import PRELUDE
 
 LATENCY_S = 1.0

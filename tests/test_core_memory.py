@@ -11,7 +11,7 @@ samples (384 MB) per lane group and thread, and a single 600 s ``simulate``
 its 48 MB profile. The compiled core is called directly (``suspension._core``,
 parameter objects read by attribute), independent of the Python layer.
 
-Run from outside the source tree:  cd /tmp && python -m pytest /work/main/tests/test_core_memory.py
+Run from outside the source tree:  cd /tmp && python -m pytest <checkout>/tests/test_core_memory.py
 """
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ import sys
 import textwrap
 
 import pytest
+
 from _core_child import PRELUDE
 
 LIMIT_MB = 200

@@ -30,11 +30,12 @@ from .. import defaults
 from ..errors import InfeasibleDesignError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from .blocks import lmi_margin
+from .conic import ConicLMIProblem
 from .design import check_spec
 from .problem import LMIProblem, bisect_gamma
 from .scaling import Plant, Scaling
 
-__all__ = ["CERTIFY_METHODS", "Certificate", "FixedGainProblem", "certify"]
+__all__ = ["CERTIFY_METHODS", "Certificate", "FixedGainProblem", "ConicFixedGainProblem", "certify"]
 
 #: The Lyapunov-Krasovskii conditions :func:`certify` can use with K fixed.
 CERTIFY_METHODS = ("wirtinger", "seed")
@@ -195,6 +196,100 @@ class FixedGainProblem(LMIProblem):
         return marg < 0, status, Vx, marg
 
 
+class ConicFixedGainProblem(ConicLMIProblem):
+    """:class:`FixedGainProblem` on the direct Clarabel path: K_bar = K_s X (or K_s P_bar) as equality rows.
+
+    The data are those of :class:`~.conic.ConicLMIProblem` with n rows of a zero cone added, so a
+    certificate costs one Clarabel solve and no cvxpy canonicalisation.
+
+    Parameters
+    ----------
+    method : {"wirtinger", "seed"}
+        The LMI method.
+    plants : sequence of Plant
+        The scaled vertex plants.
+    Ks : numpy.ndarray
+        The fixed gain in the scaled coordinates, (1, n) [-].
+    umax : float or None
+        Bound on the scaled input |v_s| [-]; None: no input bound.
+    eps : float
+        Energy level of the peak bounds [-].
+    margin : float
+        Strictness of the solved LMIs, blocks <= -margin I [-].
+    """
+
+    def __init__(
+        self, method: str, plants: Sequence[Plant], Ks: np.ndarray, umax: Any, eps: float, margin: float
+    ) -> None:
+        super().__init__(method, plants, umax, eps, margin)
+        self.Ks = np.asarray(Ks, float).reshape(1, -1)
+
+    @property
+    def congruence(self) -> str:
+        """The variable K_bar is K_s times: "X" (Wirtinger) or "P" (P_bar, seed)."""
+        return "X" if self.method == "wirtinger" else "P"
+
+    def data(self, tau: float, eps_d: float | None = None) -> dict[str, Any]:
+        """The synthesis data with the rows K_bar - K_s X = 0 (a zero cone) appended.
+
+        Parameters
+        ----------
+        tau, eps_d : float
+            Delay and descriptor slack in scaled time [-].
+
+        Returns
+        -------
+        dict
+            As :meth:`~.conic.ConicLMIProblem.data`.
+        """
+        key = ("fixed", float(tau), eps_d)
+        if key in self._data:
+            return self._data[key]
+        import clarabel
+        import scipy.sparse as sps
+
+        D = dict(super().data(tau, eps_d))
+        L = self.layout
+        link = L.aff("K") - self.Ks @ L.aff(self.congruence)  # (1, n): every entry must be 0
+        rows = link.C[:, 0, :].T  # (n, N): constant, then the coefficient of each scalar
+        D["A"] = sps.csc_matrix(sps.vstack([D["A"], sps.csc_matrix(rows[:, 1:])]))
+        D["b0"] = np.concatenate([D["b0"], -rows[:, 0]])
+        D["diag"] = np.concatenate([D["diag"], np.zeros(rows.shape[0])])
+        D["cones"] = [*D["cones"], clarabel.ZeroConeT(rows.shape[0])]
+        self._data[key] = D
+        return D
+
+    def check(self, delta: float, tau: float, eps_d: float | None = None) -> tuple[bool, str, dict | None, float]:
+        """As :meth:`FixedGainProblem.check`, on the direct path.
+
+        Parameters
+        ----------
+        delta : float
+            gamma^2 [1/s^2].
+        tau : float
+            Delay in scaled time [-].
+        eps_d : float, optional
+            Wirtinger's descriptor slack in scaled time [-].
+
+        Returns
+        -------
+        feasible : bool
+            True if the rebuilt blocks with the exact fixed gain are negative definite.
+        status : str
+            The solver's status.
+        V : dict or None
+            The variables' values, with "K" replaced by K_s X (or K_s P_bar).
+        margin : float
+            The worst eigenvalue of those blocks [-] (nan without values).
+        """
+        _ok, status, V, _m = super().check(delta, tau, eps_d)
+        if V is None:
+            return False, status, None, math.nan
+        Vx = dict(V, K=self.Ks @ V[self.congruence])
+        marg, _ = lmi_margin(self.method, Vx, self.plants, tau, float(delta), self.umax, self.eps, eps_d=eps_d)
+        return marg < 0, status, Vx, marg
+
+
 def _unstable(K: np.ndarray, car, actuator, uncertainty, delay: float) -> list[str]:
     out = []
     for ms, mu in uncertainty.vertices(car):
@@ -235,6 +330,17 @@ def _solve(prob: FixedGainProblem, tau_s: float, gamma: float | None, gamma_hi: 
     return None if g is None else (float(g), V, marg)
 
 
+def _conic_backend(solver: str, backend: str | None) -> bool:
+    """True for the direct Clarabel path; the same rule as :func:`~.problem.make_problem`."""
+    clarabel = str(solver).upper() == "CLARABEL"
+    backend = ("conic" if clarabel else "cvxpy") if backend is None else backend
+    if backend not in ("conic", "cvxpy"):
+        raise ValueError(f"certify backend must be 'conic' or 'cvxpy', got {backend!r}")
+    if backend == "conic" and not clarabel:
+        raise ValueError(f"backend 'conic' builds Clarabel's data: it needs solver='CLARABEL', got {solver!r}")
+    return backend == "conic"
+
+
 def _check_args(K: np.ndarray, method: str, delay: float, gamma: float | None) -> None:
     if K.shape != (5,) or not np.all(np.isfinite(K)):
         raise ValueError(f"K must be 5 finite gains [m*sqrt(Pa) per state unit], got {K!r}")
@@ -264,6 +370,7 @@ def certify(
     rtol: float = 1e-3,
     eps_d: float | None = None,
     solver: str = "CLARABEL",
+    backend: str | None = None,
 ) -> Certificate:
     """The smallest certified H-infinity level of the fixed gain v = K x over the whole mass box.
 
@@ -300,7 +407,11 @@ def certify(
     eps_d : float, optional
         Wirtinger's descriptor slack [s] (default 3 delay, as the synthesis).
     solver : str
-        cvxpy SDP solver.
+        SDP solver: "CLARABEL" (default), or any cvxpy SDP solver with ``backend="cvxpy"``.
+    backend : {"conic", "cvxpy"}, optional
+        "conic" builds Clarabel's data directly (one solve per bisection step, no cvxpy
+        canonicalisation); "cvxpy" builds a cvxpy problem. Default: "conic" for Clarabel,
+        "cvxpy" otherwise.
 
     Returns
     -------
@@ -316,6 +427,7 @@ def certify(
         If cvxpy or the solver is missing.
     """
     t0 = time.perf_counter()
+    conic = _conic_backend(solver, backend)
     K = np.asarray(K, float).ravel()
     _check_args(K, method, float(delay), gamma)
     check_spec(uncertainty, car, delay, zmax, umax, eps, fmax, method)
@@ -333,7 +445,11 @@ def certify(
     for with_peak in (True, False) if peak else (False,):
         used = plants if with_peak else [Plant.make(p.A, p.B, p.B1, p.C1, p.D1) for p in plants]
         umax_s = None if (umax is None or not with_peak) else float(umax) / sc.su
-        prob = FixedGainProblem(method, used, Ks, umax_s, eps, solver, 1e-8)
+        prob: Any = (
+            ConicFixedGainProblem(method, used, Ks, umax_s, eps, 1e-8)
+            if conic
+            else FixedGainProblem(method, used, Ks, umax_s, eps, solver, 1e-8)
+        )
         try:
             res = _solve(prob, tau_s, gamma, gamma_hi, rtol, eps_ds)
         except InfeasibleDesignError:  # pragma: no cover - bisect_gamma returns None instead
