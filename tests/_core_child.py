@@ -4,6 +4,7 @@ attribute (as the binding reads the dataclasses), the package's 5 ms
 Wirtinger gain, and a batch of master-slave runs over the mass box. The
 child's JSON argument is ``case``; ``n_steps`` is its ``t_end`` at dt = 1e-4.
 """
+
 import textwrap
 
 PRELUDE = textwrap.dedent("""

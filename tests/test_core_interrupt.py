@@ -13,6 +13,7 @@ it finished (8.9 s late in the issue) and a 20,000-run chunk 4.8 s.
 
 Run from outside the source tree:  cd /tmp && python -m pytest <checkout>/tests/test_core_interrupt.py
 """
+
 from __future__ import annotations
 
 import json
@@ -59,8 +60,9 @@ CASES = [
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: f"{c['kind']}-threads{c['threads']}")
 def test_sigint_raises_keyboard_interrupt_within_a_second(case):
-    p = subprocess.Popen([sys.executable, "-c", _CHILD, json.dumps(case)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-c", _CHILD, json.dumps(case)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         assert p.stdout.readline().strip() == "ready", p.stderr.read()
         time.sleep(1.0)

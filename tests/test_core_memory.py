@@ -13,6 +13,7 @@ parameter objects read by attribute), independent of the Python layer.
 
 Run from outside the source tree:  cd /tmp && python -m pytest <checkout>/tests/test_core_memory.py
 """
+
 from __future__ import annotations
 
 import json
@@ -42,8 +43,7 @@ _CHILD = PRELUDE + textwrap.dedent("""
 
 
 def _run(case: dict) -> dict:
-    p = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(case)], capture_output=True, text=True,
-                       timeout=300)
+    p = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(case)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     return json.loads(p.stdout.strip().splitlines()[-1])
 
@@ -57,8 +57,11 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(f"{k}{v}" for k, v in c.items() if k != "kind")
-                         .replace(".0", "") + f"-{c['kind']}")
+@pytest.mark.parametrize(
+    "case",
+    CASES,
+    ids=lambda c: "-".join(f"{k}{v}" for k, v in c.items() if k != "kind").replace(".0", "") + f"-{c['kind']}",
+)
 def test_long_iso_run_peak_rss_is_bounded(case):
     r = _run(case)
     print(f"{case}: peak RSS {r['peak_mb']:.1f} MB")
