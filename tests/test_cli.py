@@ -36,6 +36,7 @@ BAD = [
     (["reproduce", "--delay=-1"], "must be >= 0"),
     (["reproduce", "--t-end", "abc"], "argument --t-end"),
     (["reproduce", "--no-such-option"], "unrecognized arguments"),
+    (["reproduce", "--workers", "-2"], "argument --workers: must be an integer >= 0, got -2"),
     (["reproduce", "--methods", "magic"], "unknown method 'magic'"),
     (["reproduce", "--delay", "4"], "shorter than t_end"),
     (["design", "--method", "lqr"], "argument --method"),
@@ -121,7 +122,8 @@ def test_reproduce_with_config_prints_stages(tmp_path):
         "delay = 0.002\nmethods = []\nseed_check_delay = 0.0\nt_end = 0.2\n"
         "delay_sweep_points = 2\nverify_grid = 0\nfigures = false\n"
     )
-    rc, out, err = run(["reproduce", "--config", str(cfg), "--out", "res", "--t-end", "0.25"], tmp_path)
+    args = ["reproduce", "--config", str(cfg), "--out", "res", "--t-end", "0.25", "--workers", "1"]
+    rc, out, err = run(args, tmp_path)
     assert rc == 0, err
     assert "[1/5] synthesis at the seed spec" in err and "[3/5] bump runs" in err
     r = json.loads((tmp_path / "res" / "report.json").read_text())

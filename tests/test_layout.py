@@ -205,3 +205,34 @@ def test_import_and_help_load_no_heavy_module():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[] []", out
+
+
+ARCH = (PKG.parents[1] / "docs" / "architecture.md").read_text()
+
+
+def _rows() -> dict[str, str]:
+    """The module map's rows of docs/architecture.md, by the first cell's names."""
+    rows = {}
+    for line in ARCH.splitlines():
+        if line.startswith("| `"):
+            first, rest = line.split("|")[1], "|".join(line.split("|")[2:])
+            for name in first.replace("`", "").split(","):
+                rows[name.strip()] = rest
+    return rows
+
+
+def test_every_module_is_in_the_module_map():
+    # a newcomer finds where a thing lives from docs/architecture.md: a new file must be listed
+    rows, missing = _rows(), []
+    for p in sorted(PKG.rglob("*.py")):
+        rel = p.relative_to(PKG)
+        if len(rel.parts) == 1:
+            ok = rel.name in rows
+        else:
+            ok = rel.name == "__init__.py" or f"`{rel.stem}`" in rows.get(rel.parts[0] + "/", "")
+        if not ok:
+            missing.append(str(rel))
+    for p in sorted((PKG.parents[1] / "rust").glob("*.rs")):
+        if p.name not in rows:
+            missing.append("rust/" + p.name)
+    assert not missing, f"not in docs/architecture.md's module map: {missing}"

@@ -78,6 +78,13 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
         default=DEFAULTS["figures"],
         help="write the PNG figures (default: yes; --no-figures for the report only)",
     )
+    p.add_argument(
+        "--workers",
+        type=nonneg_int,
+        default=None,
+        metavar="N",
+        help="processes for the designs, curves and figures (default: the cores, up to 2; 0 or 1: this process only)",
+    )
     add_common(p)
 
 
@@ -93,7 +100,7 @@ def _reproduce_run(args: argparse.Namespace) -> int:
     out = writable_dir(args.out)
     say = stage(args)
     say(f"output directory {os.path.abspath(out)}")
-    rep = run_reproduction(out, log=say, progress=show_progress(args), **overrides).report
+    rep = run_reproduction(out, log=say, progress=show_progress(args), workers=args.workers, **overrides).report
     print(f"report: {os.path.join(out, 'report.md')} and report.json; {len(rep.get('figures', []))} figures")
     for c in rep["claims"]:
         ours = c["ours"]

@@ -13,7 +13,6 @@ from __future__ import annotations
 import io
 import math
 import os
-from typing import Any
 
 import numpy as np
 
@@ -376,8 +375,43 @@ FIGURES = {
 }
 
 
-def _writer(data: bytes) -> Any:
-    return lambda f: f.write(data)
+def _use_agg() -> None:
+    import matplotlib
+
+    if "inline" not in matplotlib.get_backend().lower():
+        matplotlib.use("Agg")
+
+
+def save_figure(rep, key: str, out_dir: str, dpi: int = 110) -> str:
+    """Draw one figure of :data:`FIGURES` and write it as PNG (atomically) to ``out_dir``.
+
+    Parameters
+    ----------
+    rep : Reproduction
+        What the reproduction computed.
+    key : str
+        A key of :data:`FIGURES`.
+    out_dir : str
+        An existing directory.
+    dpi : int
+        Resolution of the PNG file [dots per inch].
+
+    Returns
+    -------
+    str
+        The path written.
+    """
+    _use_agg()
+    plt = pyplot()
+    fname, fn = FIGURES[key]
+    fig = fn(rep)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    data = buf.getvalue()
+    p = os.path.join(out_dir, fname)
+    write_atomic(p, lambda f: f.write(data), "figure")
+    return p
 
 
 def write_all(rep, out_dir: str, progress: bool = False, dpi: int = 110) -> list[str]:
@@ -399,20 +433,7 @@ def write_all(rep, out_dir: str, progress: bool = False, dpi: int = 110) -> list
     list of str
         The paths written, in the order of :data:`FIGURES`.
     """
-    import matplotlib
-
-    if "inline" not in matplotlib.get_backend().lower():
-        matplotlib.use("Agg")
-    plt = pyplot()
     from tqdm.auto import tqdm
 
-    paths = []
-    for _key, (fname, fn) in tqdm(list(FIGURES.items()), desc="figures", disable=not progress, leave=False):
-        fig = fn(rep)
-        p = os.path.join(out_dir, fname)
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-        plt.close(fig)
-        write_atomic(p, _writer(buf.getvalue()), "figure")
-        paths.append(p)
-    return paths
+    keys = tqdm(list(FIGURES), desc="figures", disable=not progress, leave=False)
+    return [save_figure(rep, key, out_dir, dpi) for key in keys]

@@ -11,7 +11,6 @@ on the pool. Nothing outlives a run: the workers are started for it and stopped 
 from __future__ import annotations
 
 import heapq
-import io
 import math
 import multiprocessing
 import os
@@ -26,7 +25,6 @@ import numpy as np
 
 from .. import analysis as an
 from ..errors import DesignVerificationError, InfeasibleDesignError, SolverError
-from ..files import write_atomic
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..synthesis import MasterDesign, design_master
 from .result import verification_dict
@@ -381,7 +379,7 @@ def sweep_gain(
 
 
 def draw_figure(rep: Any, token: str, key: str, out_dir: str, dpi: int = 110) -> str:
-    """Draw one figure of ``figures.FIGURES`` and write it as PNG, as ``figures.write_all`` does.
+    """Draw one figure of ``figures.FIGURES`` in a worker: ``figures.save_figure`` of the unpickled ``rep``.
 
     Parameters
     ----------
@@ -406,20 +404,6 @@ def draw_figure(rep: Any, token: str, key: str, out_dir: str, dpi: int = 110) ->
             _REP.clear()  # one run at a time
             _REP[token] = pickle.loads(rep)
         rep = _REP[token]
-    import matplotlib
+    from .figures import save_figure
 
-    if "inline" not in matplotlib.get_backend().lower():
-        matplotlib.use("Agg")
-    from ..plotting import pyplot
-    from .figures import FIGURES
-
-    plt = pyplot()
-    fname, fn = FIGURES[key]
-    fig = fn(rep)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
-    data = buf.getvalue()
-    p = os.path.join(out_dir, fname)
-    write_atomic(p, lambda f: f.write(data), "figure")
-    return p
+    return save_figure(rep, key, out_dir, dpi)
