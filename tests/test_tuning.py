@@ -19,6 +19,7 @@ from suspension.errors import InfeasibleDesignError
 from suspension.serialize import to_jsonable
 from suspension.synthesis import MasterDesign
 from suspension.threads import blas_threads
+from suspension.tuning.familyfile import load_tradeoff, save_tradeoff
 
 #: The prototype's comfort design (docs/tuning.md): a start at the optimum keeps the searches short.
 K_TUNED = np.array([-6.128309359372449, 36.55792781197869, 5.74466017864406, -9.25574521425865, -1.1262783295630456])
@@ -141,11 +142,34 @@ def test_cli_tradeoff_writes_json_and_png(tmp_path, capsys):
     args = ["tradeoff", "--out", str(out), "--values", "0.22", "--runs", "16", "--t-end", "2", "--passive-cs", "1095"]
     rc = main(args + ["--grid", "0", "--no-comfort-design", "--lmi", "none", "--max-evals", "40", "--quiet"])
     assert rc == 0
-    data = json.loads((out / "tradeoff.json").read_text())
+    data = json.loads((out / "tradeoff.json").read_text())["tradeoff"]
     assert (out / "tradeoff.png").stat().st_size > 10_000
     m = data["members"][0]
-    assert m["value"] == 0.22 and len(m["K"]) == 5 and m["certificate"] and m["point"]["runs"] == 16
+    assert m["value"] == 0.22 and len(m["design"]["K"]) == 5 and m["design"]["certificate"]
+    assert m["point"]["runs"] == 16 and m["design"]["spec"]["records"]["certify"]["certified"]
     assert math.isfinite(m["point"]["wk_median"]) and "tire_load <= 0.22" in capsys.readouterr().out
+    # the file reads back (each design re-verified), with the same gains and points
+    back = load_tradeoff(out / "tradeoff.json")
+    assert back.members[0].design.K.tolist() == m["design"]["K"] and back.members[0].point == m["point"]
+    assert back.road.runs == 16 and back.comfort is None and back.members[0].checks[0].name == m["checks"][0]["name"]
+    back.plot()
+    save_tradeoff(back, tmp_path / "again.json")  # a loaded family writes the same content
+    again = json.loads((tmp_path / "again.json").read_text())["tradeoff"]
+    assert again["members"] == data["members"]
+
+
+def test_a_changed_or_foreign_tradeoff_file_is_refused(tmp_path):
+    p = tmp_path / "t.json"
+    p.write_text('{"format": "suspension-design"}')
+    with pytest.raises(ValueError, match="not a suspension trade-off file"):
+        load_tradeoff(p)
+    env = {"format": "suspension-tradeoff", "format_version": 1, "tradeoff": {"sweep": "x"}, "sha256": "0"}
+    p.write_text(json.dumps(env))
+    with pytest.raises(ValueError, match="changed after it was written"):
+        load_tradeoff(p)
+    p.write_text(json.dumps(dict(env, format_version=99)))
+    with pytest.raises(ValueError, match="format version 99"):
+        load_tradeoff(p)
 
 
 @pytest.mark.parametrize(

@@ -38,6 +38,7 @@ _NAMES = {
     "certify": ".synthesis",
     "tune": ".tuning",
     "tradeoff": ".tuning",
+    "load_tradeoff": ".tuning",
 }
 #: Subpackages and modules reachable as attributes (``suspension.analysis``).
 _MODULES = (
@@ -80,6 +81,7 @@ __all__ = [
     "certify",
     "tune",
     "tradeoff",
+    "load_tradeoff",
     "tuning",
 ]
 
@@ -107,4 +109,4 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .reproduction import reproduce
     from .simulation import Metrics, SimResult, simulate
     from .synthesis import MasterDesign, certify, design_master, load_design
-    from .tuning import tradeoff, tune
+    from .tuning import load_tradeoff, tradeoff, tune

@@ -10,7 +10,15 @@ import math
 import numbers
 from typing import Any
 
-__all__ = ["check_finite", "check_positive", "check_nonnegative", "check_int", "real_array"]
+__all__ = [
+    "check_finite",
+    "check_positive",
+    "check_nonnegative",
+    "check_int",
+    "real_array",
+    "ISO8608_CLASSES",
+    "parse_class",
+]
 
 
 def _is_real_scalar(value: Any) -> bool:
@@ -172,3 +180,33 @@ def real_array(name: str, value: Any, ndim: int = 1) -> Any:
     if a.ndim > ndim:
         raise ValueError(f"{name} must have at most {ndim} dimension(s), got shape {a.shape}")
     return a
+
+
+#: ISO 8608 road classes; Gd(n0) = 16e-6 * 4**k m^3 for k = 0 (A) ... 7 (H).
+ISO8608_CLASSES = "ABCDEFGH"
+
+
+def parse_class(value: Any, name: str = "road class") -> str:
+    """An ISO 8608 class letter "A" ... "H" (case and surrounding spaces ignored); nothing else.
+
+    Parameters
+    ----------
+    value : Any
+        The class as given.
+    name : str
+        How the error message names it.
+
+    Returns
+    -------
+    str
+        The upper-case letter.
+
+    Raises
+    ------
+    ValueError
+        Unless ``value`` is one of the eight letters ("Highway" is not class H).
+    """
+    c = value.strip().upper() if isinstance(value, str) else None
+    if c is None or len(c) != 1 or c not in ISO8608_CLASSES:
+        raise ValueError(f"{name} must be one of the ISO 8608 classes A-H, got {value!r}")
+    return c

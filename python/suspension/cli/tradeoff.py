@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 
 from .. import defaults
@@ -114,9 +113,9 @@ def _tradeoff_run(args: argparse.Namespace) -> int:
     say = stage(args)
     import io
 
-    from ..files import write_atomic, write_text
-    from ..serialize import to_jsonable
+    from ..files import write_atomic
     from ..tuning import RoadCheck, default_checks, tradeoff
+    from ..tuning.familyfile import save_tradeoff
 
     values = args.values or list(TIRE_RATIOS)
     checks = default_checks(runs=args.runs, t_end=args.t_end, bump_ratio=None)
@@ -134,8 +133,7 @@ def _tradeoff_run(args: argparse.Namespace) -> int:
         grid=args.grid,
         max_evals=args.max_evals,
     )
-    text = json.dumps(to_jsonable(res.as_dict()), indent=1)
-    write_text(json_path, text, "trade-off file")
+    save_tradeoff(res, json_path)
     buf = io.BytesIO()
     res.plot().savefig(buf, format="png", dpi=110)
     write_atomic(png_path, lambda f: f.write(buf.getvalue()), "trade-off figure")

@@ -6,40 +6,11 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from .. import _core, defaults
-from ..validation import check_positive
+from ..validation import ISO8608_CLASSES, check_positive, parse_class
 from .base import CoreRoad, Road
 from .shapes import Profile
 
 __all__ = ["Iso8608", "ISO8608_CLASSES", "parse_class"]
-
-#: ISO 8608 road classes; Gd(n0) = 16e-6 * 4**k m^3 for k = 0 (A) ... 7 (H).
-ISO8608_CLASSES = "ABCDEFGH"
-
-
-def parse_class(value: Any, name: str = "road class") -> str:
-    """An ISO 8608 class letter "A" ... "H" (case and surrounding spaces ignored); nothing else.
-
-    Parameters
-    ----------
-    value : Any
-        The class as given.
-    name : str
-        How the error message names it.
-
-    Returns
-    -------
-    str
-        The upper-case letter.
-
-    Raises
-    ------
-    ValueError
-        Unless ``value`` is one of the eight letters ("Highway" is not class H).
-    """
-    c = value.strip().upper() if isinstance(value, str) else None
-    if c is None or len(c) != 1 or c not in ISO8608_CLASSES:
-        raise ValueError(f"{name} must be one of the ISO 8608 classes A-H, got {value!r}")
-    return c
 
 
 @dataclass(frozen=True)

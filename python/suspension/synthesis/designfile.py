@@ -25,7 +25,15 @@ from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..threads import blas_threads
 from .result import FORMAT, FORMAT_VERSION, MasterDesign, checksum, design_to_dict, save_design
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "save_design", "load_design", "design_to_dict", "design_from_dict"]
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "save_design",
+    "load_design",
+    "design_to_dict",
+    "design_from_dict",
+    "verify_loaded",
+]
 
 _SPEC_SCALARS = ("delay", "zmax", "umax", "eps", "fmax")
 
@@ -68,6 +76,7 @@ def design_from_dict(c: dict[str, Any]) -> MasterDesign:
         spec[k] = None if sp.get(k) is None else cls(**sp[k])
     if sp.get("goals") is not None:
         spec["goals"] = sp["goals"]
+    spec["records"] = dict(sp.get("records") or {})  # the certificate's and the tuning's reports, as data
     K = np.asarray(c["K"], dtype=float)
     K.setflags(write=False)
     return MasterDesign(
@@ -143,15 +152,29 @@ def load_design(path: Any, *, verify: bool = True) -> MasterDesign:
     except (KeyError, TypeError) as e:
         raise ValueError(f"design file {p!r} lacks a field or holds a wrong type ({e})") from None
     if verify:
-        spec = d.spec
-        import scipy.linalg  # noqa: F401 - load scipy's BLAS before limiting its threads
-
-        with blas_threads(1):  # many tiny eigenproblems: threaded BLAS only slows them down
-            rep = an.verify(
-                d.K, spec["car"], spec["actuator"], spec["uncertainty"], d.delay, d.gamma, raise_on_fail=False
-            )
-        if not rep.passed:
-            raise ValueError(
-                f"design file {p!r}: the gain fails the verification at {d.delay * 1e3:g} ms: {rep.failures[0]}"
-            )
+        verify_loaded(d, p)
     return d
+
+
+def verify_loaded(d: MasterDesign, path: str) -> None:
+    """Re-run ``suspension.analysis.verify`` on a design read from ``path``; refuse it if it fails.
+
+    Parameters
+    ----------
+    d : MasterDesign
+        The design read.
+    path : str
+        Its file (named in the error).
+
+    Raises
+    ------
+    ValueError
+        If the gain fails the verification at the design's delay.
+    """
+    spec = d.spec
+    import scipy.linalg  # noqa: F401 - load scipy's BLAS before limiting its threads
+
+    with blas_threads(1):  # many tiny eigenproblems: threaded BLAS only slows them down
+        rep = an.verify(d.K, spec["car"], spec["actuator"], spec["uncertainty"], d.delay, d.gamma, raise_on_fail=False)
+    if not rep.passed:
+        raise ValueError(f"{path!r}: the gain fails the verification at {d.delay * 1e3:g} ms: {rep.failures[0]}")

@@ -15,7 +15,7 @@ from ..files import write_text
 from ..serialize import to_jsonable
 from .scaling import Scaling
 
-__all__ = ["MasterDesign", "FORMAT", "FORMAT_VERSION", "design_to_dict", "save_design", "checksum"]
+__all__ = ["MasterDesign", "FORMAT", "FORMAT_VERSION", "design_to_dict", "design_records", "save_design", "checksum"]
 
 #: The design file's format name and version (``synthesis.designfile`` reads it).
 FORMAT = "suspension-design"
@@ -181,6 +181,7 @@ def design_to_dict(d: MasterDesign) -> dict[str, Any]:
         obj = spec.get(k)
         sp[k] = None if obj is None else {f: getattr(obj, f) for f in obj.__dataclass_fields__}
     sp["goals"] = spec.get("goals")
+    sp["records"] = design_records(spec)
     return to_jsonable(
         {
             "method": d.method,
@@ -196,6 +197,28 @@ def design_to_dict(d: MasterDesign) -> dict[str, Any]:
             "verification": None if d.verification is None else d.verification.as_dict(),
         }
     )
+
+
+def design_records(spec: dict[str, Any]) -> dict[str, Any]:
+    """What a design file keeps of the certificate and the tuning: their reports as plain data.
+
+    Parameters
+    ----------
+    spec : dict
+        A design's spec: ``"certify"`` (a ``Certificate``) and ``"tuning"`` (a ``TuningReport``)
+        of a tuned design, or ``"records"`` of a loaded one.
+
+    Returns
+    -------
+    dict
+        ``"certify"`` and ``"tuning"`` as dicts, where the design has them.
+    """
+    out = dict(spec.get("records") or {})
+    for key in ("certify", "tuning"):
+        obj = spec.get(key)
+        if obj is not None and hasattr(obj, "as_dict"):
+            out[key] = obj.as_dict()
+    return out
 
 
 def save_design(d: MasterDesign, path: Any) -> None:

@@ -13,13 +13,15 @@ comfort-first to road-holding-first (docs/tuning.md).
 * :mod:`.presets` -- the issue's goals and checks (:func:`default_goals`, :func:`default_checks`);
 * :mod:`.problem` -- the epigraph problem with gradients; :mod:`.search` -- SLSQP from several starts;
 * :mod:`.checks` -- the nonlinear checks against the passive car;
-* :mod:`.tuner` -- :func:`tune`; :mod:`.family` -- :func:`tradeoff`.
+* :mod:`.tuner` -- :func:`tune`; :mod:`.family` -- :func:`tradeoff`; :mod:`.familyfile` -- its file
+  (:func:`save_tradeoff`, :func:`load_tradeoff`).
 """
 
 from __future__ import annotations
 
 from .checks import CheckResult, CheckRunner
 from .family import PASSIVE_CS, SWEEPS, FamilyMember, Tradeoff, sweep_goals, tradeoff
+from .familyfile import load_tradeoff, save_tradeoff
 from .goals import BumpBound, BumpCheck, Comfort, HinfBound, RMSBound, RoadCheck, StabilityMargin
 from .presets import ROADS_BEYOND, ROADS_IN_SCOPE, default_checks, default_goals, robustness_checks
 from .tuner import TuningReport, lmi_starts, tune
@@ -27,6 +29,8 @@ from .tuner import TuningReport, lmi_starts, tune
 __all__ = [
     "tune",
     "tradeoff",
+    "save_tradeoff",
+    "load_tradeoff",
     "Comfort",
     "RMSBound",
     "HinfBound",

@@ -22,6 +22,7 @@ from .. import defaults
 from ..errors import InfeasibleDesignError, SuspensionError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..synthesis import MasterDesign, design_master
+from ..synthesis.result import design_records
 from ..threads import blas_threads
 from .checks import CheckResult, CheckRunner, road_numbers
 from .goals import Check, Comfort, Constraint, RoadCheck
@@ -101,16 +102,16 @@ class FamilyMember:
         d = self.design
         out: dict[str, Any] = {"value": self.value, "error": self.error, "point": dict(self.point)}
         if d is not None:
-            tuning = d.spec["tuning"]
+            rec = design_records(d.spec)
             out.update(
                 K=[float(v) for v in d.K],
                 gamma=d.gamma,
                 certificate=d.certificate,
                 notes=d.notes,
                 status=d.status,
-                objective=tuning.objective,
-                seconds=tuning.seconds,
-                certify=d.spec["certify"].as_dict(),
+                objective=rec.get("tuning", {}).get("objective"),
+                seconds=rec.get("tuning", {}).get("seconds"),
+                certify=rec.get("certify"),
                 verification=None if d.verification is None else d.verification.as_dict(),
                 checks=[c.as_dict() for c in self.checks],
             )
