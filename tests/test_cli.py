@@ -129,4 +129,5 @@ def test_reproduce_with_config_prints_stages(tmp_path):
     r = json.loads((tmp_path / "res" / "report.json").read_text())
     assert r["config"]["t_end"] == 0.25  # the command line wins over the file
     assert r["config"]["delay"] == 0.002 and r["spec_synthesis"]["certified"] is True
+    assert "tuned for the seed's spec" in r["ride"]["skipped"] and "delay = 2 ms" in r["ride"]["skipped"]
     assert "agrees" in out or "differs" in out

@@ -12,7 +12,17 @@ import pytest
 pytest.importorskip("cvxpy")
 PIL = pytest.importorskip("PIL.Image")
 
-from suspension import SEED_K, HydraulicActuator, MasterSlave, QuarterCar, Uncertainty, analysis, roads, simulate
+from suspension import (
+    SEED_K,
+    HydraulicActuator,
+    MasterSlave,
+    Passive,
+    QuarterCar,
+    Uncertainty,
+    analysis,
+    roads,
+    simulate,
+)
 from suspension.reproduction import DEFAULTS, SEED_CLAIMS, check_config, run_reproduction
 from suspension.reproduction.figures import FIGURES
 
@@ -25,6 +35,8 @@ SMALL = dict(
     verify_grid=0,
     seed_check_delay=0.0,
     methods=["wirtinger"],
+    ride_runs=6,
+    ride_t_end=1.0,
 )
 CLAIM_IDS = [
     "gamma_min",
@@ -168,6 +180,55 @@ def test_numbers_agree_with_direct_library_calls(repro):
     # the seed's method has no certificate at 4 ms (its limit is ~2.66 ms); Wirtinger has at both
     assert cg["seed"]["gamma"] == [None, None]
     assert all(g is not None for g in cg["wirtinger"]["gamma"])
+
+
+def test_the_ride_section_agrees_with_direct_monte_carlo_calls(repro):
+    """The comfort design joins the designs, and every figure of the ride section is the same as a
+    direct ``monte_carlo`` of the same masses and roads (the pool's tasks change nothing)."""
+    from suspension import monte_carlo
+    from suspension.montecarlo import mass_box
+    from suspension.roads import Iso8608
+    from suspension.synthesis.shipped import TRADEOFF_FILE
+    from suspension.tuning import load_tradeoff
+
+    rep, _ = repro
+    cfg, ride = rep.config, rep.report["ride"]
+    assert ride["skipped"] == ""
+    names = [de.name for de in rep.designs]
+    assert "comfort" in names and rep.primary.name == "wirtinger"  # the LMI design stays the primary
+    comfort = next(de for de in rep.designs if de.name == "comfort")
+    assert comfort.design.certificate and comfort.design.method == "tuned"
+    assert comfort.K.tolist() == load_tradeoff(TRADEOFF_FILE, verify=False).comfort.design.K.tolist()
+    samples = mass_box(cfg["ride_runs"], seed=0)
+    for key, (cls, v) in {"tuned": ("C", 20.0), "rough": ("D", 10.0)}.items():
+        rows = ride["roads"][key]["rows"]
+        assert set(rows) == {"passive", "comfort", "wirtinger"} and rows["passive"]["median_ratio"] == 1.0
+        road = Iso8608(cls, v)
+        kw = dict(road=road, t_end=cfg["ride_t_end"], seed=0, progress=False)
+        P = monte_carlo(Passive(), samples, delay=None, **kw)
+        for name in ("comfort", "wirtinger"):
+            K = next(de.K for de in rep.designs if de.name == name)
+            A = monte_carlo(K, samples, delay=0.005, **kw)
+            wk = np.median(A.metrics["wk_rms"])
+            assert rows[name]["wk_median"] == round(float(wk), 4), (key, name)
+            assert rows[name]["median_ratio"] == round(float(wk / np.median(P.metrics["wk_rms"])), 4)
+            assert rows[name]["diverged"] == int(A.diverged.sum()) == 0
+    # the bump peaks over the passive car's, from stage 3's runs
+    for name, ratios in ride["bump_peak_ratio"].items():
+        de = next(d for d in rep.designs if d.name == name)
+        for i, x in enumerate(ratios):
+            ref = rep.run(de.label, i).metrics.peak_acc / rep.run("passive", i).metrics.peak_acc
+            assert x == pytest.approx(ref, rel=1e-12)
+    t = ride["tradeoff"]
+    assert len(t["members"]) == 8 and [p["cs"] for p in t["passive"]][0] == 500.0
+    assert (
+        t["lmi"][0]["method"] == "wirtinger"
+        and t["lmi"][0]["wk_median"] == ride["roads"]["tuned"]["rows"]["wirtinger"]["wk_median"]
+    )
+    from suspension.reproduction.markdown import markdown
+
+    md = markdown(rep.report)
+    assert "## 7. Ride against the passive car" in md and "| 0.24 |" in md and "fig12_ride_tradeoff.png" in md
 
 
 def test_adaptation_and_plot_helper(repro):

@@ -157,6 +157,25 @@ def test_every_shipped_design_passes_its_verification_again():
         assert fresh.delay_margin == pytest.approx(d.verification.delay_margin, rel=1e-6)
 
 
+def test_the_shipped_comfort_design_and_family_are_certified_and_verified_again():
+    """The comfort design's file and the family's: both re-verified on loading; the comfort gain
+    certified again by ``certify`` (an independent LMI solve with K fixed) at no larger gamma than
+    the file says, and its swept norm below that gamma."""
+    from suspension.synthesis.shipped import COMFORT_DELAY, COMFORT_FILE, TRADEOFF_FILE
+
+    d = s.load_design(COMFORT_FILE)
+    fam = s.load_tradeoff(TRADEOFF_FILE)  # every member re-verified
+    assert d.method == "tuned" and d.delay == COMFORT_DELAY and d.certificate
+    assert fam.comfort.design.K.tolist() == d.K.tolist() and len(fam.members) == 8
+    assert d.spec["records"]["certify"]["certified"] and d.spec["records"]["tuning"]["checks"]
+    c = s.certify(d.K, COMFORT_DELAY)
+    assert c.certified and c.gamma <= d.gamma * (1 + 2e-3)
+    assert d.verification.max_hinf <= c.gamma
+    # the family runs from comfort-first to road-holding-first: its tire-load bound only tightens
+    values = [m.value for m in fam.members]
+    assert values == sorted(values, reverse=True) and all(m.design.certificate for m in fam.members)
+
+
 EXAMPLES = [
     ("robustness_sweep.py", ["--n", "8", "--t-end", "0.2"]),
     ("robustness_sweep.py", ["--n", "8", "--t-end", "0.2", "--gain", "seed", "--delay-max", "0.005"]),

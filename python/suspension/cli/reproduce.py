@@ -47,6 +47,12 @@ _REPRO_TYPES: dict[str, Callable[[str], Any]] = {
     "freq_points": pos_int,
     "verify_grid": nonneg_int,
     "gamma_curve_points": nonneg_int,
+    "ride_runs": pos_int,
+    "ride_t_end": pos_float,
+    "ride_class": str,
+    "ride_speed": pos_float,
+    "rough_class": str,
+    "rough_speed": pos_float,
 }
 
 
@@ -77,6 +83,13 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
         action=argparse.BooleanOptionalAction,
         default=DEFAULTS["figures"],
         help="write the PNG figures (default: yes; --no-figures for the report only)",
+    )
+    p.add_argument(
+        "--comfort",
+        dest="comfort",
+        action=argparse.BooleanOptionalAction,
+        default=DEFAULTS["comfort"],
+        help="the ride section: the comfort design and its trade-off family against the passive car (default: yes)",
     )
     p.add_argument(
         "--workers",

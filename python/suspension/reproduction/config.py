@@ -10,7 +10,7 @@ from typing import Any
 
 from .. import defaults
 from ..params import QuarterCar
-from ..validation import check_finite, check_nonnegative, check_positive
+from ..validation import check_finite, check_nonnegative, check_positive, parse_class
 
 __all__ = ["SEED_CLAIMS", "DEFAULTS", "OPTION_HELP", "METAVARS", "check_config"]
 
@@ -50,6 +50,13 @@ DEFAULTS: dict[str, Any] = {
     "gamma_curve_points": 8,
     "freq_points": 400,
     "verify_grid": 3,
+    "comfort": True,
+    "ride_runs": 100,
+    "ride_t_end": 10.0,
+    "ride_class": "C",
+    "ride_speed": 20.0,
+    "rough_class": "D",
+    "rough_speed": 10.0,
     "figures": True,
 }
 
@@ -81,6 +88,14 @@ OPTION_HELP: dict[str, str] = {
     "(default 8; 0 = off)",
     "freq_points": "frequencies in the frequency-response figure [-] (default 400)",
     "verify_grid": "mass-grid size n (n x n) of each design's verification [-] (default 3)",
+    "comfort": "the ride section: the shipped comfort design and its trade-off family against the passive car on "
+    "ISO 8608 roads, each run again in the nonlinear Monte Carlo (true/false; default true; at the seed's spec only)",
+    "ride_runs": "runs per controller and road of the ride section, uniform over the mass box [-] (default 100)",
+    "ride_t_end": "length of each ride run [s] (default 10)",
+    "ride_class": "ISO 8608 class of the road the comfort design was tuned on (default C)",
+    "ride_speed": "speed on that road [m/s] (default 20)",
+    "rough_class": "ISO 8608 class of a rougher road it was not tuned on (default D)",
+    "rough_speed": "speed on the rougher road [m/s] (default 10)",
     "figures": "write the PNG figures (true/false; default true)",
 }
 
@@ -110,6 +125,12 @@ METAVARS: dict[str, str] = {
     "freq_points": "N",
     "verify_grid": "N",
     "gamma_curve_points": "N",
+    "ride_runs": "N",
+    "ride_t_end": "S",
+    "ride_class": "CLASS",
+    "ride_speed": "M_PER_S",
+    "rough_class": "CLASS",
+    "rough_speed": "M_PER_S",
 }
 
 
@@ -204,6 +225,12 @@ def check_config(overrides: dict | None = None) -> dict:
     cfg["verify_grid"] = _as_int("verify_grid", cfg["verify_grid"], 0)
     cfg["methods"] = _as_methods(cfg["methods"])
     cfg["figures"] = _as_bool("figures", cfg["figures"])
+    cfg["comfort"] = _as_bool("comfort", cfg["comfort"])
+    cfg["ride_runs"] = _as_int("ride_runs", cfg["ride_runs"], 1)
+    for k in ("ride_t_end", "ride_speed", "rough_speed"):
+        cfg[k] = _as_float(k, cfg[k])
+    for k in ("ride_class", "rough_class"):
+        cfg[k] = parse_class(cfg[k], k)
     if cfg["dt"] > cfg["t_end"]:
         raise ValueError(f"dt={cfg['dt']!r} must not exceed t_end={cfg['t_end']!r}")
     if cfg["delay"] >= cfg["t_end"]:

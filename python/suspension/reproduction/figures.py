@@ -361,6 +361,22 @@ def fig11(rep, ax=None):
     return fig
 
 
+def fig12(rep, ax=None):
+    """The ride trade-off: the comfort design, its family, the passive dampers and the LMI design (None if skipped)."""
+    t = (rep.ride or {}).get("tradeoff")
+    if t is None:
+        return None
+    if ax is not None:
+        raise ValueError("the trade-off figure draws its own two panels: call it without ax")
+    fig = t.plot()
+    fig.suptitle(
+        f"This run: nonlinear Monte Carlo, {t.road.runs} runs of {t.road.t_end:g} s over the mass box, "
+        f"ISO {t.road.road_class} at {t.road.speed:g} m/s (shipped designs, verified again)",
+        fontsize=9,
+    )
+    return fig
+
+
 FIGURES = {
     "fig2": ("fig2_desired_force.png", fig2),
     "fig3": ("fig3_tracking.png", fig3),
@@ -372,6 +388,7 @@ FIGURES = {
     "freq": ("fig9_frequency_response.png", fig9),
     "delay": ("fig10_gamma_vs_delay.png", fig10),
     "published": ("fig11_published_k.png", fig11),
+    "tradeoff": ("fig12_ride_tradeoff.png", fig12),
 }
 
 
@@ -382,7 +399,7 @@ def _use_agg() -> None:
         matplotlib.use("Agg")
 
 
-def save_figure(rep, key: str, out_dir: str, dpi: int = 110) -> str:
+def save_figure(rep, key: str, out_dir: str, dpi: int = 110) -> str | None:
     """Draw one figure of :data:`FIGURES` and write it as PNG (atomically) to ``out_dir``.
 
     Parameters
@@ -398,13 +415,15 @@ def save_figure(rep, key: str, out_dir: str, dpi: int = 110) -> str:
 
     Returns
     -------
-    str
-        The path written.
+    str or None
+        The path written (None: the figure has nothing to draw in this run, e.g. a skipped section).
     """
     _use_agg()
     plt = pyplot()
     fname, fn = FIGURES[key]
     fig = fn(rep)
+    if fig is None:
+        return None
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     plt.close(fig)
@@ -436,4 +455,4 @@ def write_all(rep, out_dir: str, progress: bool = False, dpi: int = 110) -> list
     from tqdm.auto import tqdm
 
     keys = tqdm(list(FIGURES), desc="figures", disable=not progress, leave=False)
-    return [save_figure(rep, key, out_dir, dpi) for key in keys]
+    return [p for p in (save_figure(rep, key, out_dir, dpi) for key in keys) if p is not None]

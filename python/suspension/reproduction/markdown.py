@@ -138,21 +138,104 @@ def _published_and_runs(r: dict[str, Any]) -> list[str]:
     return L
 
 
-def _adaptation_and_figures(r: dict[str, Any]) -> list[str]:
-    """Section 6-7. adaptation, figures, timing."""
-    L: list[str] = []
+def _adaptation(r: dict[str, Any]) -> list[str]:
+    """Section 6. adaptation."""
     a = r["adaptation"]
-    if a:
+    if not a:
+        return []
+    return [
+        "",
+        "## 6. Adaptation",
+        "",
+        f"True valve time constant {a['true_valve_tau']:g} s, τ̂(0) = {a['tau_hat0']:.4g} s, design {a['design']}, "
+        f"nominal masses: final τ̂ = {_fmt(a['final_tau_hat'])} s, within 2 % of the true value from "
+        f"t = {_fmt(a['settle_time_2pct'])} s{' (diverged)' if a['diverged'] else ''}.",
+    ]
+
+
+def _ratio(v: Any, p: Any) -> str:
+    return f"{_fmt(v)} ({v / p:.3g}×)" if isinstance(v, (int, float)) and p else _fmt(v)
+
+
+def _ride_roads(rd: dict[str, Any]) -> list[str]:
+    L = [
+        "",
+        "| road | controller | median Wk RMS [m/s²] (× passive) | runs worse than passive | "
+        "p99 max deflection / zmax | p99 max tire-load ratio | max force [N] | diverged | runs on the w0 floor |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, road in rd["roads"].items():
+        name = f"ISO {road['class']}, {road['speed']:g} m/s" + (" (tuned on)" if key == "tuned" else " (rougher)")
+        for ctl, n in road["rows"].items():
+            L.append(
+                f"| {name} | {ctl} | {_ratio(n['wk_median'], n['passive_wk_median'])} | "
+                f"{n['runs_worse_than_passive'] if ctl != 'passive' else '–'} | {_fmt(n['deflection_p99'])} | "
+                f"{_fmt(n['tire_p99'])} | {_fmt(n['max_force']) if ctl != 'passive' else '–'} | {n['diverged']} | "
+                f"{n['floor_runs']} |"
+            )
+    return L
+
+
+def _ride(r: dict[str, Any]) -> list[str]:
+    """Section 7. the ride against the passive car (the comfort design and its trade-off family)."""
+    rd = r.get("ride") or {}
+    L = ["", "## 7. Ride against the passive car", ""]
+    if rd.get("skipped") or not rd:
+        return L + [f"Skipped: {rd.get('skipped', 'not run')}."]
+    c = rd.get("comfort")
+    if c:
+        cert = c.get("certify") or {}
+        v = c.get("verification") or {}
+        L += [
+            f"Comfort design (shipped, `suspension.tune` at {c['delay'] * 1e3:g} ms, verified again in this run): "
+            f"K = {_fmt(c['K'])}; certified γ {_fmt(c['gamma'])} over the mass box by `certify` "
+            f"({'peak bounds (28)-(29) hold' if cert.get('peak_holds') else 'without the peak bounds'}); "
+            f"swept H∞ {_fmt(v.get('max_hinf'))}, rightmost root {_fmt(v.get('worst_root'))} 1/s, "
+            f"delay margin {_fmt((v.get('delay_margin') or 0) * 1e3)} ms.",
+            "",
+        ]
+    bump = rd.get("bump_peak_ratio") or {}
+    if bump:
+        L += [
+            "Peak body acceleration on the bump over the passive car's, per vertex (stage 3's runs):",
+            "",
+            "| design | " + " | ".join(f"({a:g}, {b:g})" for a, b in r["vertices"]) + " |",
+            "|---|" + "---|" * len(r["vertices"]),
+        ]
+        L += [f"| {name} | " + " | ".join(_fmt(x) for x in ratios) + " |" for name, ratios in bump.items()]
+    n = next(iter(rd["roads"].values()))
+    L += [
+        "",
+        f"ISO 8608 roads, nonlinear Monte Carlo: {n['runs']} runs of {n['t_end']:g} s per controller and road, "
+        "masses uniform over the box, each run paired with the passive car on the same masses and road:",
+    ]
+    L += _ride_roads(rd)
+    t = rd["tradeoff"]
+    if t["members"]:
         L += [
             "",
-            "## 6. Adaptation",
+            f"Trade-off family (sweep: 3σ {t['sweep'].replace('_', ' ')} bound; figure 12), on the tuned road:",
             "",
-            f"True valve time constant {a['true_valve_tau']:g} s, τ̂(0) = {a['tau_hat0']:.4g} s, design {a['design']}, "
-            f"nominal masses: final τ̂ = {_fmt(a['final_tau_hat'])} s, within 2 % of the true value from "
-            f"t = {_fmt(a['settle_time_2pct'])} s{' (diverged)' if a['diverged'] else ''}.",
+            "| bound | γ [1/s] | median Wk RMS [m/s²] (× passive) | p99 deflection / zmax | p99 tire-load ratio |",
+            "|---|---|---|---|---|",
         ]
+        for m in t["members"]:
+            p = m["point"]
+            L.append(
+                f"| {m['value']:g} | {_fmt(m['gamma'])} | {_ratio(p['wk_median'], p['passive_wk_median'])} | "
+                f"{_fmt(p['deflection_p99'])} | {_fmt(p['tire_p99'])} |"
+            )
+    bad = [k for k, v in rd["verified"].items() if not v["passed"]]
+    if bad:
+        L += ["", f"Left out: {', '.join(bad)} failed the verification in this run."]
+    return L
+
+
+def _figures(r: dict[str, Any]) -> list[str]:
+    """Section 8. figures, timing."""
+    L: list[str] = []
     if r.get("figures"):
-        L += ["", "## 7. Figures", ""] + [f"![{f}]({f})" for f in r["figures"]]
+        L += ["", "## 8. Figures", ""] + [f"![{f}]({f})" for f in r["figures"]]
     t = r.get("timing", {})
     if t:
         L += ["", "Timing [s]: " + ", ".join(f"{k} {v:.1f}" for k, v in t.items())]
@@ -182,6 +265,6 @@ def markdown(r: dict[str, Any]) -> str:
         f"{cfg['bump_frequency']:g} Hz, {cfg['speed_kmh']:g} km/h; runs {cfg['t_end']:g} s at dt {cfg['dt']:g} s.",
         "",
     ]
-    for section in (_synthesis, _claims, _designs, _published_and_runs, _adaptation_and_figures):
+    for section in (_synthesis, _claims, _designs, _published_and_runs, _adaptation, _ride, _figures):
         L += section(r)
     return "\n".join(L) + "\n"

@@ -378,7 +378,7 @@ def sweep_gain(
     return {"rightmost_root": np.array(roots), "hinf": np.array(norms)}
 
 
-def draw_figure(rep: Any, token: str, key: str, out_dir: str, dpi: int = 110) -> str:
+def draw_figure(rep: Any, token: str, key: str, out_dir: str, dpi: int = 110) -> str | None:
     """Draw one figure of ``figures.FIGURES`` in a worker: ``figures.save_figure`` of the unpickled ``rep``.
 
     Parameters
@@ -396,8 +396,8 @@ def draw_figure(rep: Any, token: str, key: str, out_dir: str, dpi: int = 110) ->
 
     Returns
     -------
-    str
-        The path written.
+    str or None
+        The path written (None: nothing to draw).
     """
     if isinstance(rep, bytes):
         if token not in _REP:

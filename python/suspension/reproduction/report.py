@@ -18,6 +18,7 @@ from ..serialize import to_jsonable
 from .config import SEED_CLAIMS
 from .markdown import markdown
 from .result import CLOSED, PASSIVE, DesignEntry, Reproduction, settle_time, verification_dict
+from .ride import ride_json
 
 __all__ = ["build_report", "write_report"]
 
@@ -450,6 +451,7 @@ def build_report(
             "adaptation": _adaptation_json(rep),
             "delay_sweep": _sweep_json(rep),
             "claims": claims,
+            "ride": ride_json(rep.ride, rep.designs, rep.runs, PASSIVE, len(rep.vertices)),
             "figures": [],
         }
     )

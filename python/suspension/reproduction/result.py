@@ -163,6 +163,9 @@ class Reproduction:
         and the certified gamma curves.
     report : dict
         The content of report.json.
+    ride : dict
+        The ride section (:func:`~suspension.reproduction.ride.collect_ride`): "skipped" (the
+        reason, "" when it ran), the figures per road and controller, and the trade-off.
     """
 
     config: dict[str, Any]
@@ -177,6 +180,7 @@ class Reproduction:
     adaptation: SimResult | None
     delay_sweep: dict[str, Any]
     report: dict[str, Any] = field(default_factory=dict)
+    ride: dict[str, Any] = field(default_factory=dict)
 
     def plot(self, name: str, ax: Any = None) -> Any:
         """Redraw one figure of :data:`suspension.reproduction.figures.FIGURES` (e.g. ``"fig4"``).

@@ -12,7 +12,10 @@
    master-slave loop, the passive car, the closed valve and the published K;
 4. the analysis: the published K's stability, gamma and the rightmost root
    against delay, the certified gamma of each method re-solved per delay;
-5. adaptation with a true valve time constant different from the nominal 1/30 s.
+5. adaptation with a true valve time constant different from the nominal 1/30 s;
+6. the ride (:mod:`.ride`): the shipped comfort design and its trade-off family against the
+   passive car on ISO 8608 roads, in the nonlinear Monte Carlo (the comfort design also joins
+   the bump runs of step 3 and the sweep of step 4).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from .config import SEED_CLAIMS, check_config
 from .parallel import TaskPool, curve_gamma, default_workers, design_outcome, draw_figure, sweep_gain
 from .report import build_report, write_report
 from .result import CLOSED, PASSIVE, PUBLISHED, DesignEntry, Reproduction, floor_delay, verification_dict
+from .ride import COMFORT, collect_ride, comfort_entry, queue_lmi, queue_ride
 
 __all__ = ["reproduce", "run_reproduction"]
 
@@ -51,9 +55,9 @@ _CRITICAL, _DESIGNS, _ANALYSIS, _FIGURES = 0, 1, 2, 3
 #: The figures, in the order of figures.FIGURES (read without importing matplotlib); those that
 #: draw the delay sweep (the others need only the designs and the runs); and the order in which
 #: they are queued, the slowest first (measured), so that the last one to start is a short one.
-FIGURE_KEYS = ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "freq", "delay", "published"]
-_SWEEP_FIGURES = ("delay",)
-_SLOWEST_FIRST = ["freq", "fig4", "fig5", "fig6", "delay", "fig2", "published", "fig3", "fig8", "fig7"]
+FIGURE_KEYS = ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "freq", "delay", "published", "tradeoff"]
+_LATE_FIGURES = ("delay", "tradeoff")
+_SLOWEST_FIRST = ["freq", "fig4", "fig5", "fig6", "delay", "tradeoff", "fig2", "published", "fig3", "fig8", "fig7"]
 
 
 def _queue(pool: TaskPool, car: QuarterCar, act: HydraulicActuator, unc: Uncertainty, cfg: dict) -> dict[str, Any]:
@@ -77,6 +81,7 @@ def _queue(pool: TaskPool, car: QuarterCar, act: HydraulicActuator, unc: Uncerta
     same = {("seed", tau): q["spec"]} | {(m, tau): t for m, t in q["methods"]}
     if q["check"] is not None:
         same[("seed", d_chk)] = q["check"][1]
+    q["ride"] = queue_ride(pool, car, act, unc, cfg, (_DESIGNS, _ANALYSIS))
     q["curves"] = {}
     n = cfg["gamma_curve_points"]
     if n > 0:
@@ -213,6 +218,15 @@ def _design_stage(
     # primary: certified at the spec delay first, else the seed method at its largest delay
     at_spec = [d for d in designs if abs(d.design.delay - tau) < 1e-12 and d.design.certificate]
     primary = at_spec[0] if at_spec else (designs[0] if designs else None)
+    if primary is not None:
+        queue_lmi(pool, queued["ride"], act, unc, primary.name, primary.K, primary.run_delay, _ANALYSIS)
+    comfort, why = comfort_entry(pool, queued["ride"])
+    if comfort is not None:
+        say(f"[2/{n_stages}] comfort design (shipped, tuned at {comfort.delay * 1e3:g} ms), verified again")
+        role = "comfort-tuned design (suspension.tune), certified by certify; shipped, verified again"
+        designs.append(DesignEntry(COMFORT, "tuned", comfort, floor_delay(comfort.delay, cfg["dt"]), role))
+    elif cfg["comfort"]:
+        say(f"[2/{n_stages}] comfort design: skipped ({why})")
     timing["synthesis_designs"] = time.perf_counter() - t0
     return spec, other, designs, primary
 
@@ -342,7 +356,7 @@ def _stages(pool: TaskPool, cfg: dict, out_dir: str | None, say: Callable, bar: 
     runs, adaptation = _bump_stage(car, act, verts, cfg, designs, primary, bar, say, n_stages)
     timing["bump_runs"] = time.perf_counter() - t0
     figs: list = []
-    early = [k for k in _SLOWEST_FIRST if k not in _SWEEP_FIGURES]
+    early = [k for k in _SLOWEST_FIRST if k not in _LATE_FIGURES]
     if pool.workers > 1 and cfg["figures"] and out_dir is not None:  # the figures of the runs, while stage 4 runs
         part = Reproduction(cfg, car, act, unc, verts, designs, primary, runs, {}, adaptation, {})
         figs = _figure_tasks(pool, part, out_dir, early, _FIGURES)
@@ -350,7 +364,12 @@ def _stages(pool: TaskPool, cfg: dict, out_dir: str | None, say: Callable, bar: 
     say(f"[4/{n_stages}] analysis: published K at {cfg['delay'] * 1e3:g} ms, gamma and rightmost root against delay")
     published, sweep = _analysis_stage(pool, car, act, unc, verts, cfg, designs, runs, queued, bar)
     timing["analysis"] = time.perf_counter() - t0
-    rep = Reproduction(cfg, car, act, unc, verts, designs, primary, runs, published, adaptation, sweep)
+    t0 = time.perf_counter()
+    if not queued["ride"].get("skipped"):
+        say(f"[4/{n_stages}] ride: the comfort design and its family against the passive car on ISO 8608 roads")
+    ride = collect_ride(pool, queued["ride"], None if primary is None else primary.design.gamma)
+    timing["ride"] = time.perf_counter() - t0
+    rep = Reproduction(cfg, car, act, unc, verts, designs, primary, runs, published, adaptation, sweep, ride=ride)
     if figs:
         figs += _figure_tasks(pool, rep, out_dir or "", [k for k in _SLOWEST_FIRST if k not in early], _DESIGNS)
     return rep, spec, other, figs
@@ -406,7 +425,8 @@ def run_reproduction(
             say(f"[6/{n_stages}] figures")
             if figs:
                 with bar(len(figs), "figures") as b:
-                    paths = [pool.result(task) for _k, task in sorted(figs, key=lambda f: FIGURE_KEYS.index(f[0]))]
+                    got = [pool.result(task) for _k, task in sorted(figs, key=lambda f: FIGURE_KEYS.index(f[0]))]
+                    paths = [p for p in got if p is not None]
                     b.update(len(figs))
             else:
                 from .figures import write_all

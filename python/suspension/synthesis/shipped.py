@@ -16,10 +16,26 @@ from typing import Any
 
 from .result import MasterDesign
 
-__all__ = ["DESIGN_DIR", "shipped_name", "shipped_delays", "default_design"]
+__all__ = [
+    "DESIGN_DIR",
+    "COMFORT_FILE",
+    "TRADEOFF_FILE",
+    "COMFORT_DELAY",
+    "shipped_name",
+    "shipped_delays",
+    "default_design",
+]
 
 #: Where the shipped design files are.
 DESIGN_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "designs")
+
+#: The comfort-tuned design at the seed's spec and 5 ms (``suspension.tune`` with the default goals,
+#: certified and verified), and the trade-off family around it (``suspension.tradeoff``); both are
+#: written by ``benches/ship_designs.py --comfort`` and drawn by ``suspension reproduce``.
+COMFORT_FILE = os.path.join(DESIGN_DIR, "comfort-5ms.json")
+TRADEOFF_FILE = os.path.join(DESIGN_DIR, "tradeoff-5ms.json")
+#: The delay the comfort design and the family were tuned, certified and verified at [s].
+COMFORT_DELAY = 0.005
 
 _CACHE: dict[float, MasterDesign] = {}
 
