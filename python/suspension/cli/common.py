@@ -300,7 +300,8 @@ def add_master_options(p: argparse.ArgumentParser) -> None:
         "--design",
         default=None,
         metavar="FILE.json",
-        help="a design file written by 'suspension design --out' (its gain, checked on loading)",
+        help="a design file written by 'suspension design --out' (its gain, checked on loading), or 'comfort' "
+        "for the shipped comfort-tuned design at 5 ms (docs/tuning.md)",
     )
 
 
@@ -333,9 +334,9 @@ def master_for(args: argparse.Namespace, delay: float, say: Callable[[str], None
     if args.gain is not None and args.design is not None:
         raise UsageError(f"{PROG} {args.command}: error: give --gain or --design, not both")
     if args.design is not None:
-        from ..synthesis import load_design
+        from ..synthesis import COMFORT_FILE, load_design
 
-        d = load_design(args.design)
+        d = load_design(COMFORT_FILE if args.design == "comfort" else args.design)
         d.warn_if_delay_differs(delay)
         say(f"master: {d.method} design from {args.design} (gamma {d.gamma:.4g}, verified at {d.delay * 1e3:g} ms)")
         return d

@@ -16,7 +16,8 @@ the Lyapunov-Krasovskii variables (docs/tuning.md).
 Modules: :mod:`.scaling` (vertex data and scaling), :mod:`.blocks` (the LMI
 blocks of each method), :mod:`.problem` (the compiled problem, the gamma
 bisection), :mod:`.direct` (the direct search), :mod:`.design`
-(``design_master``, ``MasterDesign``, ``verify_design``). Every result is
+(``design_master``, ``verify_design``), :mod:`.result` (``MasterDesign``), :mod:`.designfile`
+(``load_design``), :mod:`.shipped` (``default_design``, ``comfort_design``). Every result is
 verified by ``suspension.analysis`` plus the eigenvalues of the LMI blocks
 rebuilt in numpy from the returned variables.
 """
@@ -30,6 +31,7 @@ from .designfile import load_design
 from .problem import lmi_design
 from .result import MasterDesign
 from .scaling import Plant, Scaling
+from .shipped import COMFORT_FILE, TRADEOFF_FILE, comfort_design, default_design
 
 __all__ = [
     "certify",
@@ -45,4 +47,8 @@ __all__ = [
     "lmi_margin",
     "METHODS",
     "load_design",
+    "default_design",
+    "comfort_design",
+    "COMFORT_FILE",
+    "TRADEOFF_FILE",
 ]

@@ -120,3 +120,24 @@ def _design_now(delay: float, design_kw: dict[str, Any]) -> MasterDesign:
                 d.warn_if_delay_differs(delay)
                 return d
     raise first
+
+
+def comfort_design() -> MasterDesign:
+    """The shipped comfort-tuned design at the seed's spec and 5 ms, verified on loading (then kept).
+
+    It is ``suspension.tune`` with the default goals (Wk RMS on ISO C at 20 m/s, the bounds of
+    docs/tuning.md), certified by ``certify`` over the mass box and verified; about half the
+    passive car's Wk RMS there and below the passive car's peak on the seed's bump at every
+    vertex (``suspension reproduce``, report.md section 7).
+
+    Returns
+    -------
+    MasterDesign
+        ``method == "tuned"``, ``delay == COMFORT_DELAY``.
+    """
+    from .designfile import load_design
+
+    key = -1.0  # not a delay: the comfort design's place in the cache
+    if key not in _CACHE:
+        _CACHE[key] = load_design(COMFORT_FILE)
+    return _CACHE[key]
