@@ -4,10 +4,11 @@
 
 Cases: the default path (Clarabel's data built directly, one min-gamma solve and a numpy
 re-check) with and without the verification, the cvxpy path it replaced (``backend="cvxpy"``),
-and ``analysis.verify`` alone. No fixed-K certificate is computed. BLAS is limited to one thread
-(after scipy is imported: scipy carries its own OpenBLAS). Prints best and median per case, the
-load average before and after, and a fixed calibration workload (a 125 x 125 eigenproblem) so
-that runs on a shared machine can be compared.
+``analysis.verify`` alone, and ``certify`` (the fixed-K certificate) of the Wirtinger gain, of
+the shipped comfort gain and of the seed method's gain at 2 ms, on the direct Clarabel path.
+BLAS is limited to one thread (after scipy is imported: scipy carries its own OpenBLAS).
+Prints best and median per case, the load average before and after, and a fixed calibration
+workload (a 125 x 125 eigenproblem) so that runs on a shared machine can be compared.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from threadpoolctl import threadpool_limits
 
 from suspension import analysis as an
 from suspension.params import HydraulicActuator, QuarterCar, Uncertainty
-from suspension.synthesis import design_master
+from suspension.synthesis import certify, comfort_design, design_master
 
 threadpool_limits(1, "blas")
 
@@ -48,10 +49,19 @@ def calibration() -> float:
 
 def main(reps: int) -> int:
     print(f"load before {os.getloadavg()}, calibration {1e3 * calibration():.2f} ms")
-    times: dict[str, list[float]] = {k: [] for k in [*CASES, "analysis.verify (wirtinger K, 5 ms)"]}
     K = design_master(**CASES["wirtinger 5 ms, no verification"]).K  # warm-up of every path
     for kw in CASES.values():
         design_master(**kw)
+    certs = {
+        "certify wirtinger K, 5 ms": (K, 0.005),
+        "certify comfort K, 5 ms": (comfort_design().K, 0.005),
+        "certify seed-method K, 2 ms": (design_master(delay=0.002, method="seed", verify=False).K, 0.002),
+    }
+    for k, (Kc, tau) in certs.items():
+        c = certify(Kc, tau)
+        print(f"{k}: gamma {c.gamma:.5g}, {c.solves} solve(s), peak bounds hold {c.peak_holds}")
+    names = [*CASES, "analysis.verify (wirtinger K, 5 ms)", *certs]
+    times: dict[str, list[float]] = {k: [] for k in names}
     car, act, unc = QuarterCar(), HydraulicActuator(), Uncertainty()
     for _ in range(reps):
         for name, kw in CASES.items():
@@ -61,6 +71,10 @@ def main(reps: int) -> int:
         t = time.perf_counter()
         an.verify(K, car, act, unc, 0.005)
         times["analysis.verify (wirtinger K, 5 ms)"].append(time.perf_counter() - t)
+        for k, (Kc, tau) in certs.items():
+            t = time.perf_counter()
+            certify(Kc, tau)
+            times[k].append(time.perf_counter() - t)
     print(f"load after {os.getloadavg()}, calibration {1e3 * calibration():.2f} ms")
     print(f"{'case':42s} {'best [s]':>9s} {'median [s]':>11s}")
     for name, ts in times.items():
