@@ -192,6 +192,23 @@ impl ObserverMats {
     }
 }
 
+impl ObserverMats {
+    /// x̂⁻_k predicted with the flow v̄ the valve delivered over the last period
+    /// instead of the held demand v_{k-1} it was predicted with (docs/model.md
+    /// M36): x̂⁻_k + Bd·(v̄ − v_{k-1}). The slave measures x6 and P_L, so v̄ =
+    /// mean x6·w0 is known at t_k; with it the filter's input is the plant's, also
+    /// when the valve saturates or sits on the w0 floor, and the estimate cannot
+    /// leave the plant for lack of authority (docs/sensors.md sec. 9).
+    ///
+    /// # Safety
+    /// The `Arith` contract (rust/arith.rs).
+    #[inline(always)]
+    pub unsafe fn corrected<S: Arith>(&self, x_pred: &[S; N_STATES], held: S, delivered: S) -> [S; N_STATES] {
+        let dv = delivered.sub(held);
+        std::array::from_fn(|i| S::splat(self.bd[i]).mul_add(dv, x_pred[i]))
+    }
+}
+
 /// The steady-state Kalman filter, the master gain and its delay ring.
 #[derive(Clone, Debug)]
 pub struct ObserverMaster {
@@ -293,13 +310,21 @@ impl ObserverMaster {
     /// non-finite result) the state is left unchanged.
     #[inline]
     pub fn step(&mut self, y: &[f64]) -> CoreResult<f64> {
-        self.step_in(y, None)
+        self.step_in(y, None, None)
     }
 
     /// [`step`](Self::step) with the valve's deliverable flow range (lo, hi) at
     /// t_k [m·√Pa] (M14a): the held demand v_k is clipped to it (M35), as the
     /// compiled loop with the authority-aware slave does. lo <= hi, both finite.
-    pub fn step_in(&mut self, y: &[f64], range: Option<(f64, f64)>) -> CoreResult<f64> {
+    /// With `delivered` = v̄, the mean flow x6·w0 [m·√Pa] the valve delivered
+    /// over [t_{k-1}, t_k), the prediction uses it in place of the held demand
+    /// (M36, [`ObserverMats::corrected`]).
+    pub fn step_in(&mut self, y: &[f64], range: Option<(f64, f64)>, delivered: Option<f64>) -> CoreResult<f64> {
+        if let Some(v) = delivered {
+            if !v.is_finite() {
+                return Err(CoreError::invalid("delivered", v, "must be finite"));
+            }
+        }
         if let Some((lo, hi)) = range {
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
                 return Err(CoreError::invalid("flow_range", format!("({lo}, {hi})"), "must be finite with lo <= hi"));
@@ -323,7 +348,13 @@ impl ObserverMaster {
         let next = if self.head + 1 == nb { 0 } else { self.head + 1 };
         let v_next = if nb == 1 { None } else { Some(self.ring[next]) };
         // SAFETY: f64 arithmetic.
-        let o = unsafe { self.mats.sample::<f64>(&self.x_pred, self.ring[self.head], v_next, range, &yy) };
+        let (x_pred, v_prev) = match delivered {
+            // SAFETY: f64 arithmetic.
+            Some(v) => (unsafe { self.mats.corrected(&self.x_pred, self.held, v) }, v),
+            None => (self.x_pred, self.ring[self.head]),
+        };
+        // SAFETY: f64 arithmetic.
+        let o = unsafe { self.mats.sample::<f64>(&x_pred, v_prev, v_next, range, &yy) };
         if !(o.u.is_finite() && o.x_pred.iter().all(|x| x.is_finite())) {
             return Err(CoreError::invalid("y", format!("{y:?}"), "makes the estimate non-finite (overflow)"));
         }

@@ -136,6 +136,8 @@ struct SensingArg {
     seed: u64,
     #[pyo3(default)]
     piston_velocity: bool,
+    #[pyo3(default)]
+    valve_flow: bool,
 }
 
 impl SensingArg {
@@ -154,6 +156,7 @@ impl SensingArg {
             bias: self.bias,
             seed: self.seed,
             piston_velocity: self.piston_velocity,
+            valve_flow: self.valve_flow,
         })
     }
 }
@@ -395,6 +398,9 @@ fn trajectory_dict<'py>(
         d.set_item("u_master", PyArray1::from_vec(py, tr.u_master))?;
         if !tr.flow_range.is_empty() {
             d.set_item("flow_range", PyArray1::from_vec(py, tr.flow_range).reshape([n, 2])?)?;
+        }
+        if !tr.delivered.is_empty() {
+            d.set_item("delivered", PyArray1::from_vec(py, tr.delivered))?;
         }
     }
     Ok(())
@@ -837,17 +843,18 @@ impl RigController {
 
     /// One controller sample: y_k in (m floats), u_k = K x̂_k out (acts d samples later);
     /// `flow_range` (lo, hi): the valve's deliverable flow now, which the held demand
-    /// the filter predicts with is clipped to (M35).
-    #[pyo3(signature = (y, flow_range=None))]
-    fn step(&mut self, y: &Bound<'_, PyAny>, flow_range: Option<(f64, f64)>) -> PyResult<f64> {
+    /// the filter predicts with is clipped to (M35); `delivered`: the mean flow x6·w0
+    /// the valve delivered over the last period, predicted with instead (M36).
+    #[pyo3(signature = (y, flow_range=None, delivered=None))]
+    fn step(&mut self, y: &Bound<'_, PyAny>, flow_range: Option<(f64, f64)>, delivered: Option<f64>) -> PyResult<f64> {
         if let Ok(arr) = y.cast::<numpy::PyArray1<f64>>() {
             let r = arr.readonly();
             if let Ok(s) = r.as_slice() {
-                return self.inner.step_in(s, flow_range).map_err(value_error);
+                return self.inner.step_in(s, flow_range, delivered).map_err(value_error);
             }
         }
         let v = float_vec("y", y)?;
-        self.inner.step_in(&v, flow_range).map_err(value_error)
+        self.inner.step_in(&v, flow_range, delivered).map_err(value_error)
     }
 
     /// v_{k+1} = u_{k-d+1}: the other end of the slave's reference ramp (M33).

@@ -86,6 +86,9 @@ pub struct Sensing {
     /// The slave measures the piston velocity x3 − x4 (a velocity transducer on
     /// the actuator) instead of taking it from the filter (M34).
     pub piston_velocity: bool,
+    /// The filter predicts with the flow the valve delivered, the mean of x6·w0
+    /// over the period (the slave's own x6 and P_L), not the held demand (M36).
+    pub valve_flow: bool,
 }
 
 impl Sensing {
@@ -161,8 +164,9 @@ pub struct SlaveInput<S> {
     pub sample: Option<Taken<S>>,
 }
 
-/// u_k, y_k and the flow range (lo, hi) of a sample (the last None without the clip).
-pub type Taken<S> = (S, [S; MAX_SENSORS], Option<(S, S)>);
+/// u_k, y_k, the flow range (lo, hi) of a sample (None without the clip) and the
+/// delivered flow v̄ the filter predicted with (None without `valve_flow`, M36).
+pub type Taken<S> = (S, [S; MAX_SENSORS], Option<(S, S)>, Option<S>);
 
 /// The sampled master's state of one run (S = f64) or of a lane group.
 #[derive(Clone, Debug)]
@@ -188,6 +192,10 @@ pub struct SensedLoop<S> {
     next_k: usize,
     every: usize,
     piston_velocity: bool,
+    valve_flow: bool,
+    /// Σ x6·w0 over the steps since the last sample, and 1/N (M36).
+    vsum: S,
+    inv_n: S,
 }
 
 impl<S: Arith> SensedLoop<S> {
@@ -220,6 +228,9 @@ impl<S: Arith> SensedLoop<S> {
             next_k: 0,
             every: s.steps_per_sample,
             piston_velocity: s.piston_velocity,
+            valve_flow: s.valve_flow,
+            vsum: S::splat(0.0),
+            inv_n: S::splat(1.0 / s.steps_per_sample as f64),
         }
     }
 
@@ -295,11 +306,18 @@ impl<S: Arith> SensedLoop<S> {
     ) -> SlaveInput<S> {
         let sample = if self.due(k) {
             let range = if auth { Some(flow_range(c, x[4])) } else { None };
-            let (u, y) = self.sample(x, st.k1[2], st.k1[3], eta, &noise(), range);
-            Some((u, y, range))
+            // (M36) the mean flow of the period that ends now (zero before the first).
+            let delivered = if self.valve_flow { Some(self.vsum.mul(self.inv_n)) } else { None };
+            self.vsum = S::splat(0.0);
+            let (u, y) = self.sample(x, st.k1[2], st.k1[3], eta, &noise(), range, delivered);
+            Some((u, y, range, delivered))
         } else {
             None
         };
+        if self.valve_flow {
+            // x6·w0 at the step start: the flow M5 integrates, as the slave sees it.
+            self.vsum = x[5].mul_add(st.stage.w0, self.vsum);
+        }
         let (ud, ud_dot) = self.reference();
         let mut stl = *st;
         if !self.piston_velocity {
@@ -311,7 +329,8 @@ impl<S: Arith> SensedLoop<S> {
     /// One controller sample at the start of a step: the plant state `x`, the
     /// stage-1 body and wheel accelerations, η, the sample's noise (bias
     /// included) and, with the authority-aware slave, the valve's flow range
-    /// (M35) in; u_k out, with the measurements y_k the filter saw.
+    /// (M35) and the delivered flow v̄ of the last period (M36) in; u_k out,
+    /// with the measurements y_k the filter saw.
     ///
     /// # Safety
     /// The `Arith` contract (rust/arith.rs).
@@ -324,6 +343,7 @@ impl<S: Arith> SensedLoop<S> {
         eta: S,
         noise: &[S; MAX_SENSORS],
         range: Option<(S, S)>,
+        delivered: Option<S>,
     ) -> (S, [S; MAX_SENSORS]) {
         let mut y = [S::splat(0.0); MAX_SENSORS];
         for j in 0..self.m {
@@ -340,7 +360,11 @@ impl<S: Arith> SensedLoop<S> {
         let nb = self.ring.len();
         let next = if self.head + 1 == nb { 0 } else { self.head + 1 };
         let v_next = if nb == 1 { None } else { Some(self.ring[next]) };
-        let o = self.mats.sample::<S>(&self.x_pred, self.ring[self.head], v_next, range, &y);
+        let (x_pred, v_prev) = match delivered {
+            Some(v) => (self.mats.corrected(&self.x_pred, self.held, v), v),
+            None => (self.x_pred, self.ring[self.head]),
+        };
+        let o = self.mats.sample::<S>(&x_pred, v_prev, v_next, range, &y);
         self.ring[self.head] = o.u;
         self.head = next;
         self.x_pred = o.x_pred;
@@ -383,6 +407,7 @@ mod tests {
             bias: vec![0.0, 0.0],
             seed: 3,
             piston_velocity: false,
+            valve_flow: false,
         }
     }
 
@@ -415,10 +440,11 @@ mod tests {
                 let t = step as f64;
                 let x = [t.sin(), 0.0, 0.1, -0.2, eta * t.cos(), 0.0];
                 let noise = [0.01 * t, -0.5, 0.0, 0.0, 0.0];
-                let (u, y) = unsafe { lp.sample(&x, 0.0, 0.0, eta, &noise, None) };
+                let vbar = (d % 2 == 1).then(|| 0.3 * t.cos());
+                let (u, y) = unsafe { lp.sample(&x, 0.0, 0.0, eta, &noise, None, vbar) };
                 assert_eq!(y[0], x[0] + noise[0]);
                 assert_eq!(y[1], x[4] / eta + noise[1]);
-                assert_eq!(u.to_bits(), rig.step(&y[..2]).unwrap().to_bits());
+                assert_eq!(u.to_bits(), rig.step_in(&y[..2], None, vbar).unwrap().to_bits());
                 assert_eq!(lp.held().to_bits(), rig.held().to_bits());
                 let xh = rig.x_hat();
                 unsafe {
@@ -434,6 +460,16 @@ mod tests {
     /// and a recorded run has the metrics of an unrecorded one.
     #[test]
     fn lanes_and_batches_equal_the_single_run() {
+        lanes_and_batches(false);
+    }
+
+    /// The same with the filter predicting with the delivered flow (M36).
+    #[test]
+    fn lanes_and_batches_equal_the_single_run_with_valve_flow() {
+        lanes_and_batches(true);
+    }
+
+    fn lanes_and_batches(valve_flow: bool) {
         use crate::batch::{simulate_batch_with, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};
         use crate::iso8608::{Iso8608, RoadClass};
         use crate::lanes::{simulate_lanes_using, Kernel, LaneJob, SUPPORTED_LANES};
@@ -450,6 +486,7 @@ mod tests {
             l: (0..20).map(|i| if i == 0 { 0.5 } else { 0.0 }).collect(),
             rms: vec![1e-4, 0.02, 0.02, 5e3],
             bias: vec![0.0, 0.01, 0.0, 0.0],
+            valve_flow,
             ..sensing(5, 10)
         });
         let iso = Iso8608::new(RoadClass::C, 20.0, 0.01).unwrap();

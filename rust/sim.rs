@@ -94,6 +94,9 @@ pub struct Trajectory {
     /// With sensing and the authority-aware slave: the valve's flow range
     /// (lo, hi) at every sample (M14a), the filter's clip (M35); row-major.
     pub flow_range: Vec<f64>,
+    /// With sensing and `valve_flow`: the mean flow x6·w0 of the period before
+    /// every sample, which the filter predicted with (M36) [m·√Pa].
+    pub delivered: Vec<f64>,
 }
 
 impl Trajectory {
@@ -111,6 +114,7 @@ impl Trajectory {
             y: Vec::new(),
             u_master: Vec::new(),
             flow_range: Vec::new(),
+            delivered: Vec::new(),
         }
     }
 }
@@ -486,11 +490,14 @@ fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0:
                     noise.next_into(&mut nz);
                     nz
                 });
-                if let (true, Some(tr), Some((uk, y, range))) = (REC, r.traj.as_mut(), si.sample) {
+                if let (true, Some(tr), Some((uk, y, range, vbar))) = (REC, r.traj.as_mut(), si.sample) {
                     tr.y.extend_from_slice(&y[..lp.signals()]);
                     tr.u_master.push(uk);
                     if let Some((lo, hi)) = range {
                         tr.flow_range.extend_from_slice(&[lo, hi]);
+                    }
+                    if let Some(v) = vbar {
+                        tr.delivered.push(v);
                     }
                 }
                 let o = if KIND == OBS_AUTH {

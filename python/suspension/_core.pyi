@@ -158,6 +158,7 @@ class SensingLike(Protocol):
     bias: list[float]
     seed: int
     piston_velocity: bool
+    valve_flow: bool
 
 class BatchDict(TypedDict):
     peak_acc: npt.NDArray[np.float64]
@@ -247,7 +248,7 @@ class RigController:
         delay_samples: int,
         x_pred0: npt.NDArray[np.float64] | None = None,
     ) -> RigController: ...
-    def step(self, y: Any, flow_range: tuple[float, float] | None = None) -> float: ...
+    def step(self, y: Any, flow_range: tuple[float, float] | None = None, delivered: float | None = None) -> float: ...
     def reset(self) -> None: ...
     @property
     def x_hat(self) -> npt.NDArray[np.float64]: ...
