@@ -137,12 +137,15 @@ def test_limits_say_where_they_come_from():
     assert r.limits["valve_limit"]["source"] == "given"
 
 
-def test_a_limit_no_run_meets_is_flagged_not_reported_as_a_failure_rate():
+def test_a_limit_no_run_meets_is_counted_as_failures_and_flagged():
     r = mc.monte_carlo(s.SEED_K, 6, t_end=0.3, delay=0.002, force_limit=10.0, progress=False)
     c = r.summary().constraints["force ratio > 1"]
     assert c["unmet_by_every_run"] and c["least"] > 1
-    line = next(ln for ln in str(r.summary()).splitlines() if ln.strip().startswith("force ratio > 1"))
-    assert "met by no run" in line and "not a failure rate" in line
+    lines = str(r.summary()).splitlines()
+    i = next(i for i, ln in enumerate(lines) if ln.strip().startswith("force ratio > 1"))
+    # counted (6 of 6, p = 1), not hidden behind a remark about the limit (issue 19)
+    assert "6/6" in lines[i] and "p = 1 " in lines[i]
+    assert "every bounded run exceeds it" in lines[i + 1] and "passive" in lines[i + 1]
     assert not r.summary().constraints["deflection ratio > 1"]["unmet_by_every_run"]
 
 

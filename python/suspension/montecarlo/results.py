@@ -127,15 +127,16 @@ class Summary:
             )
         for name, c in self.constraints.items():
             lo, hi = c["ci"]
-            if c.get("unmet_by_every_run"):
-                lines.append(
-                    f"  {name:<28} met by no run: every bounded run exceeds this limit (the least is "
-                    f"{c['least']:.4g}); the limit is below what the runs need, not a failure rate"
-                )
-                continue
             lines.append(
                 f"  {name:<28} {c['violations']:>7d}/{self.n:<7d} p = {c['probability']:.4g}  [{lo:.4g}, {hi:.4g}]"
             )
+            if c.get("unmet_by_every_run"):
+                # a failure rate all the same: a controller that cannot keep a limit the passive car
+                # keeps (the deflection of a drifting observer loop) must not read as a limit problem
+                lines.append(
+                    f"      every bounded run exceeds it (the least is {c['least']:.4g}): either the controller "
+                    "fails it everywhere or the limit is below what any car needs; run the passive car to tell"
+                )
             if c["worst"]:
                 w = c["worst"][0]
                 par = ", ".join(
