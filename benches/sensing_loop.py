@@ -62,7 +62,15 @@ def monte_carlo_table(design, samples, t_end, seed):
         for name, sensors in loops(design).items():
             t0 = time.perf_counter()
             r = s.monte_carlo(
-                design, samples, road=road, t_end=t_end, delay=DELAY, seed=seed, sensors=sensors, progress=False
+                design,
+                samples,
+                road=road,
+                t_end=t_end,
+                delay=DELAY,
+                seed=seed,
+                sensors=sensors,
+                progress=False,
+                allow_unverified=True,
             )
             el = time.perf_counter() - t0
             m, ok = r.metrics, ~r.diverged
@@ -90,8 +98,14 @@ def bump_table(design):
         for name, sensors in loops(design).items():
             ctrl = s.MasterSlave(design)
             # the filter at the nominal masses, the plant at the vertex
-            rig = None if sensors is None else s.rig.loop_controller(sensors, ctrl.K, DELAY, s.QuarterCar())
-            r = s.simulate(car, controller=ctrl, road=Bump(), t_end=3.0, delay=DELAY, sensors=rig)
+            rig = (
+                None
+                if sensors is None
+                else s.observer.loop_controller(sensors, ctrl.K, DELAY, s.QuarterCar(), allow_unverified=True)
+            )
+            r = s.simulate(
+                car, controller=ctrl, road=Bump(), t_end=3.0, delay=DELAY, sensors=rig, allow_unverified=True
+            )
             m = r.metrics
             print(f"| ({ms}, {mu}) | {name} | {m.peak_acc:.3f} | {m.peak_acc / passive:.3f} | {m.diverged} |")
 

@@ -20,6 +20,7 @@ LAYERS = [
     {"stepping"},
     {"analysis"},
     {"rig"},
+    {"observer"},
     {"simulation"},
     {"synthesis"},
     {"montecarlo"},

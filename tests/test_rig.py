@@ -15,7 +15,7 @@ import pytest
 
 from sampled_reference import run
 from suspension import _core
-from suspension.analysis import vertex_models
+from suspension.analysis import box_filter, vertex_models
 from suspension.analysis.estimator import kalman_estimator
 from suspension.rig import FORMAT_VERSION, RigController, load_rig, sensor_noise
 from suspension.sensors import SIGNALS, Sensors
@@ -74,7 +74,7 @@ def test_noise_free_estimate_error_decays_at_the_filter_eigenvalues():
     tr = run(m.A, m.B.ravel(), m.B1.ravel(), m.C1.ravel(), K_COMFORT, 5, 1e-3, n, est=est, Cp=est.C, Dp=est.D,
              x0=x0, xpred0=xp0, sub=3)  # fmt: skip
     y = _record(tr, est.C, est.D, np.zeros((n, 4)))
-    ctrl = RigController.from_design(SimpleNamespace(K=K_COMFORT, delay=0.005), Sensors())
+    ctrl = RigController.from_design(SimpleNamespace(K=K_COMFORT, delay=0.005), Sensors(), decay=0.0)
     ctrl = RigController(K=ctrl.K, sensors=ctrl.sensors, delay=ctrl.delay, Ad=ctrl.Ad, Bd=ctrl.Bd, C=ctrl.C,
                          D=ctrl.D, L=ctrl.L, x_pred0=xp0)  # fmt: skip
     xp = [ctrl.x_pred]
@@ -102,9 +102,12 @@ def test_noise_free_estimate_error_decays_at_the_filter_eigenvalues():
 
 def test_from_design_reads_the_design_and_designs_the_filter():
     s = Sensors(("deflection", "body_acc"))
-    c = RigController.from_design(SimpleNamespace(K=K_COMFORT, delay=0.003), ("deflection", "body_acc"))
+    c = RigController.from_design(SimpleNamespace(K=K_COMFORT, delay=0.003), ("deflection", "body_acc"), decay=0.0)
     est = kalman_estimator(s)
     np.testing.assert_array_equal(c.L, est.L)
+    # by default the filter's decay margin is the box filter's (docs/sensors.md sec. 9)
+    box, _ = box_filter(K_COMFORT, s, 0.003)
+    np.testing.assert_array_equal(RigController.from_design(K_COMFORT, s, 0.003).L, box.L)
     np.testing.assert_array_equal(c.K, K_COMFORT)
     assert c.delay_samples == 3 and c.sensors == s
     assert RigController.from_design(K_COMFORT, s).delay_samples == 5  # defaults.DELAY

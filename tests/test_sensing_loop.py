@@ -35,7 +35,8 @@ def test_the_rig_controller_replays_simulate_bit_for_bit(authority, xv_max):
     ctrl.reset()
     got, held = [], []
     for k, y in enumerate(r.y):
-        got.append(ctrl.step(y, None if r.flow_range is None else tuple(r.flow_range[k])))
+        fr = None if r.flow_range is None else tuple(r.flow_range[k])
+        got.append(ctrl.step(y, fr, None if r.delivered is None else float(r.delivered[k])))
         held.append(ctrl.held)
     assert np.array_equal(np.array(got), r.u_master)
     if xv_max < 0.01:
@@ -79,7 +80,7 @@ def test_monte_carlo_with_sensors_is_bit_identical_across_lanes_threads_and_chun
     assert a.config_hash != full.config_hash and "sensors" in a.config and "sensors" not in full.config
     # row 3 is the single run with that row's masses, road and noise (run index 3), the filter on the base car
     car = s.QuarterCar(ms=float(samples["ms"][3]), mu=float(samples["mu"][3]))
-    rig = s.rig.loop_controller(s.Sensors(), K, DELAY, s.QuarterCar(), road=Iso8608("C", 20.0))
+    rig = s.observer.loop_controller(s.Sensors(), K, DELAY, s.QuarterCar(), road=Iso8608("C", 20.0))
     one = s.simulate(
         car,
         controller=s.MasterSlave(K),

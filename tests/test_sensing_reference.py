@@ -7,7 +7,8 @@ slave.rs, step.rs):
   of docs/model.md sec. 3) with the valve input held over each step; the seed's slave law
   M10-M13 with x3 - x4 measured or replaced by the filter's ramp (M34) and the explicit adaptation step M14 with
   projection; every N steps the sensor signals M32 plus the run's noise, the filter M25, the
-  master M28 with its ring of past outputs and the slave's reference ramp M33. Only the
+  master M28 with its ring of past outputs and the slave's reference ramp M33, the filter
+  predicting with the mean delivered flow x6 w0 of the period (M36) or the held demand. Only the
   noise record is taken from the package, from ``suspension.rig.sensor_noise`` (the
   generator of rust/sensors.rs), never from the run itself;
 * statistics for the noise in the loop: y minus the signals recomputed here from the
@@ -49,6 +50,7 @@ def reference_loop(ctrl, rig, road, n_steps, dt, noise):
     h = N * dt
     lo, hi = (-ACT.xv_max, ACT.xv_max) if ACT.xv_max is not None else (-math.inf, math.inf)
     x, tau_hat, xpred = np.zeros(6), ctrl.tau_hat0, rig.x_pred0.copy()
+    vsum, v_held = 0.0, 0.0  # M36: sum of x6 w0 over the period; the v x_pred was predicted with
     us: list[float] = []  # u_0, u_1, ...; u_j = 0 for j < 0
 
     def past(j):
@@ -64,17 +66,21 @@ def reference_loop(ctrl, rig, road, n_steps, dt, noise):
             y = np.array([sig.get(nm, x[5]) for nm in sen.signals]) + noise[i]
             Y.append(y)
             v_prev = past(i - d - 1)
+            if sen.valve_flow:  # M36: predicted again with the period's mean delivered flow
+                vbar = vsum / N
+                xpred, v_prev, vsum = xpred + rig.Bd * (vbar - v_held), vbar, 0.0
             xhat = xpred + rig.L @ (y - rig.C @ xpred - rig.D * v_prev)
             us.append(float(rig.K @ xhat))
             v = past(i - d)
             # M33: from v_k towards v_{k+1} = u_{k-d+1}; with d = 0 from v_{k-1} towards v_k
             base, slope = (v, (past(i - d + 1) - v) / h) if d > 0 else (past(i - 1), (v - past(i - 1)) / h)
-            xpred = rig.Ad @ xhat + rig.Bd * v
+            xpred, v_held = rig.Ad @ xhat + rig.Bd * v, v
             # M34: x_hat3 - x_hat4, ramped to the filter's prediction of the next sample
             rel0, j = xhat[2] - xhat[3], 0
             rel_slope = (xpred[2] - xpred[3] - rel0) / h
         rel_hat = x[2] - x[3] if sen.piston_velocity else rel0 + rel_slope * (j * dt)
         u, tau_dot = slave_law(ACT, ctrl, x, rel_hat, base + j * dt * slope, slope, tau_hat)
+        vsum += x[5] * math.sqrt(max(ACT.ps - sgn(x[5]) * x[4] / ACT.eta, ACT.w0_floor**2))
         j += 1
         X.append(x.copy())
         U.append(u)
@@ -109,6 +115,12 @@ CASES = {
     # the spool sensor has D = 1/sqrt(Ps): the innovation's D v_{k-1}, v_{k-1} the ring's oldest entry
     "1 kHz + spool, d = 5": (s.Sensors(signals=(*s.Sensors().signals, "spool"), **EST), 0.005),
     "1 kHz, piston velocity measured": (s.Sensors(), 0.005),
+    # the road's own weight (with the box filter's tenfold weight and no M36 the 10 mm bump diverges
+    # at 0.19 s, docs/sensors.md sec. 9: the delivered flow is what keeps that filter with the plant)
+    "1 kHz, filter on the held demand (M35)": (
+        s.RigController.from_design(s.synthesis.comfort_design().K, s.Sensors(valve_flow=False), 0.005, decay=1.0),
+        0.005,
+    ),
 }
 # The seed's 60 mm bump up to 0.1 s: with the seed's slave (authority off) and the filter's piston
 # velocity the load pressure passes the supply at ~0.19 s and the run diverges (the reference loop
@@ -135,6 +147,7 @@ def test_compiled_sampled_loop_equals_a_plain_python_loop(case, road_case):
     assert not r.diverged
     n = round(t_end / dt)
     rig = r.sensors
+    sen = rig.sensors
     assert rig.delay_samples == round(delay * sen.rate)
     # the noise of the run: simulate seeds it with the road's seed and run index (0 for a bump)
     noise = sensor_noise(sen, seed=getattr(road, "seed", 0), run_index=getattr(road, "run_index", 0))

@@ -74,3 +74,17 @@ SENSOR_NOISE = {
 }
 #: Default controller (sampling) rate [Hz].
 SENSOR_RATE = 1000.0
+#: Slowest decay rate [1/s] the sampled-loop check (``analysis.verify_sampled``) accepts: a loop
+#: whose slowest mode decays slower than this (a time constant beyond 2 s) is stable on paper
+#: only, as the 0.0035 1/s mode of the plain filter was (docs/sensors.md sec. 9).
+LOOP_MIN_DECAY = 0.5
+#: Largest filter decay margin [1/s] the box filter searches (``analysis.box_filter``): beyond
+#: about 1.3 1/s at 1 kHz the light vertices slow down again, and at 2 kHz beyond 0.7 1/s.
+FILTER_MAX_DECAY = 3.0
+#: Road-weight factors (q / r) the box filter tries in turn, and the loop decay rate [1/s] that
+#: stops the search (``analysis.box_filter``). The first, ten times the road's level, makes the
+#: filter trust its sensors more than its model: a filter modelled at the light vertex locks the
+#: valve on the w0 floor after the bump at the heavy one with the road's own weight (3.3x the
+#: passive car's peak), not with ten times it (0.78x; docs/sensors.md sec. 9).
+FILTER_Q_RATIOS = (10.0, 30.0, 100.0, 3.0, 1.0)
+FILTER_TARGET_DECAY = 0.75

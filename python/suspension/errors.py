@@ -19,6 +19,8 @@ __all__ = [
     "OutputPathError",
     "WriteError",
     "ResultsInUseError",
+    "LoopCheckError",
+    "LoopWarning",
 ]
 
 
@@ -136,3 +138,14 @@ class ResultsInUseError(SuspensionError, ValueError):
     def __init__(self, message: str, *, pid: int | None = None) -> None:
         super().__init__(message)
         self.pid = pid
+
+
+class LoopCheckError(SuspensionError, ValueError):
+    """A sensor set and gain whose sampled observer loop fails its decay check (docs/sensors.md sec. 9).
+
+    Bad input like any refused value: the loop would drift or diverge, so it is not run.
+    """
+
+
+class LoopWarning(UserWarning):
+    """The same failed check, when the caller asked to run the loop anyway."""

@@ -8,6 +8,11 @@ core (rust/estimator.rs), exactly as the sampled loop of ``analysis.sampled`` (M
     u_k = K x_hat_k  (returned; acts over [t_{k+d}, t_{k+d+1})),
     v_k = u_{k-d},   x_pred_{k+1} = Ad x_hat_k + Bd v_k.
 
+Given the flow the valve delivered over the last period (``step(y, delivered=v_bar)``, M36),
+the prediction is first corrected to it: x_pred_k += Bd (v_bar - v_{k-1}), and v_bar replaces
+v_{k-1} in the innovation. :meth:`RigController.from_design` chooses the filter over the mass
+box (``analysis.box_filter``, docs/sensors.md sec. 9).
+
 Its JSON form (:meth:`RigController.to_json`, :func:`load_rig`) holds the gain, the sensors,
 the filter's matrices, the delay, the rate and the package version, with a SHA-256 of that
 content: a file changed by hand or of a newer format version is refused.
@@ -15,6 +20,7 @@ content: a file changed by hand or of a newer format version is refused.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from collections.abc import Mapping
@@ -30,7 +36,7 @@ from .params import HydraulicActuator, QuarterCar
 from .sensors import SIGNALS, Sensors
 from .serialize import checksum, open_envelope
 
-__all__ = ["RigController", "load_rig", "loop_controller", "sensor_noise", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["RigController", "load_rig", "sensor_noise", "FORMAT", "FORMAT_VERSION"]
 
 #: The ``format`` entry of a rig controller file.
 FORMAT = "suspension-rig"
@@ -133,6 +139,8 @@ class RigController:
         q_scale: float = 1.0,
         r_scale: float = 1.0,
         input_noise: float = 0.0,
+        decay: float | None = None,
+        points: Any = None,
     ) -> RigController:
         """The controller of a gain on a sensor set, with the filter of ``analysis.kalman_estimator``.
 
@@ -150,6 +158,16 @@ class RigController:
             The road whose level is the filter's process noise (default ISO C at 20 m/s).
         q_scale, r_scale, input_noise : float
             The filter's weights (``analysis.kalman_estimator``).
+        decay : float, optional
+            The filter's guaranteed decay rate alpha [1/s] (``analysis.kalman_estimator``, M37),
+            >= 0. Default: the alpha that makes the loop decay fastest at ``car`` and the four
+            vertices of the seed's mass box about it (``analysis.box_filter``, docs/sensors.md
+            sec. 9); the loop of that filter can still fail ``analysis.loop_decay`` (a sensor
+            set that cannot hold the box), which ``simulate`` and ``monte_carlo`` then refuse.
+        points : sequence of (float, float), optional
+            With the default ``decay``: the plant masses (ms, mu) [kg] the filter must hold
+            instead of the box about ``car`` (a filter modelled at a vertex for a car that can
+            be anywhere in the seed's box: ``[(ms, mu), *Uncertainty().vertices(QuarterCar())]``).
 
         Returns
         -------
@@ -169,10 +187,28 @@ class RigController:
         K = getattr(design_or_K, "K", design_or_K)
         if delay is None:
             delay = float(getattr(design_or_K, "delay", defaults.DELAY))
-        est = kalman_estimator(
-            sensors, car, actuator, RoadSpectrum() if road is None else road,
-            q_scale=q_scale, r_scale=r_scale, input_noise=input_noise,
-        )  # fmt: skip
+        spectrum = RoadSpectrum() if road is None else road
+        if decay is None:
+            args = (
+                tuple(_array("K", K, (5,)).tolist()),
+                sensors,
+                delay,
+                car,
+                actuator,
+                spectrum,
+                q_scale,
+                r_scale,
+                input_noise,
+                None if points is None else tuple((float(a), float(b)) for a, b in points),
+            )
+            try:
+                est = _box_filter(*args)
+            except TypeError:  # an unhashable argument: no cache
+                est = _box_filter.__wrapped__(*args)
+        else:
+            est = kalman_estimator(
+                sensors, car, actuator, spectrum, q_scale=q_scale, r_scale=r_scale, input_noise=input_noise, decay=decay
+            )
         return cls(K=K, sensors=sensors, delay=delay, Ad=est.Ad, Bd=est.Bd, C=est.C, D=est.D, L=est.L)
 
     @property
@@ -200,7 +236,7 @@ class RigController:
         """Samples stepped since the start or the last reset."""
         return int(self._ctrl.samples)
 
-    def step(self, y: Any, flow_range: tuple[float, float] | None = None) -> float:
+    def step(self, y: Any, flow_range: tuple[float, float] | None = None, delivered: float | None = None) -> float:
         """One controller sample: the measurements in, the master's demand u_k = K x_hat_k out.
 
         Parameters
@@ -213,6 +249,13 @@ class RigController:
             the held demand the filter predicts with is clipped to it (M35), so that a
             saturated valve does not wind the estimate up. The compiled loop passes it
             with the authority-aware slave (``SimResult.flow_range``). None: no clip.
+        delivered : float, optional
+            The mean flow x6 w0 the valve delivered over the last period [m*sqrt(Pa)]
+            (docs/model.md M36): the filter predicts with it instead of the held demand,
+            so that its input is the plant's also while the valve saturates or rests on
+            the w0 floor. A rig reads it from the spool position it already measures
+            (``SimResult.delivered`` replays a run with ``Sensors.valve_flow``). None:
+            the held demand (clipped to ``flow_range``).
 
         Returns
         -------
@@ -224,12 +267,13 @@ class RigController:
         ------
         ValueError
             If y has the wrong length, a non-finite value, or (a mapping) names an unknown
-            or missing signal, or flow_range is not finite with lo <= hi; the state is
+            or missing signal, flow_range is not finite with lo <= hi, or delivered is
+            not finite; the state is
             then unchanged.
         """
         if type(y) not in _SEQUENCES and isinstance(y, Mapping):  # the ABC check only off the fast path
             y = self._ordered(y)
-        return self._ctrl.step(y, flow_range)
+        return self._ctrl.step(y, flow_range, delivered)
 
     def _ordered(self, y: Mapping[str, Any]) -> list[float]:
         sig = self.sensors.signals
@@ -273,6 +317,7 @@ class RigController:
             bias=list(s.bias),
             seed=int(seed),
             piston_velocity=s.piston_velocity,
+            valve_flow=s.valve_flow,
         )
 
     def reset(self) -> None:
@@ -291,6 +336,7 @@ class RigController:
         s = self.sensors
         sensors = {"signals": list(s.signals), "noise": list(s.noise), "bias": list(s.bias), "rate": s.rate}
         sensors["piston_velocity"] = s.piston_velocity
+        sensors["valve_flow"] = s.valve_flow
         out: dict[str, Any] = {"K": self.K.tolist(), "sensors": sensors, "delay": self.delay}
         out.update(delay_samples=self.delay_samples, rate=s.rate, x_pred0=self.x_pred0.tolist())
         out["estimator"] = {m: getattr(self, m).tolist() for m in _MATRICES}
@@ -339,7 +385,9 @@ class RigController:
         c = open_envelope(env, FORMAT, FORMAT_VERSION, "rig", source=source, kind="rig controller", hint=hint)
         try:
             s = c["sensors"]
-            sensors = Sensors(tuple(s["signals"]), s["noise"], s["bias"], s["rate"], s.get("piston_velocity", True))
+            # a file of a version without valve_flow ran its filter on the held demand (M35)
+            flags = {"piston_velocity": s.get("piston_velocity", True), "valve_flow": s.get("valve_flow", False)}
+            sensors = Sensors(tuple(s["signals"]), s["noise"], s["bias"], s["rate"], **flags)
             ctrl = cls(K=c["K"], sensors=sensors, delay=c["delay"], x_pred0=c["x_pred0"], **c["estimator"])
             agree = ctrl.delay_samples == c["delay_samples"] and ctrl.sensors.rate == c["rate"]
         except (KeyError, TypeError) as e:
@@ -388,61 +436,6 @@ def load_rig(path: Any) -> RigController:
     return RigController.from_json(text, source=f"rig controller file {p!r}")
 
 
-def loop_controller(
-    sensors: Any,
-    K: Any,
-    delay: float,
-    car: QuarterCar = QuarterCar(),
-    actuator: HydraulicActuator = HydraulicActuator(),
-    road: Any = None,
-) -> RigController:
-    """The observer-based master a simulation or a Monte Carlo runs on ``sensors``.
-
-    Parameters
-    ----------
-    sensors : RigController, Sensors or sequence of str
-        A :class:`RigController` is used as it is (its gain and delay must be the run's);
-        a sensor set gets the filter of :meth:`RigController.from_design` on the nominal
-        plant ``car``, ``actuator``.
-    K : array_like
-        (5,) the run's master gain [m*sqrt(Pa) per state unit].
-    delay : float
-        The run's input delay [s].
-    car, actuator : QuarterCar, HydraulicActuator
-        The filter's nominal plant (a Monte Carlo's base car: its rows vary the masses
-        about it, the filter does not follow them).
-    road : Road, optional
-        An ISO 8608 road (``road_class``, ``speed``) sets the filter's process noise to
-        its level; any other road leaves the default (ISO C at 20 m/s).
-
-    Returns
-    -------
-    RigController
-
-    Raises
-    ------
-    ValueError
-        For a ``sensors`` of another type, a RigController whose gain or delay is not the
-        run's, or a filter that cannot be designed (``from_design``).
-    """
-    K = np.asarray(K, dtype=float)
-    if isinstance(sensors, RigController):
-        if not np.array_equal(sensors.K, K):
-            got, want = sensors.K.tolist(), K.tolist()
-            raise ValueError(f"sensors: the RigController's K {got} is not the controller's {want}")
-        if abs(sensors.delay - float(delay)) > 1e-12:
-            raise ValueError(f"sensors: the RigController's delay {sensors.delay} s is not the run's {delay} s")
-        return sensors
-    if isinstance(sensors, (str, bytes)) or not isinstance(sensors, Sensors) and not hasattr(sensors, "__iter__"):
-        raise ValueError(f"sensors must be a Sensors, a RigController or a sequence of signal names, got {sensors!r}")
-    spectrum = None
-    if hasattr(road, "road_class") and hasattr(road, "speed"):
-        from .analysis import RoadSpectrum
-
-        spectrum = RoadSpectrum(road.road_class, road.speed)
-    return RigController.from_design(K, sensors, delay, car=car, actuator=actuator, road=spectrum)
-
-
 def sensor_noise(sensors: Sensors, seed: int = 0, run_index: int = 0) -> _core.SensorNoise:
     """The compiled generator of a sensor set's bias and white noise, one vector per sample.
 
@@ -463,3 +456,16 @@ def sensor_noise(sensors: Sensors, seed: int = 0, run_index: int = 0) -> _core.S
         ``next()`` gives one (p,) sample, ``samples(n)`` an (n, p) array, ``reset()`` restarts.
     """
     return _core.SensorNoise(list(sensors.noise), list(sensors.bias), seed, run_index)
+
+
+@functools.lru_cache(maxsize=64)
+def _box_filter(K: tuple[float, ...], sensors: Sensors, delay: float, car: QuarterCar, actuator: HydraulicActuator,
+                road: Any, q_scale: float, r_scale: float, input_noise: float, points: Any) -> Any:  # fmt: skip
+    # A search of some twenty Riccati solutions (0.1-0.2 s): a Monte Carlo or a study that
+    # builds the same loop again gets the same filter at once; every argument is frozen.
+    from .analysis import box_filter
+
+    est, _ = box_filter(
+        K, sensors, delay, car, actuator, road, q_scale=q_scale, r_scale=r_scale, input_noise=input_noise, points=points
+    )
+    return est

@@ -86,6 +86,12 @@ class Sensors:
         every step, like its spool and pressure signals; default). False: it takes
         x_hat3 - x_hat4 from the master's filter (docs/model.md M34), which on the seed's
         bump makes the loop worse than the passive car. The master's filter does not use it.
+    valve_flow : bool
+        In the compiled loop: the master's filter predicts with the flow the valve delivered
+        over the last period, the mean of x6 w0 the slave measures (docs/model.md M36;
+        default), instead of the demand it held. False: the held demand, clipped to the
+        deliverable range (M35), which lets the estimate leave the plant while the valve
+        saturates or rests on the w0 floor (docs/sensors.md sec. 9).
 
     Raises
     ------
@@ -99,10 +105,12 @@ class Sensors:
     bias: Any = None
     rate: float = defaults.SENSOR_RATE
     piston_velocity: bool = True
+    valve_flow: bool = True
 
     def __post_init__(self) -> None:
-        if not isinstance(self.piston_velocity, bool):
-            raise ValueError(f"Sensors.piston_velocity must be True or False, got {self.piston_velocity!r}")
+        for flag in ("piston_velocity", "valve_flow"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValueError(f"Sensors.{flag} must be True or False, got {getattr(self, flag)!r}")
         sig = self.signals
         if isinstance(sig, str) or not hasattr(sig, "__iter__"):
             raise ValueError(f"Sensors.signals must be a sequence of signal names, got {sig!r}")

@@ -16,8 +16,9 @@ import numpy as np
 
 from . import _core, defaults
 from .controllers import Controller, Passive
+from .observer import loop_controller
 from .params import HydraulicActuator, QuarterCar
-from .rig import RigController, loop_controller
+from .rig import RigController
 from .roads import Bump, Road
 from .stepping import check_decimate, check_delay, check_step, steps_of
 from .validation import check_positive, real_array
@@ -133,6 +134,11 @@ class SimResult:
         With sensors and the authority-aware slave: (N, 2) the valve's flow range
         (lo, hi) at every sample [m*sqrt(Pa)] (M14a), which the filter clips its held
         demand to (M35): ``sensors.step(y[k], flow_range[k])`` replays the run.
+    delivered : numpy.ndarray or None
+        With sensors and ``Sensors.valve_flow``: (N,) the mean flow x6 w0 the valve
+        delivered over the period before each sample [m*sqrt(Pa)], which the filter
+        predicts with (docs/model.md M36): ``sensors.step(y[k], flow_range[k],
+        delivered[k])`` replays the run.
     """
 
     t: np.ndarray
@@ -158,6 +164,7 @@ class SimResult:
     y: np.ndarray | None = None
     u_master: np.ndarray | None = None
     flow_range: np.ndarray | None = None
+    delivered: np.ndarray | None = None
 
     @property
     def t_samples(self) -> np.ndarray | None:
@@ -289,6 +296,7 @@ def simulate(
     x0: np.ndarray | None = None,
     progress: bool | None = None,
     sensors: Any = None,
+    allow_unverified: bool = False,
 ) -> SimResult:
     """Integrate the hydraulic quarter car (docs/model.md eqs. M1-M6) in closed loop.
 
@@ -333,6 +341,10 @@ def simulate(
         model; pass a RigController designed on another car to study a mismatch); a
         RigController is run as it is (its K and delay must be the controller's and
         ``delay``). MasterSlave only. None: the full-state master.
+    allow_unverified : bool
+        The sensor loop must pass the decay check of ``observer.loop_controller`` over the mass
+        box about ``car`` (docs/sensors.md sec. 9); True runs one that fails it after a
+        one-line ``LoopWarning`` instead of raising ``LoopCheckError``.
 
     Returns
     -------
@@ -341,7 +353,8 @@ def simulate(
     Raises
     ------
     ValueError
-        For any bad input, naming it.
+        For any bad input, naming it; ``LoopCheckError`` (a ValueError) for a sensor loop
+        that fails its decay check.
     """
     _check_objects(car, actuator, road, controller)
     n = steps_of(t_end, dt)
@@ -357,7 +370,9 @@ def simulate(
     if sensors is not None:
         if kw.get("slave") is None:
             raise ValueError(f"sensors need a MasterSlave controller, got {type(controller).__name__}")
-        rig = loop_controller(sensors, kw["slave"].K, delay, car, actuator, road)
+        rig = loop_controller(
+            sensors, kw["slave"].K, delay, car, actuator, road, allow_unverified=allow_unverified, dt=dt
+        )
         kw["sensing"] = rig.core_sensing(dt, getattr(road, "seed", 0))
     bar = _StepBar.for_run(n, progress)
     try:
@@ -402,7 +417,7 @@ def _result(
     m = Metrics(**raw["metrics"])
     states = raw["states"]
     arrays = ("t", "states", "u", "u_desired", "force", "tau_hat", "body_acc", "error", "road")
-    for a in (*arrays, "y", "u_master", "flow_range"):
+    for a in (*arrays, "y", "u_master", "flow_range", "delivered"):
         if a in raw:
             raw[a].setflags(write=False)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # a diverged run may hold huge values
@@ -432,4 +447,5 @@ def _result(
         y=raw.get("y"),
         u_master=raw.get("u_master"),
         flow_range=raw.get("flow_range"),
+        delivered=raw.get("delivered"),
     )

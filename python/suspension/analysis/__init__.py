@@ -29,6 +29,7 @@ the delayed closed loop is dx/dt = A x + B K x(t - tau) + B1 w, w = dxr/dt.
 
 from __future__ import annotations
 
+from .boxfilter import LoopDecay, box_filter, loop_decay
 from .comfort import LoopFigures, evaluate, plant_rules, rms
 from .curves import GammaDelayCurve, gamma_vs_delay
 from .estimator import Estimator, check_detectable, discretize, kalman_estimator
@@ -124,6 +125,9 @@ __all__ = [
     "sampled_rms",
     "wk_state_space",
     "SampledReport",
+    "LoopDecay",
+    "loop_decay",
+    "box_filter",
     "sampled_hinf",
     "verify_sampled",
 ]

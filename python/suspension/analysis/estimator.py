@@ -13,13 +13,15 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 
 from ..params import HydraulicActuator, QuarterCar
 from ..sensors import Sensors
+from ..validation import check_nonnegative
 from .model import LinearModel, linear_model
 from .spectra import RoadSpectrum
 
@@ -160,6 +162,10 @@ class Estimator:
         Road-velocity intensity the filter assumes [(m/s)^2 s].
     input_noise : float
         Intensity of the white noise the filter assumes on v [(m*sqrt(Pa))^2 s].
+    decay : float
+        The decay rate alpha [1/s] the filter guarantees its error (M37): every pole of
+        :attr:`poles` has modulus <= exp(-alpha h). With alpha > 0, P is the Riccati
+        solution of the scaled model, not the error covariance of the filter.
     """
 
     sensors: Sensors
@@ -175,11 +181,36 @@ class Estimator:
     P: np.ndarray
     q: float
     input_noise: float = 0.0
+    decay: float = 0.0
 
     @property
     def period(self) -> float:
         """The sampling period [s]."""
         return self.sensors.period
+
+    def with_decay(self, decay: float) -> Estimator:
+        """The same filter at another decay margin alpha [1/s] (M37): only the Riccati equation is solved again.
+
+        Parameters
+        ----------
+        decay : float
+            Finite and >= 0.
+
+        Returns
+        -------
+        Estimator
+
+        Raises
+        ------
+        ValueError
+            For a bad ``decay``, or one the sensors cannot give (the scaled model is not detectable).
+        """
+        decay = check_nonnegative("decay", decay)
+        try:
+            L, P = _gain(self.Ad, self.Qd, self.C, self.R, decay, self.period)
+        except (np.linalg.LinAlgError, ValueError) as e:
+            raise ValueError(f"decay = {decay!r} 1/s: the filter's Riccati equation has no solution ({e})") from None
+        return replace(self, L=L, P=P, decay=float(decay))
 
     def rows(self, model: LinearModel) -> tuple[np.ndarray, np.ndarray]:
         """The measurement rows C_y, D_y of the sensors on another plant (e.g. a vertex).
@@ -217,6 +248,7 @@ def kalman_estimator(
     r_scale: float = 1.0,
     input_noise: float = 0.0,
     min_decay: float = 1.0,
+    decay: float = 0.0,
 ) -> Estimator:
     """The steady-state Kalman filter of the nominal linear model at ``sensors.rate`` (M25-M27).
 
@@ -240,6 +272,15 @@ def kalman_estimator(
         pressure state, which the road alone barely does (docs/sensors.md sec. 2).
     min_decay : float
         Decay margin of the detectability test [1/s] (:func:`check_detectable`).
+    decay : float
+        Guaranteed decay rate alpha of the estimation error [1/s], >= 0 (M37): the Riccati
+        equation is solved for Ad e^{alpha h}, Qd e^{2 alpha h}, so that every pole of the
+        error recursion lies inside |z| = e^{-alpha h}. 0 gives the plain Kalman filter, whose
+        slowest error mode (the actuator's leakage, about 0.0035 1/s) the nonlinear loop
+        turns into a drift to the stops on a flat road (docs/sensors.md sec. 9). A mode the
+        sensors do not see cannot be made faster: the detectability test uses the larger of
+        ``min_decay`` and ``decay``. ``RigController.from_design`` and ``verify_sampled``
+        choose alpha over the mass box (``analysis.box_filter``).
 
     Returns
     -------
@@ -256,20 +297,32 @@ def kalman_estimator(
             raise ValueError(f"{name} must be finite and > 0, got {v!r}")
     if not (math.isfinite(input_noise) and input_noise >= 0):
         raise ValueError(f"input_noise must be finite and >= 0, got {input_noise!r}")
+    decay = check_nonnegative("decay", decay)
     for s, v in zip(sensors.signals, sensors.noise):
         if v == 0:
             raise ValueError(f"Sensors.noise[{s!r}] is 0: the Kalman filter needs every noise > 0 (R > 0)")
     model = linear_model(car, actuator)
     C, D = sensors.matrices(model, actuator)
-    check_detectable(model.A, C, sensors.signals, min_decay)
+    check_detectable(model.A, C, sensors.signals, max(min_decay, float(decay)))
     q = q_scale * road.level / 2.0
     G = np.hstack([model.B1 * math.sqrt(q), model.B * math.sqrt(input_noise)])  # (M24)
     Ad, Bd, Qd = discretize(model.A, model.B, sensors.period, G, 1.0)
     R = r_scale * np.diag(np.asarray(sensors.noise, float) ** 2)
-    P = sla.solve_discrete_are(Ad.T, C.T, Qd, R)
-    P = 0.5 * (P + P.T)
-    L = np.linalg.solve(C @ P @ C.T + R, C @ P).T  # P C^T (C P C^T + R)^-1 (M26)
+    # (M37) the filter of the model sampled with e^{alpha h} Ad: its closed error recursion,
+    # scaled back, has every pole inside e^{-alpha h} (Anderson & Moore 1979, sec. 6.4)
+    L, P = _gain(Ad, Qd, C, R, float(decay), sensors.period)
     return Estimator(
         sensors=sensors, model=model, actuator=actuator, Ad=Ad, Bd=Bd, Qd=Qd, C=C, D=D, R=R, L=L, P=P, q=q,
-        input_noise=float(input_noise),
+        input_noise=float(input_noise), decay=float(decay),
     )  # fmt: skip
+
+
+def _gain(Ad: np.ndarray, Qd: np.ndarray, C: np.ndarray, R: np.ndarray, decay: float, h: float) -> tuple[Any, Any]:
+    """The filter gain L and Riccati solution P at the decay margin ``decay`` (M26, M37)."""
+    # (M37) the filter of the model sampled with e^{alpha h} Ad: its closed error recursion,
+    # scaled back, has every pole inside e^{-alpha h} (Anderson & Moore 1979, sec. 6.4)
+    g = math.exp(decay * h)
+    P = sla.solve_discrete_are(g * Ad.T, C.T, g * g * Qd, R)
+    P = 0.5 * (P + P.T)
+    L = np.linalg.solve(C @ P @ C.T + R, C @ P).T  # P C^T (C P C^T + R)^-1 (M26)
+    return L, P

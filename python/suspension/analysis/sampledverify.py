@@ -21,9 +21,12 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import minimize_scalar
 
+from .. import defaults
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..sensors import Sensors
-from .estimator import Estimator, kalman_estimator
+from ..validation import check_nonnegative
+from .boxfilter import box_filter
+from .estimator import Estimator
 from .model import LinearModel, linear_model
 from .sampled import loop_matrices, spectral_radius
 from .sampledrms import SAMPLED_OUTPUTS, SampledGain, sampled_rms
@@ -118,6 +121,10 @@ class SampledReport:
         (P, 5) RMS of :data:`~.sampledrms.SAMPLED_OUTPUTS` [SI units] with road and noise.
     rel_error : numpy.ndarray
         (P, 5) estimated relative quadrature error of sigma^2 over the period [-].
+    period : float
+        The sampling period h [s].
+    min_decay : float
+        The slowest decay rate [1/s] the check asks of the loop at every point.
     """
 
     K: np.ndarray
@@ -132,11 +139,28 @@ class SampledReport:
     hinf_freq: np.ndarray
     sigma: np.ndarray
     rel_error: np.ndarray
+    period: float = 1e-3
+    min_decay: float = defaults.LOOP_MIN_DECAY
 
     @property
     def stable(self) -> bool:
         """True if the spectral radius is < 1 at every point."""
         return bool(np.all(self.rho < 1.0))
+
+    @property
+    def decay(self) -> np.ndarray:
+        """(P,) the slowest decay rate of the loop, -ln(rho) / h [1/s] (<= 0 if unstable)."""
+        with np.errstate(divide="ignore"):
+            return -np.log(self.rho) / self.period
+
+    @property
+    def passed(self) -> bool:
+        """True if every point is stable with a decay rate of at least :attr:`min_decay`.
+
+        ``stable`` alone accepts a mode that takes minutes to decay, which the nonlinear loop
+        can turn into a drift (the plain filter's 0.0035 1/s, docs/sensors.md sec. 9).
+        """
+        return self.stable and bool(np.all(self.decay >= self.min_decay))
 
     def get(self, output: str) -> np.ndarray:
         """RMS of one output of :data:`~.sampledrms.SAMPLED_OUTPUTS` per point [SI unit].
@@ -171,6 +195,9 @@ class SampledReport:
             "hinf": self.hinf.tolist(),
             "wk_acc": self.get("wk_acc").tolist(),
             "stable": self.stable,
+            "decay": self.decay.tolist(),
+            "min_decay": self.min_decay,
+            "passed": self.passed,
         }
 
 
@@ -188,6 +215,7 @@ def verify_sampled(  # long: the checks of every point, one after another, read 
     rate: float | None = None,
     hinf: bool = True,
     nodes: int = 6,
+    min_decay: float = defaults.LOOP_MIN_DECAY,
 ) -> SampledReport:
     """Spectral radius, swept H-infinity peak and Wk RMS of the sampled observer loop over the box.
 
@@ -206,13 +234,16 @@ def verify_sampled(  # long: the checks of every point, one after another, read 
     grid : int
         Also an n x n grid of the box (n >= 2; 0 or 1: the vertices only).
     estimator : Estimator, optional
-        The filter (default: :func:`~.estimator.kalman_estimator` of ``sensors`` on ``road``).
+        The filter (default: :func:`~.boxfilter.box_filter` of ``K`` and ``sensors`` on ``road``,
+        the one ``RigController.from_design`` builds).
     rate : float, optional
         The rate [Hz] for ``sensors=None`` (default 1 kHz); ignored otherwise.
     hinf : bool
         Also sweep the H-infinity peak (the slowest part).
     nodes : int
         Gauss-Legendre nodes over the period for the RMS [-].
+    min_decay : float
+        The slowest decay rate [1/s] :attr:`SampledReport.passed` asks at every point, >= 0.
 
     Returns
     -------
@@ -224,6 +255,7 @@ def verify_sampled(  # long: the checks of every point, one after another, read 
         If K does not have 5 entries, tau * rate is not whole, or the filter cannot be built
         (undetectable sensor set, a zero noise).
     """
+    min_decay = check_nonnegative("min_decay", min_decay)
     K = np.asarray(K, float).ravel()
     if K.shape != (5,) or not np.all(np.isfinite(K)):
         raise ValueError(f"K must be 5 finite numbers, got {K!r}")
@@ -232,7 +264,11 @@ def verify_sampled(  # long: the checks of every point, one after another, read 
         est = None
     else:
         timing = sensors
-        est = kalman_estimator(sensors, car, actuator, road) if estimator is None else estimator
+        est = (
+            box_filter(K, sensors, delay, car, actuator, road, uncertainty=uncertainty)[0]
+            if estimator is None
+            else estimator
+        )
         if est.sensors != sensors:
             raise ValueError("estimator was designed for other sensors than the ones given")
     d = timing.delay_samples(delay)
@@ -266,4 +302,6 @@ def verify_sampled(  # long: the checks of every point, one after another, read 
         hinf_freq=np.array(hf),
         sigma=np.array(sig),
         rel_error=np.array(err),
+        period=h,
+        min_decay=min_decay,
     )

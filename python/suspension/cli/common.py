@@ -467,6 +467,12 @@ def add_sensor_options(p: argparse.ArgumentParser) -> None:
         metavar="HZ",
         help="controller rate of --sensors [Hz], a whole divisor of 1/dt (default 1000)",
     )
+    p.add_argument(
+        "--allow-unverified",
+        action="store_true",
+        help="run a --sensors loop that fails its decay check over the mass box (docs/sensors.md sec. 9) "
+        "with a warning, instead of refusing it",
+    )
 
 
 def sensors_of(args: argparse.Namespace, master: bool) -> Any:

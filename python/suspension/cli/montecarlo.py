@@ -237,6 +237,7 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         threads=args.threads,
         progress=show_progress(args),
         sensors=sensors,
+        allow_unverified=args.allow_unverified,
     )
     print(r.summary())
     if args.csv:

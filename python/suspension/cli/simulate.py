@@ -199,6 +199,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
             decimate=args.decimate,
             progress=show_progress(args),
             sensors=sensors,
+            allow_unverified=args.allow_unverified,
         )
     except ValueError as e:
         raise UsageError(f"{PROG} simulate: error: {e}") from None

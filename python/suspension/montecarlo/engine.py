@@ -15,8 +15,8 @@ import numpy as np
 
 from .. import _core, defaults
 from ..controllers import MasterSlave, Passive, ValveCommand
+from ..observer import loop_controller
 from ..params import HydraulicActuator, QuarterCar
-from ..rig import loop_controller
 from ..roads import ISO8608_CLASSES, Bump, Iso8608, Profile, Road, from_string
 from ..stepping import check_step, steps_of
 from ..validation import check_int, check_nonnegative, check_positive
@@ -287,6 +287,7 @@ def _sensing(
     dt: float,
     seed: int,
     config: dict[str, Any],
+    allow_unverified: bool,
 ) -> Any:
     """The compiled loop's sensing of a batch (None: full state); records it in ``config`` (the manifest)."""
     if sensors is None:
@@ -296,7 +297,11 @@ def _sensing(
     delays = np.unique(inputs["delay"])
     if delays.size != 1:
         raise ValueError(f"sensors: every run must have the filter's one delay, got delays {delays[:5].tolist()} s")
-    rig = loop_controller(sensors, ctrl.K, float(delays[0]), car, act, road)
+    ms, mu = inputs["ms"], inputs["mu"]
+    corners = [(float(a), float(b)) for a in (ms.min(), ms.max()) for b in (mu.min(), mu.max())]
+    rig = loop_controller(
+        sensors, ctrl.K, float(delays[0]), car, act, road, allow_unverified=allow_unverified, points=corners, dt=dt
+    )
     config["sensors"] = rig.to_dict()  # absent without sensors: earlier manifests keep their hash
     return rig.core_sensing(dt, seed)
 
@@ -342,6 +347,7 @@ def monte_carlo(
     lanes: int | None = None,
     progress: bool = True,
     sensors: Any = None,
+    allow_unverified: bool = False,
 ) -> MonteCarloResult:
     """Run one closed-loop simulation per sample row in the compiled core (docs/montecarlo.md).
 
@@ -396,6 +402,9 @@ def monte_carlo(
         designed on ``car`` (the nominal plant; the rows' masses differ from it), run i's
         noise drawn from (seed, i) like its road. Every run must have the filter's delay.
         None: the full-state master.
+    allow_unverified : bool
+        Run a sensor loop that fails the decay check of ``observer.loop_controller`` (over the
+        box about ``car``) after a ``LoopWarning``, instead of refusing it.
 
     Returns
     -------
@@ -406,6 +415,8 @@ def monte_carlo(
     ValueError
         For any bad input (naming the row and column of a bad sample), or a
         results directory that belongs to another run.
+    LoopCheckError
+        For a sensor loop that fails its decay check (a ValueError too).
     """
     car = car or QuarterCar()
     act = actuator or HydraulicActuator()
@@ -426,7 +437,7 @@ def monte_carlo(
         road.check_run(n_steps, dt)
     config = _config(kind, ctrl, car, act, road, t_end, dt, n_steps, seed, zmax, force_limit)
     config["limits"] = limits
-    sensing = _sensing(sensors, ctrl, inputs, car, act, road, dt, seed, config)
+    sensing = _sensing(sensors, ctrl, inputs, car, act, road, dt, seed, config, allow_unverified)
     chash = config_hash(config, inputs)
     n_chunks = -(-n // chunk_size)
     manifest = _manifest(config, chash, n, chunk_size, n_chunks)
