@@ -14,7 +14,7 @@ PKG = Path(__file__).resolve().parents[1] / "python" / "suspension"
 
 #: Layers from the bottom: a module may import a module of another group only from a lower layer.
 LAYERS = [
-    {"_core", "defaults", "errors", "validation", "serialize", "threads", "plotting"},
+    {"_core", "_version", "defaults", "errors", "validation", "serialize", "threads", "plotting"},
     {"params", "files"},
     {"roads", "controllers", "sensors"},
     {"stepping"},
@@ -100,7 +100,9 @@ def test_imports_run_downward(mod):
         if g == "__init__" or tg == g or tg == "__init__" and target == "suspension" and not _names:
             continue
         if tg == "__init__":
-            # "from .. import __version__" is fine; anything else from the facade is not
+            # the facade imports every subpackage: nothing below it may import it, not even
+            # for __version__ (suspension._version holds that)
+            bad.append(f"line {line}: {mod} imports the package root ({', '.join(_names) or 'suspension'})")
             continue
         if LAYER[tg] >= LAYER[g]:
             bad.append(f"line {line}: {mod} ({g}, layer {LAYER[g]}) imports {target} ({tg}, layer {LAYER[tg]})")
@@ -237,3 +239,40 @@ def test_every_module_is_in_the_module_map():
         if p.name not in rows:
             missing.append("rust/" + p.name)
     assert not missing, f"not in docs/architecture.md's module map: {missing}"
+
+
+def test_the_version_is_one_string_in_the_lowest_layer():
+    # pyproject.toml is the independent reference; suspension._version must say the same,
+    # and no module below the facade may import the facade to read it (test_imports_run_downward)
+    import re
+
+    pyproject = (PKG.parents[1] / "pyproject.toml").read_text()
+    want = re.search(r'^version = "([^"]+)"', pyproject, re.M).group(1)
+    tree = ast.parse(MODULES["suspension._version"].read_text())
+    got = [n.value.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "__version__"]
+    assert got == [want]
+    root = ast.parse(MODULES["suspension"].read_text())
+    assert not [n for n in root.body if isinstance(n, ast.Assign) and n.targets[0].id == "__version__"]
+
+
+def _is_fixture(dec: ast.expr) -> bool:
+    node = dec.func if isinstance(dec, ast.Call) else dec
+    return (isinstance(node, ast.Attribute) and node.attr == "fixture") or (
+        isinstance(node, ast.Name) and node.id == "fixture"
+    )
+
+
+def test_no_helper_has_a_tests_name():
+    # pytest collects every top-level test_* function: a fixture or a helper that returns a
+    # value under such a name is counted as a pass that asserts nothing
+    bad = []
+    for p in sorted((PKG.parents[1] / "tests").glob("test_*.py")):
+        for node in ast.parse(p.read_text()).body:
+            if not isinstance(node, ast.FunctionDef) or not node.name.startswith("test"):
+                continue
+            returns = node.returns is not None and not (
+                isinstance(node.returns, ast.Constant) and node.returns.value is None
+            )
+            if any(_is_fixture(d) for d in node.decorator_list) or returns:
+                bad.append(f"{p.name}:{node.lineno} {node.name}")
+    assert not bad, f"helpers named like tests: {bad}"

@@ -59,7 +59,7 @@ def gamma_opt() -> float:
 
 
 @pytest.fixture(scope="module")
-def test_plant() -> sy.Plant:
+def generic_plant() -> sy.Plant:
     return sy.Plant.make(A_T, B2_T, B1_T, C1_T, D12_T)
 
 
@@ -72,20 +72,20 @@ def _check_generic(K, plant, tau, gamma):
     return h
 
 
-def test_brl_matches_riccati_optimum(gamma_opt, test_plant):
-    res = sy.lmi_design([test_plant], 0.0, method="brl", rtol=1e-4)
+def test_brl_matches_riccati_optimum(gamma_opt, generic_plant):
+    res = sy.lmi_design([generic_plant], 0.0, method="brl", rtol=1e-4)
     assert gamma_opt <= res["gamma"] <= gamma_opt * 1.01
-    h = _check_generic(res["K"], test_plant, 0.0, res["gamma"])
+    h = _check_generic(res["K"], generic_plant, 0.0, res["gamma"])
     assert h >= gamma_opt * (1 - 1e-6)  # no state feedback beats the optimum
 
 
-def test_delay_methods_tend_to_brl_from_above(gamma_opt, test_plant):
-    brl = sy.lmi_design([test_plant], 0.0, method="brl", rtol=1e-4)["gamma"]
+def test_delay_methods_tend_to_brl_from_above(gamma_opt, generic_plant):
+    brl = sy.lmi_design([generic_plant], 0.0, method="brl", rtol=1e-4)["gamma"]
     for method in ("seed", "wirtinger"):
         gs = []
         for tau in (0.1, 0.01, 0.001):
-            r = sy.lmi_design([test_plant], tau, method=method, rtol=1e-4)
-            _check_generic(r["K"], test_plant, tau, r["gamma"])
+            r = sy.lmi_design([generic_plant], tau, method=method, rtol=1e-4)
+            _check_generic(r["K"], generic_plant, tau, r["gamma"])
             gs.append(r["gamma"])
         assert all(g >= gamma_opt * (1 - 1e-4) for g in gs), (method, gs)
         assert gs[0] >= gs[1] * (1 - 1e-3) >= gs[2] * (1 - 2e-3), (method, gs)

@@ -303,7 +303,7 @@ class RigController:
         -------
         str
         """
-        from . import __version__
+        from ._version import __version__
 
         content = self.to_dict()
         env = {"format": FORMAT, "format_version": FORMAT_VERSION, "package_version": __version__}

@@ -262,7 +262,7 @@ def _config(
 
 
 def _manifest(config: dict[str, Any], chash: str, n: int, chunk_size: int, n_chunks: int) -> dict[str, Any]:
-    from .. import __version__
+    from .._version import __version__
 
     return {
         "format": FORMAT,

@@ -250,7 +250,7 @@ def save_design(d: MasterDesign, path: Any) -> None:
     path : str or os.PathLike
         The file.
     """
-    from .. import __version__
+    from .._version import __version__
 
     content = design_to_dict(d)
     envelope = {

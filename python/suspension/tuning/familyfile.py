@@ -52,7 +52,7 @@ def save_tradeoff(t: Tradeoff, path: Any) -> None:
     path : str or os.PathLike
         The file.
     """
-    from .. import __version__
+    from .._version import __version__
 
     d = t.as_dict()
     content = to_jsonable(
