@@ -216,19 +216,36 @@ def _ride(r: dict[str, Any]) -> list[str]:
             "",
             f"Trade-off family (sweep: 3σ {t['sweep'].replace('_', ' ')} bound; figure 12), on the tuned road:",
             "",
-            "| bound | γ [1/s] | median Wk RMS [m/s²] (× passive) | p99 deflection / zmax | p99 tire-load ratio |",
-            "|---|---|---|---|---|",
+            "| bound | γ [1/s] | median Wk RMS [m/s²] (× passive) | p99 deflection / zmax | p99 tire-load ratio "
+            "| nonlinear checks |",
+            "|---|---|---|---|---|---|",
         ]
         for m in t["members"]:
             p = m["point"]
             L.append(
                 f"| {m['value']:g} | {_fmt(m['gamma'])} | {_ratio(p['wk_median'], p['passive_wk_median'])} | "
-                f"{_fmt(p['deflection_p99'])} | {_fmt(p['tire_p99'])} |"
+                f"{_fmt(p['deflection_p99'])} | {_fmt(p['tire_p99'])} | {_checks_cell(m)} |"
             )
+        failed = [m for m in t["members"] if m.get("passed") is False]
+        if failed:
+            L += [
+                "",
+                f"FAILED: {len(failed)} of {len(t['members'])} members failed their nonlinear checks when the family "
+                "was tuned (certified and verified, but worse than the passive car on some runs): "
+                + "; ".join(f"{m['value']:g}: {'; '.join(m.get('failures') or ['failed'])}" for m in failed)
+                + ".",
+            ]
     bad = [k for k, v in rd["verified"].items() if not v["passed"]]
     if bad:
         L += ["", f"Left out: {', '.join(bad)} failed the verification in this run."]
     return L
+
+
+def _checks_cell(m: dict[str, Any]) -> str:
+    """The nonlinear-checks cell of a trade-off member: "passed", "**FAILED**: why", or "-" (not recorded)."""
+    if m.get("passed") is None:
+        return "-"
+    return "passed" if m["passed"] else "**FAILED**: " + "; ".join(m.get("failures") or ["failed"])
 
 
 def _figures(r: dict[str, Any]) -> list[str]:

@@ -354,7 +354,14 @@ def ride_json(ride: dict[str, Any], designs: list, runs: dict, passive: str, n_v
     out["tradeoff"] = {
         "sweep": t.sweep,
         "members": [
-            {"value": m.value, "K": m.design.K, "gamma": m.design.gamma, "point": m.point}
+            {
+                "value": m.value,
+                "K": m.design.K,
+                "gamma": m.design.gamma,
+                "point": m.point,
+                "passed": m.passed,
+                "failures": list(m.failures),
+            }
             for m in t.members
             if m.design is not None
         ],

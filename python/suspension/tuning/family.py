@@ -97,10 +97,31 @@ class FamilyMember:
     checks: tuple[CheckResult, ...] = ()
     point: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def failures(self) -> tuple[str, ...]:
+        """Why the member failed, one line per failed check ("C 20 m/s: 6 runs worse than passive"); () if it passed.
+
+        A member with no design fails with its ``error``.
+        """
+        if self.design is None:
+            return (f"no design: {self.error or 'the goals could not be met'}",)
+        return tuple(f"{_short(c.name)}: {'; '.join(c.failures) or 'failed'}" for c in self.checks if not c.passed)
+
+    @property
+    def passed(self) -> bool:
+        """True if the member has a design and every nonlinear check of it passed."""
+        return not self.failures
+
     def as_dict(self) -> dict[str, Any]:
         """The member as plain data (JSON)."""
         d = self.design
-        out: dict[str, Any] = {"value": self.value, "error": self.error, "point": dict(self.point)}
+        out: dict[str, Any] = {
+            "value": self.value,
+            "error": self.error,
+            "point": dict(self.point),
+            "passed": self.passed,
+            "failures": list(self.failures),
+        }
         if d is not None:
             rec = design_records(d.spec)
             out.update(
@@ -116,6 +137,11 @@ class FamilyMember:
                 checks=[c.as_dict() for c in self.checks],
             )
         return out
+
+
+def _short(check_name: str) -> str:
+    """ "ISO 8608 C at 20 m/s, 200 runs of 10 s (nonlinear)" -> "ISO 8608 C at 20 m/s"; "bump: ..." -> "bump"."""
+    return check_name.split(",")[0].split(":")[0].strip()
 
 
 @dataclass(frozen=True, eq=False)
