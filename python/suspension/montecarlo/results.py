@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from .. import defaults
+from ..units import unit_of
 from ..validation import check_finite, check_int
 
 __all__ = ["METRICS", "MonteCarloResult", "Summary", "wilson_interval", "clopper_pearson_interval"]
@@ -144,9 +145,10 @@ class Summary:
                     if k not in ("index", "value")
                 )
                 lines.append(f"      worst: run {w['index']} value {w['value']:.4g} ({par})")
-        lines.append("  percentiles:")
+        lines.append("  percentiles over the runs that did not diverge:")
         for m, ps in self.percentiles.items():
-            lines.append(f"    {m:<22} " + "  ".join(f"p{p:g}={v:.4g}" for p, v in ps.items()))
+            unit = f"[{unit_of(m)}]"
+            lines.append(f"    {m:<22} {unit:<12} " + "  ".join(f"p{p:g}={v:.4g}" for p, v in ps.items()))
         return "\n".join(lines)
 
 
