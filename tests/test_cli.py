@@ -111,8 +111,8 @@ def test_simulate_and_design_happy_paths(tmp_path):
     assert rc == 0, err
     d = json.loads((tmp_path / "d.json").read_text())["design"]
     assert len(d["K"]) == 5 and d["verification"]["passed"]
-    rc, out, err = run(["design", "--delay", "0.005", "--verify-grid", "0"], tmp_path)
-    assert rc == 1 and "InfeasibleDesignError" in err
+    rc, out, err = run(["design", "--method", "seed", "--delay", "0.005", "--verify-grid", "0"], tmp_path)
+    assert rc == 3 and "InfeasibleDesignError" in err
 
 
 def test_reproduce_with_config_prints_stages(tmp_path):

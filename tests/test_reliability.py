@@ -96,8 +96,10 @@ def test_a_full_disk_is_one_line_naming_the_file_and_leaves_no_partial_file(tmp_
 
 
 def test_exit_codes_and_debug(tmp_path):
-    rc, _, err = run(["design", "--delay", "0.005", "--verify-grid", "0"], tmp_path)  # seed method: infeasible
-    assert rc == 1 and "InfeasibleDesignError" in err
+    rc, _, err = run(
+        ["design", "--method", "seed", "--delay", "0.005", "--verify-grid", "0"], tmp_path
+    )  # seed method: infeasible
+    assert rc == 3 and "InfeasibleDesignError" in err
     no_traceback(err)
     rc, _, err = run(["simulate", "--controller", "passive", "--dt", "1.0", "--debug"], tmp_path)
     assert rc == 2 and "Traceback" in err and "too coarse" in err
@@ -237,7 +239,20 @@ def test_threads_are_capped(tmp_path):
 
 
 # ---------------------------------------------------------------- 5. the results directory
-WRITER = ["montecarlo", "--n", "3000", "--t-end", "5", "--chunk-size", "50", "--threads", "1", "--quiet"]
+WRITER = [
+    "montecarlo",
+    "--n",
+    "3000",
+    "--t-end",
+    "5",
+    "--delay",
+    "0",
+    "--chunk-size",
+    "50",
+    "--threads",
+    "1",
+    "--quiet",
+]
 
 
 def _writer(out, extra=()):
@@ -257,8 +272,10 @@ def test_two_writers_one_is_refused_and_the_results_are_intact(tmp_path):
     _, err2 = second.communicate(timeout=120)
     assert second.returncode == 2, err2
     assert f"in use by process {first.pid}" in error_line(err2)
-    _, err1 = first.communicate(timeout=600)
-    assert first.returncode == 0, err1
+    out1, err1 = first.communicate(timeout=600)
+    # the delay-free design asks more than the actuator's force on most bump runs: a failed limit
+    assert first.returncode == 3, err1
+    assert "of 3000 runs exceeded a limit: force ratio > 1" in out1
     got = mc.load(out)
     # intact: every chunk reads back and equals the same runs done in one process, in memory
     ref = mc.monte_carlo(
@@ -269,6 +286,8 @@ def test_two_writers_one_is_refused_and_the_results_are_intact(tmp_path):
     )
     for k in mc.METRICS:
         np.testing.assert_array_equal(got.metrics[k], ref.metrics[k], err_msg=k)
+    over = int((ref.metrics["max_force_ratio"] > 1).sum())
+    assert f"\n{over} of 3000 runs exceeded a limit: force ratio > 1\n" in out1
 
 
 def test_resume_refuses_a_directory_it_cannot_read_back(tmp_path):
@@ -389,7 +408,7 @@ _val = st.one_of(
 
 @settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(_opt, _val), min_size=1, max_size=3))
-def test_random_cli_options_exit_0_or_2_without_traceback(tmp_path_factory, pairs):
+def test_random_cli_options_exit_0_2_or_3_without_traceback(tmp_path_factory, pairs):
     from suspension.cli import main
 
     argv = ["simulate", "--quiet", "--t-end", "0.05"]
@@ -401,7 +420,7 @@ def test_random_cli_options_exit_0_or_2_without_traceback(tmp_path_factory, pair
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         rc = main(argv)
-    assert rc in (0, 2), (argv, err.getvalue())
+    assert rc in (0, 2, 3), (argv, err.getvalue())  # 3: a run that diverged (e.g. --gain seed)
     assert "Traceback" not in err.getvalue()
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 
 import numpy as np
 import pytest
@@ -237,6 +238,32 @@ def test_the_ride_section_agrees_with_direct_monte_carlo_calls(repro):
 
     md = markdown(rep.report)
     assert "## 7. Ride against the passive car" in md and "| 0.24 |" in md and "fig12_ride_tradeoff.png" in md
+    # the member whose nonlinear checks failed when the family was tuned is marked, with the reason,
+    # read here from the shipped file's JSON; the others say "passed"
+    env = json.loads(open(TRADEOFF_FILE).read())
+    failed = {
+        m["value"]: [f for c in m["checks"] if not c["passed"] for f in c["failures"]]
+        for m in env["tradeoff"]["members"]
+        if not all(c["passed"] for c in m["checks"])
+    }
+    assert list(failed) == [0.19]
+    rows = [ln for ln in md.splitlines() if re.match(r"^\| 0\.(19|2[0-9]*) \|", ln)]
+    assert len(rows) == 8
+    for row in rows:
+        value = float(row.split("|")[1])
+        if value in failed:
+            assert "| **FAILED**: ISO 8608 C at 20 m/s: " + failed[value][0] in row
+            assert all(reason in row for reason in failed[value])
+        else:
+            assert row.endswith("| passed |"), row
+    assert "FAILED: 1 of 8 members failed their nonlinear checks" in md
+    # and `suspension reproduce` exits 3 for it (cli/reproduce.failures)
+    from suspension.cli.reproduce import failures
+
+    assert failures(rep.report) == [
+        "trade-off member tire load <= 0.19: ISO 8608 C at 20 m/s: 6 runs worse than passive; "
+        "ISO 8608 D at 10 m/s: 5 runs worse than passive; ISO 8608 C at 30 m/s: 7 runs worse than passive"
+    ]
 
 
 def test_adaptation_and_plot_helper(repro):

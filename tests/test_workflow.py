@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -28,7 +29,21 @@ def run(args, cwd, timeout=300):
 
 
 def metrics_of(out: str) -> dict[str, float]:
-    return {k.strip(): float(v) for k, v in (ln.split(" = ") for ln in out.splitlines() if " = " in ln)}
+    """The metrics ``suspension simulate`` printed ("peak_acc = 3.691 m/s^2"), as numbers; NaN for
+    "did not diverge" and "n/a"; ``samples`` is the count of steps the metrics are over."""
+    got = {}
+    for ln in out.splitlines():
+        m = re.match(r"^([a-z_0-9]+) = (.*)$", ln)
+        if not m:
+            continue
+        k, v = m.groups()
+        if k == "samples":
+            got[k] = float(re.search(r"steps of (\d+);", v).group(1))
+        elif v.startswith(("did not diverge", "n/a")):
+            got[k] = math.nan
+        else:
+            got[k] = float(v.split()[0])
+    return got
 
 
 @pytest.fixture(scope="module")
@@ -44,12 +59,15 @@ def test_design_file_round_trip_is_bit_identical(design2, tmp_path):
     e = s.load_design(path)
     assert np.array_equal(d.K, e.K) and e.gamma == d.gamma and e.delay == d.delay and e.method == "wirtinger"
     assert e.verification.passed and e.spec["car"] == d.spec["car"] and e.spec["uncertainty"] == d.spec["uncertainty"]
-    # simulate: the CLI with --design prints the metrics of the in-memory design, to the last digit
+    # simulate: the CLI with --design prints the metrics of the in-memory design, to its 4 digits
     rc, out, err = run(["simulate", "--design", str(path), "--delay", "0.002", "--t-end", "0.5", "--quiet"], tmp_path)
     assert rc == 0, err
     mem = s.simulate(controller=s.MasterSlave(d), t_end=0.5, delay=0.002, decimate=10).metrics.as_dict()
     got = metrics_of(out)
-    assert all((math.isnan(v) and math.isnan(got[k])) or got[k] == v for k, v in mem.items()), (got, mem)
+    assert all((math.isnan(v) and math.isnan(got[k])) or got[k] == float(f"{v:.4g}") for k, v in mem.items()), (
+        got,
+        mem,
+    )
     # montecarlo: --design gives the in-memory batch bit for bit
     rc, out, err = run(
         [
@@ -68,7 +86,8 @@ def test_design_file_round_trip_is_bit_identical(design2, tmp_path):
         ],
         tmp_path,
     )
-    assert rc == 0, err
+    # the 2 ms design asks more than the actuator's authority on some runs: a failed limit, status 3
+    assert rc == 3 and re.search(r"^\d of 6 runs exceeded a limit: force ratio > 1$", out, flags=re.M), (out, err)
     got_mc = mc.load(tmp_path / "mc")
     smp = {k: got_mc.inputs[k] for k in ("ms", "mu", "tau", "delay")}
     ref = mc.monte_carlo(d, smp, t_end=0.3, progress=False)
@@ -112,10 +131,11 @@ def test_the_defaults_run_a_certified_design_and_are_stable(tmp_path):
 
 def test_the_published_gain_stays_available_with_a_warning(tmp_path):
     rc, out, err = run(["simulate", "--gain", "seed", "--delay", "0.005", "--t-end", "0.5", "--quiet"], tmp_path)
-    assert rc == 0
+    assert rc == 3  # the run diverged: a result that failed its own checks
     assert "unstable at 5 ms" in err and "3.54 ms" in err
     # a diverged run says so and prints no blown-up metric as a result
-    assert out.startswith("diverged at t = ") and "max_valve" not in out
+    assert out.splitlines()[0].startswith("controller: master-slave, master: the seed's published K")
+    assert "\ndiverged at t = " in out and "max_valve" not in out
     rc, out, err = run(["simulate", "--gain", "seed", "--delay", "0.002", "--t-end", "0.5", "--quiet"], tmp_path)
     assert rc == 0 and "warning" not in err and "max_valve" in out
 

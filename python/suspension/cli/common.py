@@ -79,7 +79,8 @@ class Command:
     add_arguments : callable
         ``add_arguments(parser)`` declares the subcommand's options on its subparser.
     run : callable
-        ``run(args)`` does the work and returns the exit status (0 ok, 1 failed design or run).
+        ``run(args)`` does the work and returns the exit status (:mod:`suspension.cli.exits`: 0 passed, 3 failed its
+        own checks; bad input raises :class:`UsageError`, 2).
     description : str
         Longer text of the subcommand's ``--help`` (default: ``help``).
     """

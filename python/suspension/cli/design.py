@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from .. import defaults
+from . import exits
 from .common import PROG, Command, UsageError, add_common, nonneg_float, nonneg_int, pos_float, stage, writable_file
 
 __all__ = ["COMMAND"]
@@ -14,10 +15,11 @@ __all__ = ["COMMAND"]
 def _design_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--method",
-        default="seed",
+        default="wirtinger",
         choices=["seed", "wirtinger", "direct", "brl"],
-        help="synthesis method: seed (Theorem 2, corrected), wirtinger (less conservative LMI), "
-        "direct (structured search, no certificate), brl (delay-free) (default: seed)",
+        help="synthesis method: wirtinger (less conservative LMI, certifies the seed's 5 ms), seed (Theorem 2, "
+        "corrected; certifies up to about 2.6 ms), direct (structured search, no certificate), brl (delay-free) "
+        "(default: wirtinger)",
     )
     p.add_argument(
         "--delay", type=nonneg_float, default=defaults.DELAY, metavar="S", help="input delay tau [s] (seed: 0.005)"
@@ -108,13 +110,19 @@ def _design_run(args: argparse.Namespace) -> int:
             )
     except (InfeasibleDesignError, DesignVerificationError, SolverError) as e:
         print(f"{PROG} design: {type(e).__name__}: {str(e).splitlines()[0]}", file=sys.stderr)
-        return 1
+        if isinstance(e, InfeasibleDesignError) and args.method != "wirtinger":
+            print(
+                f"{PROG} design: hint: --method wirtinger is less conservative than {args.method} and certifies "
+                "longer delays (the seed's 5 ms among them)",
+                file=sys.stderr,
+            )
+        return exits.INTERNAL if isinstance(e, SolverError) else exits.FAILED
     print(d.summary())
     print("K = [" + ", ".join(f"{v:.6g}" for v in d.K) + "]")
     if args.json_out:
         d.save(args.json_out)
         say(f"wrote {args.json_out}")
-    return 0
+    return exits.OK
 
 
 COMMAND = Command(

@@ -5,9 +5,13 @@ subcommand's long option names with underscores (``t_end = 0.5``), either at
 the top level or in a table named after the subcommand (``[reproduce]``).
 The command line wins over the file, the file over the defaults (the seed's).
 
-Bad options (an unknown config key, a negative delay, an output path that
-cannot be written, ...) exit with status 2 and one line on stderr; a design
-that cannot be certified exits with status 1.
+Exit statuses, one scheme for every subcommand (:mod:`suspension.cli.exits`,
+docs/reliability.md "Exit codes"): 0 a result that passed its checks; 2 bad
+input (an unknown config key, a negative delay, an output path that cannot be
+written, ...), with one line on stderr; 3 a result that failed its own checks
+(a diverged run, a failed trade-off member, a design with no certificate or a
+failed verification); 1 only an internal error (a bug, a failed solver, a full
+disk); 130 Ctrl-C.
 
 Adding a subcommand: a module in this package that defines ``COMMAND`` (a
 :class:`~suspension.cli.common.Command`), listed in :data:`COMMANDS`. Library
@@ -24,8 +28,8 @@ import warnings
 from collections.abc import Sequence
 from typing import Any
 
-from ..errors import SuspensionError
-from . import design, montecarlo, reproduce, simulate, tradeoff
+from ..errors import DesignVerificationError, InfeasibleDesignError, SuspensionError
+from . import design, exits, montecarlo, reproduce, simulate, tradeoff
 from .common import PROG, Command, Parser, UsageError
 
 __all__ = ["main", "COMMANDS", "build_parser"]
@@ -49,19 +53,22 @@ def build_parser(commands: list[Command] | None = None) -> tuple[argparse.Argume
     subparsers : dict of str to (Command, argparse.ArgumentParser)
         Per subcommand name, the command and its subparser.
     """
-    from .. import __version__
+    from .._version import __version__
 
     parser = Parser(
         prog=PROG,
         description="Design, verify and simulate master-slave control of a hydraulic "
         "active suspension (after the seed paper, section IV).",
+        epilog=exits.EPILOG,
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     parser.add_argument("--debug", action="store_true", help="show the Python traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     subs = {}
     for c in commands if commands is not None else COMMANDS:
-        sp = sub.add_parser(c.name, help=c.help, description=getattr(c, "description", "") or c.help)
+        sp = sub.add_parser(
+            c.name, help=c.help, description=getattr(c, "description", "") or c.help, epilog=exits.EPILOG
+        )
         c.add_arguments(sp)
         subs[c.name] = (c, sp)
     return parser, subs
@@ -130,8 +137,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script.
 
     Every exception becomes one line on stderr and an exit status, never a traceback:
-    bad input (a usage error, a ValueError of a library check) exits 2, a failed design
-    or run (a SuspensionError, an OSError such as a full disk) 1, Ctrl-C 130.
+    bad input (a usage error, a ValueError of a library check) exits 2, a design with no
+    certificate or a failed verification 3 (like a subcommand's result that failed its
+    checks), an internal error (a failed solver, an OSError such as a full disk, a bug) 1,
+    Ctrl-C 130 (:mod:`suspension.cli.exits`).
 
     Parameters
     ----------
@@ -141,7 +150,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        The exit status: 0 ok, 1 failed design or run, 2 bad usage, 130 interrupted.
+        The exit status: 0 a result that passed, 2 bad input, 3 a result that failed its own
+        checks, 1 an internal error, 130 interrupted.
         ``--debug`` anywhere on the line also prints the traceback.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -168,7 +178,7 @@ def _run(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if not args.command:
         parser.print_help(sys.stderr)
-        return 2
+        return exits.USAGE
     cmd, sp = subs[args.command]
     if getattr(args, "config", None):
         sp.set_defaults(**_config_defaults(args.config, args.command, sp))
@@ -182,7 +192,7 @@ def _one_line(e: BaseException) -> str:
 
 
 def _exit_status(e: BaseException) -> int:
-    """One line on stderr and the exit status: 2 bad input, 1 a failed run, 130 Ctrl-C, 0 a closed pipe."""
+    """One line on stderr and the exit status: 2 bad input, 3 failed checks, 1 internal, 130 Ctrl-C, 0 a closed pipe."""
     if isinstance(e, BrokenPipeError):  # e.g. piped into `head`
         try:
             sys.stdout = open(os.devnull, "w")
@@ -191,19 +201,22 @@ def _exit_status(e: BaseException) -> int:
         return 0
     if isinstance(e, KeyboardInterrupt):
         print(f"{PROG}: interrupted{': ' + _one_line(e) if str(e) else ''}", file=sys.stderr)
-        return 130
+        return exits.INTERRUPTED
     if isinstance(e, UsageError):
         print(_one_line(e), file=sys.stderr)
-        return 2
+        return exits.USAGE
     if isinstance(e, ValueError):  # a library check on an option combination
         print(f"{PROG}: error: {_one_line(e)}", file=sys.stderr)
-        return 2
+        return exits.USAGE
+    if isinstance(e, (InfeasibleDesignError, DesignVerificationError)):  # the result failed its own checks
+        print(f"{PROG}: {type(e).__name__}: {_one_line(e)}", file=sys.stderr)
+        return exits.FAILED
     if isinstance(e, (SuspensionError, OSError, MemoryError)):
         print(f"{PROG}: {type(e).__name__}: {_one_line(e)}", file=sys.stderr)
-        return 1
+        return exits.INTERNAL
     print(
         f"{PROG}: internal error ({type(e).__name__}: {_one_line(e)}); run again with --debug for the "
         "traceback and please report it",
         file=sys.stderr,
     )
-    return 1
+    return exits.INTERNAL

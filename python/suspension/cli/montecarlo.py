@@ -7,6 +7,7 @@ import math
 from typing import Any
 
 from .. import defaults
+from . import exits
 from .common import (
     PROG,
     Command,
@@ -26,6 +27,7 @@ from .common import (
     writable_dir,
     writable_file,
 )
+from .conventions import add_speed_options, master_source, speed_of
 
 __all__ = ["COMMAND"]
 
@@ -46,19 +48,13 @@ def _run_options(p: argparse.ArgumentParser) -> None:
         metavar="ROAD",
         help="bump (the seed's 60 mm, 8 Hz bump), flat, or iso8608:<A..H> (default bump)",
     )
-    p.add_argument(
-        "--speed",
-        type=pos_float,
-        default=None,
-        metavar="M/S",
-        help="vehicle speed [m/s] on an ISO 8608 road (default 20) or over the bump (default the seed's 12.5)",
-    )
+    add_speed_options(p, "default 20 on an ISO 8608 road, the seed's 12.5 = 45 km/h over the bump")
     p.add_argument(
         "--delay",
         type=nonneg_float,
-        default=0.0,
+        default=defaults.DELAY,
         metavar="S",
-        help="input delay of every run [s], a multiple of --dt (default 0)",
+        help="input delay of every run [s], a multiple of --dt (seed: 0.005, as simulate and design)",
     )
     p.add_argument(
         "--delay-max",
@@ -203,17 +199,21 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
     if args.controller == "master-slave":
         dists["delay"] = _delays(args)
     road = roads.from_string(args.road)
+    speed = speed_of(args)
     if isinstance(road, roads.Iso8608):
-        road = roads.Iso8608(road.road_class, 20.0 if args.speed is None else args.speed, cutoff=road.cutoff)
-    elif isinstance(road, roads.Bump) and args.speed is not None:
-        road = road.at_speed(args.speed)
-    elif args.speed is not None:
+        road = roads.Iso8608(road.road_class, 20.0 if speed is None else speed, cutoff=road.cutoff)
+    elif isinstance(road, roads.Bump) and speed is not None:
+        road = road.at_speed(speed)
+    elif speed is not None:
         raise UsageError(
             f"{PROG} montecarlo: error: --speed is used by a bump or an ISO 8608 road, not by {args.road!r}"
         )
     ctl: Any = {"passive": "passive", "closed-valve": "closed_valve"}.get(args.controller)
+    master_line = f"controller: {args.controller}"
     if args.controller == "master-slave":
-        ctl = master_for(args, args.delay if args.delay_max is None else args.delay_max, say)
+        d_master = args.delay if args.delay_max is None else args.delay_max
+        ctl = master_for(args, d_master, say)
+        master_line += f", master: {master_source(args, d_master, ctl)}"
     samples = sample(args.n, dists, method=args.method, seed=args.seed)
     sensors = sensors_of(args, args.controller == "master-slave")
     executor = None
@@ -238,7 +238,9 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         progress=show_progress(args),
         sensors=sensors,
     )
-    print(r.summary())
+    print(master_line)
+    summary = r.summary()
+    print(summary)
     if args.csv:
         text = r.to_pandas().to_csv(index=False).encode()
         write_atomic(args.csv, lambda f: f.write(text), "CSV file")
@@ -248,7 +250,25 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         r.plot().savefig(buf, format="png", dpi=100)
         write_atomic(args.plot, lambda f: f.write(buf.getvalue()), "plot")
         say(f"wrote {args.plot}")
-    return 0
+    return _status(r, summary)
+
+
+def _status(r: Any, summary: Any) -> int:
+    """Exit status 3 if some runs diverged or exceeded a limit of the summary (a line says which), else 0.
+
+    A diverged run counts once, as diverged, not again under every limit it then exceeds.
+    """
+    k = int(r.diverged.sum())
+    lines = [f"{k} of {r.n} runs diverged"] if k else []
+    for name, c in summary.constraints.items():
+        if name != "diverged" and c["violations"] > k:
+            lines.append(f"{c['violations'] - k} of {r.n} runs exceeded a limit: {name}")
+    if not lines:
+        return exits.OK
+    for line in lines:
+        print(line)
+    print(f"the Monte Carlo failed its limits: exit status {exits.FAILED}")
+    return exits.FAILED
 
 
 COMMAND = Command(

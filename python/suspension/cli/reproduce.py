@@ -7,6 +7,7 @@ import os
 from collections.abc import Callable
 from typing import Any
 
+from . import exits
 from .common import (
     PROG,
     Command,
@@ -123,7 +124,44 @@ def _reproduce_run(args: argparse.Namespace) -> int:
             ours = f"{ours:.4g}"
         print(f"  {'agrees' if c['agrees'] else 'differs'}: {c['claim']}: seed {c['seed']}, ours {ours}")
     print(f"total {rep['timing']['total']:.1f} s")
-    return 0
+    failed = failures(rep)
+    for f in failed:
+        print(f"  FAILED: {f}")
+    if failed:
+        print(f"{len(failed)} results failed their own checks: exit status {exits.FAILED}")
+    return exits.FAILED if failed else exits.OK
+
+
+def failures(rep: dict[str, Any]) -> list[str]:
+    """What in a reproduction report failed its own checks (exit status 3), one line each.
+
+    A design whose verification failed, and a trade-off member of the ride section whose
+    nonlinear checks failed. That the seed's method cannot certify the spec delay is a finding
+    of the reproduction, not a failure.
+
+    Parameters
+    ----------
+    rep : dict
+        The report (report.json).
+
+    Returns
+    -------
+    list of str
+    """
+    out = [
+        f"design {d['name']} failed its verification"
+        for d in rep.get("designs", [])
+        if d.get("verification") is not None and not d["verification"].get("passed")
+    ]
+    ride = rep.get("ride") or {}
+    out += [f"{k} failed the verification" for k, v in (ride.get("verified") or {}).items() if not v.get("passed")]
+    sweep = ((ride.get("tradeoff") or {}).get("sweep") or "").replace("_", " ")
+    out += [
+        f"trade-off member {sweep} <= {m['value']:g}: {'; '.join(m.get('failures') or ['failed'])}"
+        for m in (ride.get("tradeoff") or {}).get("members", [])
+        if m.get("passed") is False
+    ]
+    return out
 
 
 COMMAND = Command(

@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from .. import defaults
+from . import exits
 from .common import (
     PROG,
     Command,
@@ -22,6 +23,7 @@ from .common import (
     stage,
     writable_file,
 )
+from .conventions import add_speed_options, master_source, speed_of
 
 __all__ = ["COMMAND"]
 
@@ -50,16 +52,9 @@ def _road_options(p: argparse.ArgumentParser) -> None:
         type=pos_float,
         default=None,
         metavar="HZ",
-        help="instead of --bump-length: the bump crossed in 1/f s at --speed-kmh [Hz]",
+        help="instead of --bump-length: the bump crossed in 1/f s at --speed [Hz]",
     )
-    p.add_argument(
-        "--speed-kmh",
-        dest="speed_kmh",
-        type=pos_float,
-        default=45.0,
-        metavar="KMH",
-        help="vehicle speed [km/h] (seed: 45)",
-    )
+    add_speed_options(p, "seed: 12.5 m/s = 45 km/h")
 
 
 def _simulate_args(p: argparse.ArgumentParser) -> None:
@@ -146,6 +141,61 @@ def _write_trajectory(path: str, r: Any) -> None:
     write_atomic(path, lambda f: f.write(buf.getvalue()), "trajectory file")
 
 
+#: What a metric is, when its name does not say it (printed after the value).
+_NOTES = {
+    "max_deflection_ratio": "of zmax",
+    "max_tire_ratio": "of the static tire load, (ms + mu) g",
+    "max_force_ratio": "of the force limit",
+    "w0_floor_steps": "steps that started with the valve in its no-flow region, where w0 is floored; "
+    "docs/model.md sec. 3",
+}
+
+
+def _metric_lines(m: Any, kept: int, decimate: int) -> list[str]:
+    """The metrics of a run that stayed bounded, one "name = value unit" line each, 4 significant digits.
+
+    A metric that does not apply to the controller (NaN) says so; ``samples`` counts the samples
+    kept in the trajectory (``--out``, ``--plot``) beside the steps the metrics are taken over.
+    """
+    import math
+
+    from ..units import unit_of
+
+    out = []
+    for k, v in m.as_dict().items():
+        if k == "diverged_at":
+            out.append(f"{k} = did not diverge")
+            continue
+        if k == "samples":
+            out.append(f"{k} = {kept} kept (one every {decimate} steps of {v}; the metrics are over every step)")
+            continue
+        if isinstance(v, float) and math.isnan(v):
+            out.append(f"{k} = n/a (does not apply to this controller)")
+            continue
+        unit = unit_of(k)
+        text = f"{v:d}" if isinstance(v, int) else f"{v:.4g}"
+        note = _NOTES.get(k)
+        out.append(f"{k} = {text}" + ("" if unit == "-" else f" {unit}") + (f" ({note})" if note else ""))
+    return out
+
+
+def _sensors_line(rig: Any, dt: float) -> str:
+    """What a --sensors run measured: the signals, their noise and bias, the rate, the filter."""
+    s = rig.sensors
+    from ..sensors import SIGNALS
+
+    sig = ", ".join(
+        f"{n} (noise RMS {v:.3g} {SIGNALS[n][1]}" + (f", bias {b:.3g} {SIGNALS[n][1]})" if b else ")")
+        for n, v, b in zip(s.signals, s.noise, s.bias)
+    )
+    steps = round(s.period / dt)
+    return (
+        f"sensors: {sig}; sampled and held at {s.rate:g} Hz (every {steps} steps of {dt:g} s); filter: the "
+        f"steady-state Kalman filter on the nominal car, u = K x_hat, delay {rig.delay_samples} samples; "
+        "the slave " + ("measures the piston velocity" if s.piston_velocity else "takes x_hat3 - x_hat4")
+    )
+
+
 def _sensors(args: argparse.Namespace, ctl: Any, delay: float) -> Any:
     """The RigController of --sensors/--rate (its filter on the nominal car), or None."""
     sensors = sensors_of(args, hasattr(ctl, "K"))
@@ -174,6 +224,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
 
     car = QuarterCar()
     ctl: Passive | ValveCommand | MasterSlave
+    master: Any = None
     say = stage(args)
     try:
         car = car.replace(ms=args.ms or car.ms, mu=args.mu or car.mu)
@@ -184,8 +235,11 @@ def _simulate_run(args: argparse.Namespace) -> int:
             ctl, delay = ValveCommand(0.0), 0.0
         else:
             delay = args.delay
-            ctl = MasterSlave(master_for(args, delay, say), h1=args.h1, gamma_tau=args.gamma_tau)
-        road = roads.bump(args.bump_height, args.bump_frequency, args.speed_kmh * defaults.KMH, length=args.bump_length)
+            master = master_for(args, delay, say)
+            ctl = MasterSlave(master, h1=args.h1, gamma_tau=args.gamma_tau)
+        speed = speed_of(args)
+        speed = defaults.BUMP_SPEED_KMH * defaults.KMH if speed is None else speed
+        road = roads.bump(args.bump_height, args.bump_frequency, speed, length=args.bump_length)
         sensors = _sensors(args, ctl, delay)
         say(f"simulating {args.controller} for {args.t_end:g} s at dt {args.dt:g} s, delay {delay * 1e3:g} ms")
         r = simulate(
@@ -202,14 +256,23 @@ def _simulate_run(args: argparse.Namespace) -> int:
         )
     except ValueError as e:
         raise UsageError(f"{PROG} simulate: error: {e}") from None
+    print(
+        f"controller: {args.controller}" + ("" if master is None else f", master: {master_source(args, delay, master)}")
+    )
+    if sensors is not None:
+        print(_sensors_line(sensors, args.dt))
+    print(
+        f"road: {road.height * 1e3:g} mm bump, {road.length:.4g} m long, at {road.speed:.4g} m/s "
+        f"({road.speed / defaults.KMH:.4g} km/h); delay {delay * 1e3:g} ms; {args.t_end:g} s at dt {args.dt:g} s"
+    )
     if r.diverged:
         print(
             f"diverged at t = {r.diverged_at:.4g} s: the closed loop is unstable, its state left every bound "
             "(no metrics are printed; --out and --plot keep the trajectory up to then)"
         )
     else:
-        for k, v in r.metrics.as_dict().items():
-            print(f"{k} = {v}")
+        for line in _metric_lines(r.metrics, kept=int(r.t.size), decimate=args.decimate):
+            print(line)
     if args.out:
         _write_trajectory(args.out, r)
         say(f"wrote {args.out}")
@@ -219,7 +282,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
         np.atleast_1d(ax).ravel()[0].figure.savefig(buf, format="png", dpi=110, bbox_inches="tight")
         write_atomic(args.plot, lambda f: f.write(buf.getvalue()), "plot")
         say(f"wrote {args.plot}")
-    return 0
+    return exits.FAILED if r.diverged else exits.OK
 
 
 COMMAND = Command(

@@ -6,6 +6,7 @@ import argparse
 import os
 
 from .. import defaults
+from . import exits
 from .common import PROG, Command, UsageError, add_common, nonneg_int, pos_float, pos_int, stage, writable_dir
 
 __all__ = ["COMMAND"]
@@ -137,19 +138,24 @@ def _tradeoff_run(args: argparse.Namespace) -> int:
     buf = io.BytesIO()
     res.plot().savefig(buf, format="png", dpi=110)
     write_atomic(png_path, lambda f: f.write(buf.getvalue()), "trade-off figure")
-    for m in ([res.comfort] if res.comfort is not None else []) + list(res.members):
+    every = ([res.comfort] if res.comfort is not None else []) + list(res.members)
+    for m in every:
         name = "comfort design" if m is res.comfort else f"{args.sweep} <= {m.value:g}"
         if m.design is None:
             print(f"{name}: no design: {m.error}")
             continue
-        pt, ok = m.point, all(c.passed for c in m.checks)
+        pt, failed = m.point, m.failures
         print(
             f"{name}: Wk median {pt['wk_median']:.4f} m/s^2 ({pt['median_ratio']:.3f} x passive), p99 deflection "
             f"{pt['deflection_p99']:.3f} zmax, p99 tire {pt['tire_p99']:.3f}, gamma {m.design.gamma:.4g}"
-            f"{'' if m.design.certificate else ' (not certified)'}, checks {'passed' if ok else 'FAILED'}"
+            f"{'' if m.design.certificate else ' (not certified)'}, "
+            + (f"checks FAILED: {'; '.join(failed)}" if failed else "checks passed")
         )
     print(f"wrote {json_path} and {png_path} ({res.seconds:.1f} s)")
-    return 0
+    bad = [m for m in every if not m.passed]
+    if bad:
+        print(f"{len(bad)} of {len(every)} designs failed: exit status {exits.FAILED}")
+    return exits.FAILED if bad else exits.OK
 
 
 COMMAND = Command(
