@@ -230,3 +230,4 @@ def test_reproduce_exits_3_when_a_member_failed(failed, monkeypatch, tmp_path, c
     out = capsys.readouterr().out
     assert rc == (3 if failed else 0)
     assert ("FAILED: trade-off member tire load <= 0.19: ISO 8608 C at 20 m/s: 6 runs worse" in out) == failed
+    assert ("\n1 result failed its own checks: exit status 3\n" in out) == failed

@@ -128,7 +128,11 @@ def _reproduce_run(args: argparse.Namespace) -> int:
     for f in failed:
         print(f"  FAILED: {f}")
     if failed:
-        print(f"{len(failed)} results failed their own checks: exit status {exits.FAILED}")
+        n = len(failed)
+        print(
+            f"{n} result{'s' if n > 1 else ''} failed {'their' if n > 1 else 'its'} own checks: "
+            f"exit status {exits.FAILED}"
+        )
     return exits.FAILED if failed else exits.OK
 
 
