@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..errors import SuspensionError
+from ..serialize import read_capped
 from . import design, montecarlo, reproduce, simulate, tradeoff
 from .common import PROG, Command, Parser, UsageError
 
@@ -73,12 +74,13 @@ def _load_toml(path: str) -> dict:
     except ModuleNotFoundError:  # Python < 3.11
         import tomli as tomllib  # type: ignore[no-redef, import-not-found, unused-ignore]
     try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise UsageError(f"{PROG}: error: config file {path!r} not found") from None
-    except OSError as e:
-        raise UsageError(f"{PROG}: error: cannot read config file {path!r}: {e.strerror or e}") from None
+        data = read_capped(path, "config file")  # /dev/zero or a runaway file: refused before reading it all
+    except ValueError as e:
+        raise UsageError(f"{PROG}: error: {e}") from None
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except RecursionError:
+        raise UsageError(f"{PROG}: error: config file {path!r} is nested too deeply to be read") from None
     except UnicodeDecodeError as e:
         raise UsageError(
             f"{PROG}: error: config file {path!r} is not UTF-8 text (TOML): {e.reason} at byte {e.start}"

@@ -19,6 +19,7 @@ import numpy as np
 from .. import defaults
 from ..errors import ResultsInUseError
 from ..files import check_output_dir, write_atomic
+from ..serialize import read_json_file
 from .results import METRICS, MonteCarloResult
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "Store", "load"]
@@ -66,8 +67,7 @@ def _read_manifest(path: str) -> dict[str, Any]:
     if not os.path.exists(mpath):
         raise ValueError(f"results directory {path!r} is not empty and has no manifest.json: refusing to write into it")
     try:
-        with open(mpath, encoding="utf-8") as f:
-            old = json.load(f)
+        old = read_json_file(mpath, "manifest", finite=False)  # size capped, finite numbers, bounded nesting
     except (OSError, ValueError) as e:
         raise ValueError(f"results directory {path!r}: manifest.json is corrupt ({e})") from None
     if not isinstance(old, dict) or old.get("format") != FORMAT:
@@ -279,13 +279,12 @@ def load(path: str | os.PathLike, valve_limit: float | None = None) -> MonteCarl
     """
     path = os.fspath(path)
     try:
-        with open(os.path.join(path, "manifest.json")) as f:
-            man = json.load(f)
+        man = read_json_file(os.path.join(path, "manifest.json"), "manifest", finite=False)
         with np.load(os.path.join(path, "inputs.npz"), allow_pickle=False) as z:
             inputs = {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile) as e:
         raise ValueError(f"{path!r} is not a readable Monte-Carlo results directory ({e})") from None
-    if man.get("format") != FORMAT:
+    if not isinstance(man, dict) or man.get("format") != FORMAT:
         raise ValueError(f"{path!r}: manifest.json is not a {FORMAT} manifest")
     st = Store.__new__(Store)
     st.path, st.manifest = path, man

@@ -88,7 +88,7 @@ def _member(d: dict[str, Any] | None, path: str, verify: bool) -> FamilyMember |
         return None
     design: MasterDesign | None = None
     if d.get("design") is not None:
-        design = design_from_dict(d["design"])
+        design = design_from_dict(d["design"], f"trade-off file {path!r}, a design")
         if verify:
             verify_loaded(design, path)
     checks = tuple(
@@ -124,6 +124,15 @@ def load_tradeoff(path: Any, *, verify: bool = True) -> Tradeoff:
     """
     p = os.fspath(path)
     c = _read(p)
+    try:
+        return _tradeoff(c, p, verify)
+    except (KeyError, TypeError, AttributeError, IndexError) as e:  # a field missing or of another type
+        raise ValueError(
+            f"trade-off file {p!r} lacks a field or holds a wrong type ({type(e).__name__}: {e})"
+        ) from None
+
+
+def _tradeoff(c: dict[str, Any], p: str, verify: bool) -> Tradeoff:
     members = tuple(m for m in (_member(d, p, verify) for d in c["members"]) if m is not None)
     r = c["road"]
     road = RoadCheck(r["road_class"], float(r["speed"]), int(r["runs"]), float(r["t_end"]), seed=int(r["seed"]))
