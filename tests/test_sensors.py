@@ -94,7 +94,7 @@ def test_bad_sensors(kwargs, match):
 
 def test_rate_and_delay_must_be_whole():
     assert Sensors(rate=1000.0).steps_per_sample(1e-4) == 10
-    with pytest.raises(ValueError, match=r"Sensors.rate = 3000.0 Hz is not a whole multiple of 1/dt"):
+    with pytest.raises(ValueError, match=r"Sensors.rate = 3000.0 Hz: its period .* is not a whole number of"):
         Sensors(rate=3000.0).steps_per_sample(1e-4)
     assert Sensors().delay_samples(0.005) == 5
     with pytest.raises(ValueError, match=r"delay = 0.0055 s is 5.5 sampling periods"):

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
@@ -27,10 +26,11 @@ import numpy as np
 from . import _core, defaults
 from .files import write_text
 from .params import HydraulicActuator, QuarterCar
-from .sensors import SIGNALS, Sensors
-from .serialize import checksum, open_envelope
+from .sensors import SIGNALS, Sensors, check_sample
+from .serialize import checksum, open_envelope, parse_json, read_capped
+from .validation import real_array
 
-__all__ = ["RigController", "load_rig", "loop_controller", "sensor_noise", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["RigController", "load_rig", "check_loop", "loop_controller", "sensor_noise", "FORMAT", "FORMAT_VERSION"]
 
 #: The ``format`` entry of a rig controller file.
 FORMAT = "suspension-rig"
@@ -38,16 +38,16 @@ FORMAT = "suspension-rig"
 FORMAT_VERSION = 1
 
 _MATRICES = ("Ad", "Bd", "C", "D", "L")
-#: Types of y that go to the compiled step directly.
-_SEQUENCES = frozenset({np.ndarray, list, tuple})
+#: The largest spectral radius of a loaded rig's nominal sampled loop (stable: < 1) [-].
+MAX_LOOP_RADIUS = 1.0 - 1e-9
 
 
 def _array(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
     """A read-only float copy of ``value`` of the given shape (a vector may come as a column)."""
     try:
-        a = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"RigController.{name} must be an array of floats, got {value!r}") from None
+        a = np.array(real_array(f"RigController.{name}", value, ndim=2), dtype=float)  # no bool, str, complex
+    except ValueError:
+        raise ValueError(f"RigController.{name} must be an array of real numbers, got {value!r:.120}") from None
     if a.shape != shape and a.size == int(np.prod(shape)) and len(shape) == 1:
         a = a.reshape(shape)
     if a.shape != shape:
@@ -146,8 +146,9 @@ class RigController:
             Input delay [s]; default the design's, else ``defaults.DELAY`` (5 ms).
         car, actuator : QuarterCar, HydraulicActuator
             The nominal plant of the filter.
-        road : analysis.RoadSpectrum, optional
-            The road whose level is the filter's process noise (default ISO C at 20 m/s).
+        road : analysis.RoadSpectrum or roads.Iso8608, optional
+            The road whose level is the filter's process noise (default ISO C at 20 m/s); an
+            ``Iso8608`` road is taken as its spectrum (class, speed, cut-off).
         q_scale, r_scale, input_noise : float
             The filter's weights (``analysis.kalman_estimator``).
 
@@ -159,8 +160,8 @@ class RigController:
         ------
         ValueError
             For an unknown sensor, a gain that is not 5 finite numbers, a delay that is not a
-            whole number of periods, or a filter that cannot be designed (zero noise,
-            undetectable state).
+            whole number of periods, a road that is neither a RoadSpectrum nor an Iso8608, or a
+            filter that cannot be designed (zero noise, undetectable state).
         """
         from .analysis import RoadSpectrum, kalman_estimator
 
@@ -169,8 +170,12 @@ class RigController:
         K = getattr(design_or_K, "K", design_or_K)
         if delay is None:
             delay = float(getattr(design_or_K, "delay", defaults.DELAY))
+        if road is None:
+            road = RoadSpectrum()
+        elif not isinstance(road, RoadSpectrum):
+            road = _spectrum_of(road)
         est = kalman_estimator(
-            sensors, car, actuator, RoadSpectrum() if road is None else road,
+            sensors, car, actuator, road,
             q_scale=q_scale, r_scale=r_scale, input_noise=input_noise,
         )  # fmt: skip
         return cls(K=K, sensors=sensors, delay=delay, Ad=est.Ad, Bd=est.Bd, C=est.C, D=est.D, L=est.L)
@@ -223,23 +228,14 @@ class RigController:
         Raises
         ------
         ValueError
-            If y has the wrong length, a non-finite value, or (a mapping) names an unknown
-            or missing signal, or flow_range is not finite with lo <= hi; the state is
-            then unchanged.
+            If y has the wrong length, a value that is not a real number (a bool, a string,
+            bytes), not finite or outside the signal's physical range
+            (``sensors.SIGNAL_RANGE``, docs/sensors.md sec. 7), or (a mapping) names an
+            unknown or missing signal, or flow_range is not finite with lo <= hi; the state
+            is then unchanged. An overflow inside the filter (only reachable with extreme
+            matrices) leaves the state non-finite: :meth:`reset` recovers the controller.
         """
-        if type(y) not in _SEQUENCES and isinstance(y, Mapping):  # the ABC check only off the fast path
-            y = self._ordered(y)
-        return self._ctrl.step(y, flow_range)
-
-    def _ordered(self, y: Mapping[str, Any]) -> list[float]:
-        sig = self.sensors.signals
-        unknown = sorted(set(y) - set(sig))
-        if unknown:
-            raise ValueError(f"y names signals not in the controller's sensors {list(sig)}: {unknown}")
-        missing = [s for s in sig if s not in y]
-        if missing:
-            raise ValueError(f"y lacks the signals {missing} of the controller's sensors {list(sig)}")
-        return [float(y[s]) for s in sig]
+        return self._ctrl.step(check_sample(self.sensors.signals, y), flow_range)
 
     def core_sensing(self, dt: float, seed: int = 0) -> SimpleNamespace:
         """What the compiled closed loop reads of this controller (rust/sensing.rs).
@@ -302,9 +298,16 @@ class RigController:
         Returns
         -------
         str
+
+        Raises
+        ------
+        ValueError
+            If the sampled loop at the nominal masses is not stable (:func:`check_loop`):
+            :func:`load_rig` would refuse the file.
         """
         from . import __version__
 
+        check_loop(self, "RigController.to_json", _WRITE_HINT)
         content = self.to_dict()
         env = {"format": FORMAT, "format_version": FORMAT_VERSION, "package_version": __version__}
         env.update(sha256=checksum(content), rig=content)
@@ -331,10 +334,7 @@ class RigController:
             If it is not a rig controller, of a newer format version, changed after it was
             written, or holds a field of a wrong type, shape or value.
         """
-        try:
-            env = json.loads(text)
-        except ValueError as e:
-            raise ValueError(f"{source} is not readable JSON ({e})") from None
+        env = parse_json(text, source)
         hint = ": write it again from the controller, or restore the original"
         c = open_envelope(env, FORMAT, FORMAT_VERSION, "rig", source=source, kind="rig controller", hint=hint)
         try:
@@ -344,8 +344,11 @@ class RigController:
             agree = ctrl.delay_samples == c["delay_samples"] and ctrl.sensors.rate == c["rate"]
         except (KeyError, TypeError) as e:
             raise ValueError(f"{source} lacks a field or holds a wrong type ({e})") from None
+        except ValueError as e:  # a field of a wrong type, shape or value
+            raise ValueError(f"{source}: {e}") from None
         if not agree:
             raise ValueError(f"{source}: its delay_samples or rate disagree with its delay and sensors")
+        check_loop(ctrl, source)
         return ctrl
 
     def save(self, path: Any) -> None:
@@ -378,14 +381,46 @@ def load_rig(path: Any) -> RigController:
         If the file is missing or unreadable, or as :meth:`RigController.from_json`.
     """
     p = os.fspath(path)
+    source = f"rig controller file {p!r}"
     try:
-        with open(p, encoding="utf-8") as f:
-            text = f.read()
-    except FileNotFoundError:
-        raise ValueError(f"rig controller file {p!r} not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ValueError(f"rig controller file {p!r} is not readable ({e})") from None
-    return RigController.from_json(text, source=f"rig controller file {p!r}")
+        text = read_capped(p, "rig controller file").decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{source} is not readable ({e})") from None
+    return RigController.from_json(text, source=source)
+
+
+_LOAD_HINT = "its gain, filter or model were changed; write it again from the controller"
+_WRITE_HINT = "its gain does not stabilise the filter's nominal plant at this delay and rate; it is not written"
+
+
+def check_loop(ctrl: RigController, source: str, hint: str = _LOAD_HINT) -> None:
+    """Refuse a rig controller whose nominal sampled loop is not stable (a loaded file's re-check).
+
+    The loop of plant, filter and delayed held master (``analysis.sampled``) with the filter's
+    own model (Ad, Bd, C, D: the plant at the nominal masses) as the plant: a filter gain
+    or a model changed by hand (L 10^6 times too large, Ad = 10 I) makes it unstable.
+
+    Parameters
+    ----------
+    ctrl : RigController
+        The controller read.
+    source : str
+        What to call it in the error (the file).
+    hint : str
+        What to do, at the end of the error.
+
+    Raises
+    ------
+    ValueError
+        If the loop's spectral radius is not below 1 (the message gives it).
+    """
+    from .analysis.sampled import nominal_loop_radius
+
+    rho = nominal_loop_radius(ctrl.K, ctrl, ctrl.delay_samples)
+    if not rho < MAX_LOOP_RADIUS:
+        raise ValueError(
+            f"{source}: its sampled loop at the nominal masses is not stable (spectral radius {rho:.6g} >= 1): {hint}"
+        )
 
 
 def loop_controller(
@@ -441,6 +476,19 @@ def loop_controller(
 
         spectrum = RoadSpectrum(road.road_class, road.speed)
     return RigController.from_design(K, sensors, delay, car=car, actuator=actuator, road=spectrum)
+
+
+def _spectrum_of(road: Any) -> Any:
+    """The ``analysis.RoadSpectrum`` of an ``roads.Iso8608`` road, else a ValueError naming the types wanted."""
+    from .analysis import RoadSpectrum
+    from .roads import Iso8608
+
+    if not isinstance(road, Iso8608):
+        raise ValueError(
+            f"road must be an analysis.RoadSpectrum or a roads.Iso8608 (the filter's process noise), "
+            f"got {type(road).__name__} {road!r:.80}"
+        )
+    return RoadSpectrum(road.road_class, road.speed, road.cutoff)
 
 
 def sensor_noise(sensors: Sensors, seed: int = 0, run_index: int = 0) -> _core.SensorNoise:

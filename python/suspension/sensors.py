@@ -12,6 +12,7 @@ below ``analysis``.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ from . import defaults
 from .params import HydraulicActuator
 from .validation import check_finite, check_int, check_positive
 
-__all__ = ["SIGNALS", "DEFAULT_NOISE", "DEFAULT_SIGNALS", "Sensors"]
+__all__ = ["SIGNALS", "SIGNAL_RANGE", "DEFAULT_NOISE", "DEFAULT_SIGNALS", "Sensors", "check_sample"]
 
 #: The signals a sensor set may contain, with what each measures and its SI unit.
 SIGNALS: dict[str, tuple[str, str]] = {
@@ -30,6 +31,18 @@ SIGNALS: dict[str, tuple[str, str]] = {
     "wheel_acc": ("wheel acceleration d2xw/dt2", "m/s^2"),
     "pressure": ("load pressure P_L = x5 / eta", "Pa"),
     "spool": ("valve spool position x6", "m"),
+}
+#: The physical range of each signal [its SI unit]: a sample y with |y| above it is refused by
+#: ``RigController.step`` before it enters the filter (docs/sensors.md sec. 7), and a noise RMS or a
+#: bias above it by :class:`Sensors`. Each is orders of magnitude beyond the seed's car (deflection
+#: limit zmax = 0.1 m, accelerations of a few g, supply pressure 10.3 MPa, spool travel 1 mm) and
+#: far below where the filter's arithmetic would overflow.
+SIGNAL_RANGE: dict[str, float] = {
+    "deflection": 1.0,
+    "body_acc": 1000.0,
+    "wheel_acc": 1000.0,
+    "pressure": 1e9,
+    "spool": 1.0,
 }
 #: Default noise RMS per signal [SI unit of the signal] (docs/model.md Table 2).
 DEFAULT_NOISE: dict[str, float] = dict(defaults.SENSOR_NOISE)
@@ -62,7 +75,92 @@ def _per_signal(field: str, value: Any, signals: tuple[str, ...], default: Mappi
         if len(value) != len(signals):
             raise ValueError(f"Sensors.{field} has {len(value)} entries for {len(signals)} signals {list(signals)}")
         raw = list(value)
-    return tuple(check_finite(f"Sensors.{field}[{s!r}]", v) for s, v in zip(signals, raw))
+    out = tuple(check_finite(f"Sensors.{field}[{s!r}]", v) for s, v in zip(signals, raw))
+    for s, v in zip(signals, out):
+        if abs(v) > SIGNAL_RANGE[s]:
+            unit = SIGNALS[s][1]
+            raise ValueError(
+                f"Sensors.{field}[{s!r}] = {v!r} {unit} is beyond the signal's range +-{SIGNAL_RANGE[s]:g} {unit} "
+                "(SIGNAL_RANGE)"
+            )
+    return out
+
+
+def _sample_value(name: str, v: Any, signal: str, lim: float) -> float:
+    """One measurement as a float: a real number (never a bool or a string) within +-lim, else a ValueError."""
+    try:
+        x = check_finite(name, v)
+    except ValueError as e:
+        raise ValueError(f"{e} (signal {signal!r})") from None
+    if not -lim <= x <= lim:
+        unit = SIGNALS[signal][1]
+        raise ValueError(
+            f"{name} = {v!r} {unit} is outside the physical range of {signal!r}, |y| <= {lim:g} {unit} "
+            "(sensors.SIGNAL_RANGE): a faulty sensor or a unit error"
+        )
+    return x
+
+
+def _ordered(signals: tuple[str, ...], y: Mapping[str, Any]) -> list[float]:
+    """A sample given by signal name, in the order of ``signals`` (every signal once), checked."""
+    unknown = sorted(set(y) - set(signals), key=str)
+    if unknown:
+        raise ValueError(f"y names signals not in the controller's sensors {list(signals)}: {unknown}")
+    missing = [s for s in signals if s not in y]
+    if missing:
+        raise ValueError(f"y lacks the signals {missing} of the controller's sensors {list(signals)}")
+    return [_sample_value(f"y[{s!r}]", y[s], s, SIGNAL_RANGE[s]) for s in signals]
+
+
+def check_sample(signals: tuple[str, ...], y: Any) -> list[float]:
+    """One sample of the signals as floats: real numbers within each signal's range, else a ValueError.
+
+    Parameters
+    ----------
+    signals : tuple of str
+        The signals, in the order of ``y``.
+    y : sequence, numpy.ndarray or mapping
+        One value per signal [each signal's SI unit], in order or by signal name (every
+        signal once); a bool, a string or bytes (as a whole or as an element) is refused,
+        never converted.
+
+    Returns
+    -------
+    list of float
+
+    Raises
+    ------
+    ValueError
+        Naming the element (``y[i]`` or ``y['name']``), its signal and the range, for a value
+        that is not a real number, not finite or beyond the range (:data:`SIGNAL_RANGE`); for
+        a y of the wrong length; for a mapping with an unknown or a missing signal.
+    """
+    t = type(y)
+    if t is list or t is tuple:  # the common cases first: one type test, no ABC check
+        items = list(y)
+    elif getattr(y, "ndim", None) == 1 and hasattr(y, "tolist"):  # a numpy vector: its elements as Python numbers
+        items = y.tolist()
+    elif isinstance(y, Mapping):
+        return _ordered(signals, y)
+    elif isinstance(y, (str, bytes, bytearray, memoryview)) or not hasattr(y, "__len__"):
+        raise ValueError(f"y must be a sequence of {len(signals)} numbers {list(signals)}, got {y!r:.80}")
+    elif hasattr(y, "ndim"):
+        raise ValueError(f"y must be one sample of {len(signals)} numbers {list(signals)}, got shape {y.shape}")
+    else:
+        items = list(y)
+    lims = _limits(signals)
+    if len(items) != len(lims):
+        raise ValueError(f"y must have {len(signals)} values (one per sensor {list(signals)}), got {len(items)}")
+    for i, (v, lim) in enumerate(zip(items, lims)):
+        if type(v) is not float or not -lim <= v <= lim:  # a float in range (the common case) passes as it is
+            items[i] = _sample_value(f"y[{i}]", v, signals[i], lim)
+    return items
+
+
+@functools.lru_cache(maxsize=64)
+def _limits(signals: tuple[str, ...]) -> tuple[float, ...]:
+    """The physical range of each signal of a set, in its order [each signal's SI unit]."""
+    return tuple(SIGNAL_RANGE[s] for s in signals)
 
 
 @dataclass(frozen=True)
@@ -91,7 +189,9 @@ class Sensors:
     ------
     ValueError
         For an unknown or repeated signal (the message lists the known ones), an empty set,
-        a negative or non-finite noise, a non-finite bias or a rate that is not finite and > 0.
+        a negative or non-finite noise, a non-finite bias, a noise RMS or a bias beyond the
+        signal's range (:data:`SIGNAL_RANGE`, e.g. 1 m for the deflection), or a rate that is not
+        finite and > 0.
     """
 
     signals: tuple[str, ...] = DEFAULT_SIGNALS
@@ -166,15 +266,15 @@ class Sensors:
         Raises
         ------
         ValueError
-            If the period 1/rate is not a whole multiple of dt (relative tolerance 1e-9).
+            If the period 1/rate is not a whole number of steps dt (relative tolerance 1e-9).
         """
         dt = check_positive("dt", dt)
         m = self.period / dt
         n = round(m)
         if n < 1 or abs(m - n) > 1e-9 * max(m, 1.0):
             raise ValueError(
-                f"Sensors.rate = {self.rate!r} Hz is not a whole multiple of 1/dt: its period {self.period!r} s "
-                f"is {m!r} steps of dt = {dt!r} s (use a rate of 1/(n dt) Hz for a whole n)"
+                f"Sensors.rate = {self.rate!r} Hz: its period {self.period!r} s is not a whole number of "
+                f"dt = {dt!r} s steps ({m!r} steps; use a rate of 1/(n dt) Hz for a whole n >= 1)"
             )
         return n
 

@@ -16,12 +16,32 @@ system exactly. ``estimator=None`` is the sampled full-state master u_k = K x_k.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-from .estimator import Estimator, discretize
+from .estimator import discretize
 
-__all__ = ["DiscreteLoop", "loop_matrices", "spectral_radius"]
+__all__ = ["DiscreteLoop", "FilterMatrices", "loop_matrices", "spectral_radius", "nominal_loop_radius"]
+
+
+class FilterMatrices(Protocol):
+    """What :func:`loop_matrices` reads of a filter: an ``Estimator`` or a rig controller's matrices."""
+
+    @property
+    def Ad(self) -> np.ndarray: ...
+
+    @property
+    def Bd(self) -> np.ndarray: ...
+
+    @property
+    def C(self) -> np.ndarray: ...
+
+    @property
+    def D(self) -> np.ndarray: ...
+
+    @property
+    def L(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,7 +81,7 @@ def loop_matrices(
     Bc: np.ndarray,
     h: float,
     d: int,
-    estimator: Estimator | None,
+    estimator: FilterMatrices | None,
     Cp: np.ndarray | None = None,
     Dp: np.ndarray | None = None,
     zoh: tuple[np.ndarray, np.ndarray] | None = None,
@@ -78,8 +98,8 @@ def loop_matrices(
         Sampling period [s].
     d : int
         Delay in samples, >= 0.
-    estimator : Estimator or None
-        The filter (nominal); None for the sampled full-state master u_k = K x_k.
+    estimator : Estimator or FilterMatrices or None
+        The filter (nominal; anything with its Ad, Bd, C, D, L); None for the sampled full-state master u_k = K x_k.
     Cp, Dp : numpy.ndarray, optional
         (p, 5), (p, 1) the plant's measurement rows (default: the estimator's own).
     zoh : (numpy.ndarray, numpy.ndarray), optional
@@ -148,3 +168,32 @@ def spectral_radius(loop: DiscreteLoop) -> float:
         max |lambda(M)| [-].
     """
     return float(np.max(np.abs(np.linalg.eigvals(loop.M))))
+
+
+def nominal_loop_radius(K: np.ndarray, filt: FilterMatrices, d: int) -> float:
+    """The spectral radius of the sampled loop whose plant is the filter's own nominal model.
+
+    The plant is (Ad, Bd) sampled with v held and measured by (C, D): the model the filter
+    was designed on, at the nominal masses. A rig controller file holds exactly these
+    matrices, so this checks a loaded one with no other data (``suspension.load_rig``).
+
+    Parameters
+    ----------
+    K : numpy.ndarray
+        (5,) master gain [m*sqrt(Pa) per state unit].
+    filt : FilterMatrices
+        Ad (5, 5), Bd (5,) or (5, 1), C (p, 5), D (p,) or (p, 1), L (5, p).
+    d : int
+        Delay in samples, >= 0.
+
+    Returns
+    -------
+    float
+        max |lambda| of the loop [-]: < 1 iff the nominal sampled loop is stable.
+    """
+    Ad = np.asarray(filt.Ad, float)
+    Bd = np.asarray(filt.Bd, float).reshape(-1)
+    loop = loop_matrices(K, Ad, Bd, 1.0, d, filt, zoh=(Ad, Bd))
+    if not np.all(np.isfinite(loop.M)):
+        return float("inf")
+    return spectral_radius(loop)
