@@ -6,7 +6,7 @@ import argparse
 import os
 
 from .. import defaults
-from .common import PROG, Command, UsageError, add_common, nonneg_int, pos_float, pos_int, stage, writable_dir
+from .common import PROG, Command, UsageError, add_common, pos_float, pos_int, stage, writable_dir
 
 __all__ = ["COMMAND"]
 
@@ -34,6 +34,17 @@ def _methods(text: str) -> list[str]:
             f"expected 'none' or design methods among seed, wirtinger, brl, direct, got {text!r}"
         )
     return names
+
+
+def _grid(text: str) -> int:
+    """A mass grid n (n x n points, holding the vertices): an integer >= 2."""
+    try:
+        n = int(str(text).strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
+    if n < 2:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2 (points per axis, with the vertices), got {text!r}")
+    return n
 
 
 def _tradeoff_args(p: argparse.ArgumentParser) -> None:
@@ -83,7 +94,12 @@ def _tradeoff_args(p: argparse.ArgumentParser) -> None:
         help="LMI designs on the same axes, comma-separated design methods, or none (default: wirtinger)",
     )
     p.add_argument(
-        "--grid", type=nonneg_int, default=3, metavar="N", help="mass grid n x n of the tuning [-] (default 3)"
+        "--grid",
+        type=_grid,
+        default=3,
+        metavar="N",
+        help="mass grid n x n of the tuning, n >= 2 (it holds the vertices) [-] (default 3); its memory estimate "
+        "must be within the tuner's budget (2 GiB)",
     )
     p.add_argument(
         "--max-evals",
@@ -116,23 +132,40 @@ def _tradeoff_run(args: argparse.Namespace) -> int:
     from ..files import write_atomic
     from ..tuning import RoadCheck, default_checks, tradeoff
     from ..tuning.familyfile import save_tradeoff
+    from ..tuning.tuner import MEMORY_BUDGET, NoStartError, memory_estimate
 
     values = args.values or list(TIRE_RATIOS)
-    checks = default_checks(runs=args.runs, t_end=args.t_end, bump_ratio=None)
+    need = memory_estimate(args.grid, 24, 4)  # the tuner's default rule
+    if need > MEMORY_BUDGET:
+        raise UsageError(
+            f"{PROG} tradeoff: error: --grid {args.grid} needs about {need / 2**30:.3g} GiB, more than the tuner's "
+            f"memory budget of {MEMORY_BUDGET / 2**30:g} GiB: use a smaller --grid"
+        )
+    try:
+        checks = default_checks(runs=args.runs, t_end=args.t_end, bump_ratio=None)
+        road = RoadCheck("C", 20.0, args.runs, args.t_end)
+    except ValueError as e:
+        raise UsageError(f"{PROG} tradeoff: error: --t-end {args.t_end:g} s: {e}") from None
     say(f"{len(values)} designs, sweep {args.sweep}, delay {args.delay * 1e3:g} ms")
     say(f"Monte Carlo: {args.runs} runs of {args.t_end:g} s per road and design")
-    res = tradeoff(
-        values,
-        sweep=args.sweep,
-        comfort=args.comfort_design,
-        checks=checks,
-        road=RoadCheck("C", 20.0, args.runs, args.t_end),
-        passive_cs=args.passive_cs or list(PASSIVE_CS),
-        lmi_methods=args.lmi,
-        delay=args.delay,
-        grid=args.grid,
-        max_evals=args.max_evals,
-    )
+    try:
+        res = tradeoff(
+            values,
+            sweep=args.sweep,
+            comfort=args.comfort_design,
+            checks=checks,
+            road=road,
+            passive_cs=args.passive_cs or list(PASSIVE_CS),
+            lmi_methods=args.lmi,
+            delay=args.delay,
+            grid=args.grid,
+            max_evals=args.max_evals,
+        )
+    except NoStartError as e:  # the library's message names its starts= argument, which the CLI does not have
+        raise UsageError(
+            f"{PROG} tradeoff: error: --delay {args.delay:g} s: no LMI design is certified at {e.delay * 1e3:g} ms, "
+            "and the tuner starts from one: choose a smaller --delay"
+        ) from None
     save_tradeoff(res, json_path)
     buf = io.BytesIO()
     res.plot().savefig(buf, format="png", dpi=110)

@@ -21,13 +21,13 @@ import numpy as np
 from .. import defaults
 from ..errors import InfeasibleDesignError, SuspensionError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
-from ..synthesis import MasterDesign, design_master
+from ..synthesis import METHODS, MasterDesign, design_master
 from ..synthesis.result import design_records
 from ..threads import blas_threads
 from .checks import CheckResult, CheckRunner, road_numbers
 from .goals import Check, Comfort, Constraint, RoadCheck
 from .presets import default_checks, default_goals
-from .tuner import lmi_starts, tune
+from .tuner import _start_items, check_goals, check_tune_args, lmi_starts, tune
 
 __all__ = ["SWEEPS", "PASSIVE_CS", "TIRE_RATIOS", "FamilyMember", "Tradeoff", "tradeoff", "sweep_goals"]
 
@@ -217,8 +217,7 @@ def _point(res: CheckResult | None) -> dict[str, Any]:
     return {} if res is None else dict(res.numbers)
 
 
-def _members(values, sweep, make, base_starts, checks, road, runner, warm, verbose, kw, first) -> list[FamilyMember]:
-    out: list[FamilyMember] = []
+def _members(values, sweep, make, base_starts, checks, road, runner, warm, verbose, kw, first, out) -> None:
     prev: np.ndarray | None = first
     for v in values:
         obj, cons = make(float(v)) if make is not None else sweep_goals(sweep, float(v))
@@ -235,7 +234,6 @@ def _members(values, sweep, make, base_starts, checks, road, runner, warm, verbo
         out.append(FamilyMember(float(v), d, "", d.spec["tuning"].checks, _point(res)))
         if verbose:
             print(f"{sweep} {v:g}: objective {d.spec['tuning'].objective:.4f}, {res.numbers}")
-    return out
 
 
 def tradeoff(
@@ -303,27 +301,77 @@ def tradeoff(
     Raises
     ------
     ValueError
-        For an unknown sweep or no values.
+        For an unknown sweep, no values, or any other bad argument (naming it and the allowed
+        range, as :func:`~.tuner.check_tune_args`), before any work.
+    KeyboardInterrupt
+        On Ctrl-C, saying how many members were tuned (none is kept).
     """
     t0 = time.perf_counter()
-    if make is None and sweep not in SWEEPS:
-        raise ValueError(f"sweep must be one of {SWEEPS}, got {sweep!r}")
-    if not len(values):
-        raise ValueError("tradeoff needs at least one value")
+    values = _check_args(values, sweep, make, comfort, road, passive_cs, lmi_methods, warm, checks)
+    kw = dict(car=car, actuator=actuator, uncertainty=uncertainty, delay=delay, threads=threads, **tune_kwargs)
+    try:
+        check_tune_args(**kw, verbose=verbose)
+    except TypeError as e:  # an argument tune does not have
+        raise ValueError(f"tradeoff: {e}".replace("check_tune_args()", "tune")) from None
+    if starts is not None:
+        _start_items(starts)
     road = road or RoadCheck("C", 20.0)
     checks = default_checks(bump_ratio=None) if checks is None else list(checks)
+    check_goals(Comfort(), [], checks)
     runner = CheckRunner(car, actuator, uncertainty, delay, threads)
-    kw = dict(car=car, actuator=actuator, uncertainty=uncertainty, delay=delay, threads=threads, **tune_kwargs)
-    with blas_threads(1):  # tiny matrices: threaded BLAS only contends (the LMI designs and their verification)
-        base = lmi_starts(car, actuator, uncertainty, delay) if starts is None else starts
-        c_member = _comfort_member(comfort, base, runner, road, kw)
-        kw.setdefault("perturb", 0)
-        first = None if c_member is None or c_member.design is None else c_member.design.K
-        members = _members(values, sweep, make, base, checks, road, runner, warm, verbose, kw, first)
-        t_design = time.perf_counter() - t0
-        passive = tuple(_passive_point(runner, cs, road) for cs in passive_cs)
-        lmi = tuple(p for p in (_lmi_point(runner, m, road) for m in lmi_methods) if p)
+    members: list[FamilyMember] = []
+    try:
+        with blas_threads(1):  # tiny matrices: threaded BLAS only contends (the LMI designs and their verification)
+            base = lmi_starts(car, actuator, uncertainty, delay) if starts is None else starts
+            c_member = _comfort_member(comfort, base, runner, road, kw)
+            kw.setdefault("perturb", 0)
+            first = None if c_member is None or c_member.design is None else c_member.design.K
+            _members(values, sweep, make, base, checks, road, runner, warm, verbose, kw, first, members)
+            t_design = time.perf_counter() - t0
+            passive = tuple(_passive_point(runner, cs, road) for cs in passive_cs)
+            lmi = tuple(p for p in (_lmi_point(runner, m, road) for m in lmi_methods) if p)
+    except KeyboardInterrupt:  # not the Monte Carlo's "0 of 1 chunks finished"
+        raise KeyboardInterrupt(
+            f"tradeoff stopped after {len(members)} of its {len(values)} members were tuned (nothing is kept)"
+        ) from None
     return Tradeoff(sweep, tuple(members), passive, lmi, road, c_member, time.perf_counter() - t0, t_design)
+
+
+def _positives(name: str, v: Any, unit: str) -> list[float]:
+    if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or not len(v):
+        raise ValueError(f"{name} must be a non-empty sequence of numbers > 0 [{unit}], got {v!r:.80}")
+    out = []
+    for i, x in enumerate(v):
+        if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+            raise ValueError(f"{name}[{i}] must be a number > 0 [{unit}], got {x!r}")
+        if not (math.isfinite(x) and x > 0):
+            raise ValueError(f"{name}[{i}] must be finite and > 0 [{unit}], got {x!r}")
+        out.append(float(x))
+    return out
+
+
+def _check_args(values, sweep, make, comfort, road, passive_cs, lmi_methods, warm, checks) -> list[float]:
+    """:func:`tradeoff`'s own arguments checked before any work; the values as floats."""
+    if make is None and sweep not in SWEEPS:
+        raise ValueError(f"sweep must be one of {SWEEPS}, got {sweep!r}")
+    if make is not None and not callable(make):
+        raise ValueError(f"make must be None or a function value -> (Comfort, constraints), got {make!r:.80}")
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__len__") or not len(values):
+        raise ValueError(f"tradeoff needs at least one value: values must be a non-empty sequence, got {values!r:.80}")
+    vals = _positives("values", values, "-" if sweep == "tire_load" else "m") if make is None else list(values)
+    if not isinstance(comfort, (bool, MasterDesign)):
+        raise ValueError(f"comfort must be True, False or a MasterDesign, got {comfort!r:.80}")
+    if road is not None and not isinstance(road, RoadCheck):
+        raise ValueError(f"road must be None or a RoadCheck, got {road!r:.80}")
+    if len(passive_cs):
+        _positives("passive_cs", passive_cs, "N s/m")
+    if isinstance(lmi_methods, str) or any(m not in METHODS for m in lmi_methods):
+        raise ValueError(f"lmi_methods must be a sequence of design methods among {METHODS}, got {lmi_methods!r}")
+    if not isinstance(warm, (bool, np.bool_)):
+        raise ValueError(f"warm must be True or False, got {warm!r}")
+    if checks is not None and (isinstance(checks, (str, bytes)) or not hasattr(checks, "__iter__")):
+        raise ValueError(f"checks must be None or a sequence of BumpCheck, RoadCheck, got {checks!r:.80}")
+    return vals
 
 
 def _comfort_member(comfort: Any, base: Any, runner: CheckRunner, road: RoadCheck, kw: dict) -> FamilyMember | None:

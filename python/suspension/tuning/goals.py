@@ -34,6 +34,7 @@ from .. import defaults
 from ..analysis import OUTPUTS, BumpInput, LoopModel, RoadSpectrum
 from ..params import HydraulicActuator
 from ..roads import Bump, parse_class
+from ..stepping import steps_of
 
 __all__ = [
     "Comfort",
@@ -53,6 +54,14 @@ __all__ = [
 #: [N] (tire load only), "supply" the supply pressure Ps [Pa] (pressure only), "passive" the
 #: passive car's peak at the same vertex (bumps only).
 NAMED_BOUNDS = ("static", "supply", "passive")
+
+
+def _run_steps(check: str, t_end: float, dt: float) -> None:
+    """Refuse a run length the compiled loop would refuse (not a whole number of steps, beyond the step limit)."""
+    try:
+        steps_of(t_end, dt)
+    except ValueError as e:
+        raise ValueError(f"{check}: {e}") from None
 
 
 def _positive(goal: str, name: str, v: Any, allow_zero: bool = False) -> float:
@@ -326,7 +335,8 @@ class BumpCheck:
     Raises
     ------
     ValueError
-        If ratio, t_end or dt is not > 0.
+        If ratio, t_end or dt is not > 0, or t_end is not a whole number of steps dt within
+        the step limit of one run (``stepping.MAX_STEPS``).
     """
 
     ratio: float | None = 0.9
@@ -338,6 +348,7 @@ class BumpCheck:
         for name in ("ratio", "t_end", "dt"):
             if name != "ratio" or self.ratio is not None:
                 _positive("BumpCheck", name, getattr(self, name))
+        _run_steps("BumpCheck", self.t_end, self.dt)
 
     def describe(self) -> str:
         """One line, e.g. "bump peak <= 0.9 x passive at every vertex (nonlinear)"."""
@@ -376,7 +387,8 @@ class RoadCheck:
     Raises
     ------
     ValueError
-        For an unknown road class or a number out of its domain.
+        For an unknown road class, a number out of its domain, or a t_end that is not a
+        whole number of steps dt within the step limit of one run (``stepping.MAX_STEPS``).
     """
 
     road_class: str = "C"
@@ -396,6 +408,7 @@ class RoadCheck:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "runs" else 0):
                 raise ValueError(f"RoadCheck {name} must be an integer >= {1 if name == 'runs' else 0}, got {v!r}")
+        _run_steps("RoadCheck", self.t_end, self.dt)
 
     @property
     def label(self) -> str:
