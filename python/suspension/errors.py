@@ -19,6 +19,7 @@ __all__ = [
     "OutputPathError",
     "WriteError",
     "ResultsInUseError",
+    "ExecutorLostError",
 ]
 
 
@@ -136,3 +137,11 @@ class ResultsInUseError(SuspensionError, ValueError):
     def __init__(self, message: str, *, pid: int | None = None) -> None:
         super().__init__(message)
         self.pid = pid
+
+
+class ExecutorLostError(SuspensionError):
+    """The executor of a Monte-Carlo run (a Dask scheduler) was lost while chunks were running.
+
+    The finished chunks are kept in the results directory (``--out``) and ``--resume`` on a
+    new cluster computes only the missing ones; the message says how many were kept.
+    """

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import math
+import re
 from typing import Any
 
 from .. import defaults
@@ -27,7 +29,12 @@ from .common import (
     writable_file,
 )
 
-__all__ = ["COMMAND"]
+__all__ = ["COMMAND", "DASK_TIMEOUT", "dask_address"]
+
+#: How long ``--dask`` waits for the scheduler to answer, unless ``--dask-timeout`` [s].
+DASK_TIMEOUT = 10.0
+#: A scheduler address: an optional protocol, a host (name, IPv4 or [IPv6]) and a port.
+_ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss|ucx)://)?(?:[A-Za-z0-9_.-]+|\[[0-9A-Fa-f:.]+\]):(?P<port>[0-9]{1,5})")
 
 
 def _run_options(p: argparse.ArgumentParser) -> None:
@@ -132,7 +139,14 @@ def _execution_options(p: argparse.ArgumentParser) -> None:
         "--dask",
         default=None,
         metavar="ADDRESS",
-        help="run the chunks on a dask.distributed scheduler (e.g. tcp://host:8786)",
+        help="run the chunks on a dask.distributed scheduler: tcp://HOST:PORT, tls://HOST:PORT or HOST:PORT",
+    )
+    p.add_argument(
+        "--dask-timeout",
+        type=pos_float,
+        default=DASK_TIMEOUT,
+        metavar="S",
+        help=f"seconds to wait for the --dask scheduler to answer [s] (default {DASK_TIMEOUT:g})",
     )
     p.add_argument("--csv", default=None, metavar="FILE", help="also write one row per run to a CSV file")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="write histograms and scatter plots")
@@ -157,8 +171,21 @@ def _check_outputs(args: argparse.Namespace) -> None:
         writable_file(args.csv)
     if args.plot:
         writable_file(args.plot)
-    if args.dask:
+    if args.dask is not None:
+        dask_address(args.dask)
         need_module("distributed", "--dask", "dask")
+
+
+def dask_address(text: str) -> str:
+    """A --dask scheduler address, PROTOCOL://HOST:PORT or HOST:PORT with a port 1-65535, else a UsageError."""
+    m = _ADDRESS.fullmatch(text.strip())
+    port = int(m.group("port")) if m else 0
+    if not m or not 1 <= port <= 65535:
+        raise UsageError(
+            f"{PROG} montecarlo: error: --dask {text!r} is not a scheduler address: expected tcp://HOST:PORT, "
+            "tls://HOST:PORT or HOST:PORT with a port from 1 to 65535 (e.g. tcp://127.0.0.1:8786)"
+        )
+    return text.strip()
 
 
 def _delays(args: argparse.Namespace) -> Any:
@@ -220,7 +247,14 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
     if args.dask:
         from distributed import Client
 
-        executor = Client(args.dask)
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)  # our one line, not its tracebacks
+        try:
+            executor = Client(args.dask, timeout=args.dask_timeout)
+        except (OSError, TimeoutError) as e:
+            raise UsageError(
+                f"{PROG} montecarlo: error: no Dask scheduler answered at --dask {args.dask} within "
+                f"--dask-timeout {args.dask_timeout:g} s ({type(e).__name__})"
+            ) from None
     say(f"{args.n} runs of {args.t_end:g} s at dt {args.dt:g} s on {args.road}, chunks of {args.chunk_size}")
     r = monte_carlo(
         ctl,

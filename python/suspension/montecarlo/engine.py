@@ -7,14 +7,17 @@ chunk size, the thread count, the executor or on resuming.
 
 from __future__ import annotations
 
+import asyncio
 import os
 from collections.abc import Callable
+from concurrent.futures import CancelledError
 from typing import Any
 
 import numpy as np
 
 from .. import _core, defaults
 from ..controllers import MasterSlave, Passive, ValveCommand
+from ..errors import ExecutorLostError
 from ..params import HydraulicActuator, QuarterCar
 from ..rig import loop_controller
 from ..roads import ISO8608_CLASSES, Bump, Iso8608, Profile, Road, from_string
@@ -121,6 +124,19 @@ def _is_dask_client(ex: Any) -> bool:
     return type(ex).__module__.split(".")[0] == "distributed" and hasattr(ex, "gather")
 
 
+def _one_line(e: BaseException) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0][:200] if text else type(e).__name__
+
+
+def _scheduler_lost(e: BaseException) -> bool:
+    """Whether an error of a Dask future means the scheduler is gone (cancelled futures, a closed comm)."""
+    names = {c.__name__ for c in type(e).__mro__}
+    return isinstance(e, (CancelledError, asyncio.CancelledError, OSError)) or bool(
+        names & {"FutureCancelledError", "CancelledError", "CommClosedError"}
+    )
+
+
 def _run_todo(
     todo: list[int], task: Callable[[int], dict[str, Any]], done: Callable[[int, dict[str, Any]], None], executor: Any
 ) -> None:
@@ -132,8 +148,18 @@ def _run_todo(
         from distributed import as_completed as dask_as_completed
 
         futs = {executor.submit(run_chunk, task(j), pure=False): j for j in todo}
-        for fut in dask_as_completed(list(futs)):
-            done(futs[fut], fut.result())
+        it = iter(dask_as_completed(list(futs)))
+        while True:
+            try:
+                fut = next(it)
+                m = fut.result()
+            except StopIteration:
+                break
+            except BaseException as e:
+                if not _scheduler_lost(e):  # a chunk's own error, Ctrl-C
+                    raise
+                raise ExecutorLostError(f"{type(e).__name__}: {_one_line(e)}") from None
+            done(futs[fut], m)
     elif hasattr(executor, "submit"):
         from concurrent.futures import as_completed
 
@@ -464,6 +490,16 @@ def monte_carlo(
         kept = _keep_finished(chunks, store)
         where = f"; they are in {store.path!r}: resume with resume=True (--resume)" if store is not None else ""
         raise KeyboardInterrupt(f"{kept} of {n_chunks} chunks finished{where}") from None
+    except ExecutorLostError as e:
+        kept = _keep_finished(chunks, store)
+        where = (
+            f"; they are in {store.path!r}: resume with resume=True (--resume) on a running scheduler"
+            if store is not None
+            else " (none is kept without out=, --out)"
+        )
+        raise ExecutorLostError(
+            f"the Dask scheduler was lost ({e}): {kept} of {n_chunks} chunks finished{where}"
+        ) from None
     finally:
         if bar is not None:
             bar.close()
