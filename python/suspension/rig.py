@@ -30,7 +30,7 @@ from .sensors import SIGNALS, Sensors, check_sample
 from .serialize import checksum, open_envelope, parse_json, read_capped
 from .validation import real_array
 
-__all__ = ["RigController", "load_rig", "check_loop", "loop_controller", "sensor_noise", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["RigController", "load_rig", "loop_controller", "sensor_noise", "FORMAT", "FORMAT_VERSION"]
 
 #: The ``format`` entry of a rig controller file.
 FORMAT = "suspension-rig"
@@ -38,8 +38,6 @@ FORMAT = "suspension-rig"
 FORMAT_VERSION = 1
 
 _MATRICES = ("Ad", "Bd", "C", "D", "L")
-#: The largest spectral radius of a loaded rig's nominal sampled loop (stable: < 1) [-].
-MAX_LOOP_RADIUS = 1.0 - 1e-9
 
 
 def _array(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -302,12 +300,12 @@ class RigController:
         Raises
         ------
         ValueError
-            If the sampled loop at the nominal masses is not stable (:func:`check_loop`):
+            If the sampled loop at the nominal masses is not stable (``analysis.sampled.check_nominal_loop``):
             :func:`load_rig` would refuse the file.
         """
         from . import __version__
 
-        check_loop(self, "RigController.to_json", _WRITE_HINT)
+        _check_loop(self, "RigController.to_json", _WRITE_HINT)
         content = self.to_dict()
         env = {"format": FORMAT, "format_version": FORMAT_VERSION, "package_version": __version__}
         env.update(sha256=checksum(content), rig=content)
@@ -348,7 +346,7 @@ class RigController:
             raise ValueError(f"{source}: {e}") from None
         if not agree:
             raise ValueError(f"{source}: its delay_samples or rate disagree with its delay and sensors")
-        check_loop(ctrl, source)
+        _check_loop(ctrl, source)
         return ctrl
 
     def save(self, path: Any) -> None:
@@ -393,34 +391,10 @@ _LOAD_HINT = "its gain, filter or model were changed; write it again from the co
 _WRITE_HINT = "its gain does not stabilise the filter's nominal plant at this delay and rate; it is not written"
 
 
-def check_loop(ctrl: RigController, source: str, hint: str = _LOAD_HINT) -> None:
-    """Refuse a rig controller whose nominal sampled loop is not stable (a loaded file's re-check).
+def _check_loop(ctrl: RigController, source: str, hint: str = _LOAD_HINT) -> None:
+    from .analysis.sampled import check_nominal_loop
 
-    The loop of plant, filter and delayed held master (``analysis.sampled``) with the filter's
-    own model (Ad, Bd, C, D: the plant at the nominal masses) as the plant: a filter gain
-    or a model changed by hand (L 10^6 times too large, Ad = 10 I) makes it unstable.
-
-    Parameters
-    ----------
-    ctrl : RigController
-        The controller read.
-    source : str
-        What to call it in the error (the file).
-    hint : str
-        What to do, at the end of the error.
-
-    Raises
-    ------
-    ValueError
-        If the loop's spectral radius is not below 1 (the message gives it).
-    """
-    from .analysis.sampled import nominal_loop_radius
-
-    rho = nominal_loop_radius(ctrl.K, ctrl, ctrl.delay_samples)
-    if not rho < MAX_LOOP_RADIUS:
-        raise ValueError(
-            f"{source}: its sampled loop at the nominal masses is not stable (spectral radius {rho:.6g} >= 1): {hint}"
-        )
+    check_nominal_loop(ctrl.K, ctrl, ctrl.delay_samples, source, hint)
 
 
 def loop_controller(

@@ -22,7 +22,18 @@ import numpy as np
 
 from .estimator import discretize
 
-__all__ = ["DiscreteLoop", "FilterMatrices", "loop_matrices", "spectral_radius", "nominal_loop_radius"]
+__all__ = [
+    "DiscreteLoop",
+    "FilterMatrices",
+    "MAX_LOOP_RADIUS",
+    "loop_matrices",
+    "spectral_radius",
+    "nominal_loop_radius",
+    "check_nominal_loop",
+]
+
+#: The largest spectral radius of a loaded rig's nominal sampled loop (stable: < 1) [-].
+MAX_LOOP_RADIUS = 1.0 - 1e-9
 
 
 class FilterMatrices(Protocol):
@@ -197,3 +208,34 @@ def nominal_loop_radius(K: np.ndarray, filt: FilterMatrices, d: int) -> float:
     if not np.all(np.isfinite(loop.M)):
         return float("inf")
     return spectral_radius(loop)
+
+
+def check_nominal_loop(K: np.ndarray, filt: FilterMatrices, d: int, source: str, hint: str) -> None:
+    """Refuse a gain and filter whose nominal sampled loop is not stable (a loaded rig's re-check).
+
+    The loop of :func:`nominal_loop_radius`: a filter gain or a model changed by hand (L 10^6
+    times too large, Ad = 10 I) makes it unstable (``suspension.load_rig``).
+
+    Parameters
+    ----------
+    K : numpy.ndarray
+        (5,) master gain [m*sqrt(Pa) per state unit].
+    filt : FilterMatrices
+        The filter's matrices.
+    d : int
+        Delay in samples, >= 0.
+    source : str
+        What to call it in the error (the file).
+    hint : str
+        What to do, at the end of the error.
+
+    Raises
+    ------
+    ValueError
+        If the loop's spectral radius is not below :data:`MAX_LOOP_RADIUS` (the message gives it).
+    """
+    rho = nominal_loop_radius(K, filt, d)
+    if not rho < MAX_LOOP_RADIUS:
+        raise ValueError(
+            f"{source}: its sampled loop at the nominal masses is not stable (spectral radius {rho:.6g} >= 1): {hint}"
+        )

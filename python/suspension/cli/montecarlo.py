@@ -177,7 +177,24 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 
 def dask_address(text: str) -> str:
-    """A --dask scheduler address, PROTOCOL://HOST:PORT or HOST:PORT with a port 1-65535, else a UsageError."""
+    """A --dask scheduler address, PROTOCOL://HOST:PORT or HOST:PORT with a port 1-65535, checked.
+
+    Parameters
+    ----------
+    text : str
+        The option's text.
+
+    Returns
+    -------
+    str
+        The address, stripped.
+
+    Raises
+    ------
+    UsageError
+        If it is not such an address (an empty text, no port, a port out of range, another
+        protocol): refused before anything connects.
+    """
     m = _ADDRESS.fullmatch(text.strip())
     port = int(m.group("port")) if m else 0
     if not m or not 1 <= port <= 65535:

@@ -37,13 +37,15 @@ def _methods(text: str) -> list[str]:
 
 
 def _grid(text: str) -> int:
-    """A mass grid n (n x n points, holding the vertices): an integer >= 2."""
+    """A mass grid n (n x n points, holding the vertices): 0 (the vertices only) or an integer >= 2."""
     try:
         n = int(str(text).strip())
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
-    if n < 2:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2 (points per axis, with the vertices), got {text!r}")
+        n = -1
+    if n < 0 or n == 1:
+        raise argparse.ArgumentTypeError(
+            f"expected 0 (the vertices only) or an integer >= 2 (points per axis, with the vertices), got {text!r}"
+        )
     return n
 
 
@@ -98,7 +100,8 @@ def _tradeoff_args(p: argparse.ArgumentParser) -> None:
         type=_grid,
         default=3,
         metavar="N",
-        help="mass grid n x n of the tuning, n >= 2 (it holds the vertices) [-] (default 3); its memory estimate "
+        help="mass grid n x n of the tuning, n >= 2 (it holds the vertices), or 0 for the vertices only [-] "
+        "(default 3); its memory estimate "
         "must be within the tuner's budget (2 GiB)",
     )
     p.add_argument(

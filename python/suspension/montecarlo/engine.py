@@ -7,10 +7,7 @@ chunk size, the thread count, the executor or on resuming.
 
 from __future__ import annotations
 
-import asyncio
 import os
-from collections.abc import Callable
-from concurrent.futures import CancelledError
 from typing import Any
 
 import numpy as np
@@ -24,6 +21,7 @@ from ..roads import ISO8608_CLASSES, Bump, Iso8608, Profile, Road, from_string
 from ..stepping import check_step, steps_of
 from ..validation import check_int, check_nonnegative, check_positive
 from .config import actuator_list, car_list, config_hash, controller_of, full_inputs, resolve_limits
+from .executors import run_todo
 from .results import METRICS, MonteCarloResult
 from .sampling import check_n, mass_box, table
 from .store import FORMAT, FORMAT_VERSION, Store
@@ -118,64 +116,6 @@ def run_chunk(task: dict[str, Any]) -> dict[str, np.ndarray]:
     )
     got: dict[str, Any] = dict(raw)
     return {k: np.asarray(got[k]) for k in METRICS}
-
-
-def _is_dask_client(ex: Any) -> bool:
-    return type(ex).__module__.split(".")[0] == "distributed" and hasattr(ex, "gather")
-
-
-def _one_line(e: BaseException) -> str:
-    text = str(e).strip()
-    return text.splitlines()[0][:200] if text else type(e).__name__
-
-
-def _scheduler_lost(e: BaseException) -> bool:
-    """Whether an error of a Dask future means the scheduler is gone (cancelled futures, a closed comm)."""
-    names = {c.__name__ for c in type(e).__mro__}
-    return isinstance(e, (CancelledError, asyncio.CancelledError, OSError)) or bool(
-        names & {"FutureCancelledError", "CancelledError", "CommClosedError"}
-    )
-
-
-def _run_todo(
-    todo: list[int], task: Callable[[int], dict[str, Any]], done: Callable[[int, dict[str, Any]], None], executor: Any
-) -> None:
-    """Run the chunks ``todo`` locally or on ``executor``, calling ``done(j, metrics)`` as each finishes."""
-    if executor is None:
-        for j in todo:
-            done(j, run_chunk(task(j)))
-    elif _is_dask_client(executor):
-        from distributed import as_completed as dask_as_completed
-
-        futs = {executor.submit(run_chunk, task(j), pure=False): j for j in todo}
-        it = iter(dask_as_completed(list(futs)))
-        while True:
-            try:
-                fut = next(it)
-                m = fut.result()
-            except StopIteration:
-                break
-            except BaseException as e:
-                if not _scheduler_lost(e):  # a chunk's own error, Ctrl-C
-                    raise
-                raise ExecutorLostError(f"{type(e).__name__}: {_one_line(e)}") from None
-            done(futs[fut], m)
-    elif hasattr(executor, "submit"):
-        from concurrent.futures import as_completed
-
-        cfuts = {executor.submit(run_chunk, task(j)): j for j in todo}
-        try:
-            for cf in as_completed(cfuts):
-                done(cfuts[cf], cf.result())
-        except BaseException:
-            for f in cfuts:
-                f.cancel()
-            raise
-    else:
-        raise ValueError(
-            f"executor must be a concurrent.futures.Executor or a dask.distributed.Client, "
-            f"got {type(executor).__name__}"
-        )
 
 
 def _table(samples: Any, car: QuarterCar, seed: int, delay: float | None) -> tuple[dict[str, Any], int]:
@@ -342,6 +282,17 @@ def _keep_finished(chunks: list[dict[str, Any] | None], store: Store | None) -> 
     return sum(os.path.exists(store.chunk_path(j)) for j in range(len(chunks)))
 
 
+def _lost(e: ExecutorLostError, chunks: list[dict[str, Any] | None], store: Store | None, n: int) -> ExecutorLostError:
+    """The error of a lost scheduler: the finished chunks kept, how many, and how to resume."""
+    kept = _keep_finished(chunks, store)
+    where = (
+        f"; they are in {store.path!r}: resume with resume=True (--resume) on a running scheduler"
+        if store is not None
+        else " (none is kept without out=, --out)"
+    )
+    return ExecutorLostError(f"the Dask scheduler was lost ({e}): {kept} of {n} chunks finished{where}")
+
+
 def monte_carlo(
     design_or_K: Any,
     samples: Any,
@@ -485,21 +436,13 @@ def monte_carlo(
             bar.update(1)
 
     try:
-        _run_todo(todo, task, done, executor)
+        run_todo(todo, task, done, executor, run_chunk)
     except KeyboardInterrupt:
         kept = _keep_finished(chunks, store)
         where = f"; they are in {store.path!r}: resume with resume=True (--resume)" if store is not None else ""
         raise KeyboardInterrupt(f"{kept} of {n_chunks} chunks finished{where}") from None
     except ExecutorLostError as e:
-        kept = _keep_finished(chunks, store)
-        where = (
-            f"; they are in {store.path!r}: resume with resume=True (--resume) on a running scheduler"
-            if store is not None
-            else " (none is kept without out=, --out)"
-        )
-        raise ExecutorLostError(
-            f"the Dask scheduler was lost ({e}): {kept} of {n_chunks} chunks finished{where}"
-        ) from None
+        raise _lost(e, chunks, store, n_chunks) from None
     finally:
         if bar is not None:
             bar.close()

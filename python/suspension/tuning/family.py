@@ -27,7 +27,7 @@ from ..threads import blas_threads
 from .checks import CheckResult, CheckRunner, road_numbers
 from .goals import Check, Comfort, Constraint, RoadCheck
 from .presets import default_checks, default_goals
-from .tuner import _start_items, check_goals, check_tune_args, lmi_starts, tune
+from .tuner import check_goals, check_starts, check_tune_args, lmi_starts, tune
 
 __all__ = ["SWEEPS", "PASSIVE_CS", "TIRE_RATIOS", "FamilyMember", "Tradeoff", "tradeoff", "sweep_goals"]
 
@@ -313,8 +313,7 @@ def tradeoff(
         check_tune_args(**kw, verbose=verbose)
     except TypeError as e:  # an argument tune does not have
         raise ValueError(f"tradeoff: {e}".replace("check_tune_args()", "tune")) from None
-    if starts is not None:
-        _start_items(starts)
+    check_starts(starts)
     road = road or RoadCheck("C", 20.0)
     checks = default_checks(bump_ratio=None) if checks is None else list(checks)
     check_goals(Comfort(), [], checks)
