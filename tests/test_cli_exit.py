@@ -107,9 +107,14 @@ def test_simulate_0_when_bounded_3_when_it_diverges(tmp_path):
     rc, out, err = run(["simulate", "--gain", "seed", "--t-end", "3", "--quiet"], tmp_path)
     assert rc == 3, (out, err)
     assert "diverged at t = " in out
-    # the case: the master on two sensors only
+    # a sensor set whose sampled loop fails its decay check over the box is refused as bad input
+    # (docs/sensors.md sec. 9); the two-sensor case now passes the check with the box filter
+    rc, out, err = run(
+        ["simulate", "--sensors", "deflection,body_acc,wheel_acc", "--t-end", "0.3", "--quiet"], tmp_path
+    )
+    assert rc == 2 and "sampled observer loop is" in err, (out, err)
     rc, out, err = run(["simulate", "--sensors", "deflection,body_acc", "--t-end", "0.3", "--quiet"], tmp_path)
-    assert rc == 3 and "diverged at t = " in out, (out, err)
+    assert rc == 0 and "did not diverge" in out, (out, err)
 
 
 # ------------------------------------------------------------------ design

@@ -21,6 +21,7 @@ __all__ = [
     "ResultsInUseError",
     "LoopCheckError",
     "LoopWarning",
+    "ExecutorLostError",
 ]
 
 
@@ -149,3 +150,11 @@ class LoopCheckError(SuspensionError, ValueError):
 
 class LoopWarning(UserWarning):
     """The same failed check, when the caller asked to run the loop anyway."""
+
+
+class ExecutorLostError(SuspensionError):
+    """The executor of a Monte-Carlo run (a Dask scheduler) was lost while chunks were running.
+
+    The finished chunks are kept in the results directory (``--out``) and ``--resume`` on a
+    new cluster computes only the missing ones; the message says how many were kept.
+    """

@@ -106,7 +106,7 @@ class _Plants:
             D=np.asarray(filt.D, float).reshape(-1, 1), L=np.asarray(filt.L, float),
         )  # fmt: skip
         return np.array(
-            [spectral_radius(loop_matrices(K, A, B, self.h, d, f, Cp, Dp, zoh)) for A, B, Cp, Dp, zoh in self.rows]  # type: ignore[arg-type]
+            [spectral_radius(loop_matrices(K, A, B, self.h, d, f, Cp, Dp, zoh)) for A, B, Cp, Dp, zoh in self.rows]
         )
 
 

@@ -10,7 +10,6 @@ certified by :func:`~suspension.synthesis.certify` (the LMIs with K fixed) and v
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -24,13 +23,33 @@ from ..errors import InfeasibleDesignError, SolverError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..synthesis import Certificate, MasterDesign, certify, design_master
 from ..threads import blas_threads
+from ..validation import real_array
+from .arguments import (
+    MEMORY_BUDGET,
+    NoStartError,
+    check_starts,
+    check_tune_args,
+    memory_estimate,
+    sequence_arg,
+    start_items,
+)
 from .checks import CheckResult, CheckRunner
 from .goals import BumpBound, BumpCheck, Check, Comfort, Constraint, HinfBound, RMSBound, RoadCheck, StabilityMargin
 from .presets import default_checks, default_goals
 from .problem import KSCALE, EpigraphProblem
 from .search import StartLog, run_starts
 
-__all__ = ["TuningReport", "tune", "lmi_starts", "check_goals"]
+__all__ = [
+    "TuningReport",
+    "tune",
+    "lmi_starts",
+    "check_goals",
+    "check_tune_args",
+    "check_starts",
+    "memory_estimate",
+    "MEMORY_BUDGET",
+    "NoStartError",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,8 +169,8 @@ def lmi_starts(car: QuarterCar, actuator: HydraulicActuator, uncertainty: Uncert
 
     Raises
     ------
-    ValueError
-        When no LMI method certifies a design at this delay (pass ``starts=``).
+    NoStartError
+        When no LMI method certifies a design at this delay (pass ``starts=``); a ValueError.
     """
     for method in ("wirtinger", "seed"):
         try:
@@ -159,18 +178,22 @@ def lmi_starts(car: QuarterCar, actuator: HydraulicActuator, uncertainty: Uncert
             return {method: d.K}
         except (InfeasibleDesignError, SolverError):
             continue
-    raise ValueError(f"no LMI design at delay {delay * 1e3:g} ms to start from: pass starts=")
+    raise NoStartError(f"no LMI design at delay {delay * 1e3:g} ms to start from: pass starts=", delay)
 
 
 def _starts(starts: Any, car, actuator, uncertainty, delay) -> list[tuple[str, np.ndarray]]:
     if starts is None:
         starts = lmi_starts(car, actuator, uncertainty, delay)
-    items = list(starts.items()) if isinstance(starts, dict) else [(f"start {i}", s) for i, s in enumerate(starts)]
     out = []
-    for name, s in items:
-        K = np.asarray(getattr(s, "K", s), float).ravel()
-        if K.shape != (5,) or not np.all(np.isfinite(K)):
-            raise ValueError(f"start {name!r} must be 5 finite gains [m*sqrt(Pa) per state unit], got {K!r}")
+    for name, s in start_items(starts):
+        try:
+            K = real_array(f"start {name!r}", getattr(s, "K", s)).ravel()  # no bool, str or None
+        except ValueError:
+            K = None
+        if K is None or K.shape != (5,) or not np.all(np.isfinite(K)):
+            raise ValueError(
+                f"starts: start {name!r} must be 5 finite gains [m*sqrt(Pa) per state unit] or a design, got {s!r:.80}"
+            )
         out.append((str(name), K))
     if not out:
         raise ValueError("tune needs at least one start")
@@ -339,16 +362,42 @@ def tune(  # long: one argument list, the steps are helpers
         ``analysis.verify`` failed.
     """
     t0 = time.perf_counter()
+    check_tune_args(
+        car=car, actuator=actuator, uncertainty=uncertainty, delay=delay, zmax=zmax, umax=umax, eps=eps,
+        grid=grid, perturb=perturb, rounds=rounds, maxiter=maxiter, max_evals=max_evals, panels=panels,
+        order=order, restore=restore, candidates=candidates, feasibility_tol=feasibility_tol,
+        require_checks=require_checks, certify_method=certify_method, verify_grid=verify_grid,
+        threads=threads, seed=seed, verbose=verbose,
+    )  # fmt: skip
     if objective is None or constraints is None:
         o, c = default_goals(zmax=zmax)
         objective = o if objective is None else objective
         constraints = c if constraints is None else constraints
-    checks = default_checks() if checks is None else list(checks)
-    check_goals(objective, constraints, checks)
-    if not (isinstance(delay, (int, float)) and math.isfinite(delay) and delay > 0):
-        raise ValueError(f"delay must be finite and > 0 s, got {delay!r}")
+    checks = default_checks() if checks is None else sequence_arg("checks", checks)
+    check_goals(objective, sequence_arg("constraints", constraints), checks)
+    check_starts(starts)
     model = dict(car=car, actuator=actuator, uncertainty=uncertainty, delay=float(delay))
     opts = dict(rounds=rounds, maxiter=maxiter, max_evals=max_evals, restore=restore)
+    try:
+        kw = dict(
+            grid=grid, panels=panels, order=order, perturb=perturb, seed=seed, verbose=verbose, threads=threads,
+            candidates=candidates, zmax=zmax, umax=umax, eps=eps, require_checks=require_checks,
+            feasibility_tol=feasibility_tol, certify_method=certify_method, verify_grid=verify_grid,
+        )  # fmt: skip
+        return _tune(t0, objective, list(constraints), checks, starts, model, opts, kw)
+    except KeyboardInterrupt:  # not the Monte Carlo's "0 of 1 chunks finished": nothing of a tune is kept
+        raise KeyboardInterrupt("tune stopped before it had a design (nothing is kept)") from None
+
+
+def _tune(t0, objective, constraints, checks, starts, model, opts, kw) -> MasterDesign:
+    """The steps of :func:`tune`, its arguments checked (``kw``: its other arguments by name)."""
+    car, actuator, uncertainty, delay = model["car"], model["actuator"], model["uncertainty"], model["delay"]
+    grid, panels, order, perturb, seed, verbose = (
+        kw[k] for k in ("grid", "panels", "order", "perturb", "seed", "verbose")
+    )
+    threads, candidates, zmax, umax, eps = kw["threads"], kw["candidates"], kw["zmax"], kw["umax"], kw["eps"]
+    require_checks, feasibility_tol = kw["require_checks"], kw["feasibility_tol"]
+    certify_method, verify_grid = kw["certify_method"], kw["verify_grid"]
     with blas_threads(1):
         st = _starts(starts, car, actuator, uncertainty, delay)
         prob, logs, z = _search(
@@ -357,9 +406,14 @@ def tune(  # long: one argument list, the steps are helpers
         t_search = time.perf_counter() - t0
         if prob.best is None:
             K_least = z[:5] * KSCALE if prob.least is None else prob.least[1]
+            violated = prob.violated(K_least)
             raise ValueError(
-                "no start met every constraint; violated at the least-violating point seen: "
-                + "; ".join(prob.violated(K_least))
+                "no start met every constraint; "
+                + (
+                    "violated at the least-violating point seen: " + "; ".join(violated)
+                    if violated
+                    else f"none reached a feasible point within max_evals={opts['max_evals']} evaluations each"
+                )
             )
         runner = CheckRunner(car, actuator, uncertainty, float(delay), threads)
         chosen, t_checks = _choose(prob, logs, runner, list(checks), require_checks, candidates, feasibility_tol)
