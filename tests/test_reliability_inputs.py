@@ -26,7 +26,7 @@ from suspension.rig import RigController, load_rig
 from suspension.sensors import SIGNAL_RANGE, Sensors
 from suspension.serialize import MAX_FILE_BYTES, checksum
 from suspension.tuning import BumpCheck, RoadCheck, tradeoff, tune
-from test_reliability import error_line, run
+from test_reliability import CMD, error_line, run
 
 K_SEED = np.asarray(s.SEED_K, float)  # not stable sampled at 5 ms (tests/test_rig.py uses 2 ms)
 K_COMFORT = np.array([-6.12830952, 36.55792737, 5.74466019, -9.2557452, -1.12627833])  # tests/test_rig.py
@@ -449,3 +449,58 @@ def test_the_cli_on_an_unreachable_or_lost_scheduler_is_one_line(tmp_path):
     assert "1 of 3 chunks finished" in line and "--resume" in line and "internal error" not in err
     rc, _, err = run(base + ["--out", "mc", "--resume"], tmp_path)
     assert rc == 0, err
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as sk:
+        sk.bind(("127.0.0.1", 0))
+        return int(sk.getsockname()[1])
+
+
+def test_a_real_scheduler_killed_mid_run_keeps_the_chunks_and_resume_is_bit_identical(tmp_path):
+    # A real Dask scheduler and worker (distributed, a test extra), the scheduler killed with
+    # SIGKILL while chunks are running, as in the issue; then --resume without Dask.
+    import os
+    import signal
+    import subprocess
+
+    pytest.importorskip("distributed")
+    port = _free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    sched = subprocess.Popen([*dask, "--host", "127.0.0.1", "--port", str(port), "--dashboard-address", ":0"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    worker = None
+    try:
+        worker = subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_worker", addr, "--nworkers", "1", "--nthreads", "1",
+             "--dashboard-address", ":0"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        base = ["montecarlo", "--n", "40", "--chunk-size", "1", "--t-end", "100", "--quiet"]
+        cmd = [*CMD, *base, "--dask", addr, "--dask-timeout", "30", "--out", "mc"]
+        client = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while len(list((tmp_path / "mc").glob("chunk_*.npz"))) < 3:
+            assert client.poll() is None, client.communicate()
+            assert time.monotonic() < deadline, "no chunk finished on the Dask worker"
+            time.sleep(0.05)
+        os.kill(sched.pid, signal.SIGKILL)
+        _, err = client.communicate(timeout=120)
+    finally:
+        for p in (worker, sched):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+    kept = len(list((tmp_path / "mc").glob("chunk_*.npz")))
+    line = error_line(err)
+    assert client.returncode == 1 and "ExecutorLostError" in line and "internal error" not in err, err
+    assert f"{kept} of 40 chunks finished" in line and "--resume" in line, line
+    assert 3 <= kept < 40
+    rc, _, err = run([*base, "--out", "mc", "--resume", "--csv", "resumed.csv"], tmp_path)
+    assert rc in (0, 3), err  # 3: some run over a limit, which the summary says
+    rc, _, err = run([*base, "--csv", "local.csv"], tmp_path)
+    assert rc in (0, 3), err
+    assert (tmp_path / "resumed.csv").read_bytes() == (tmp_path / "local.csv").read_bytes()

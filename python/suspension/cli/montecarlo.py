@@ -298,14 +298,24 @@ def _dask_client(args: argparse.Namespace) -> Any:
     """The Dask client of --dask, or a UsageError naming the address and the timeout."""
     from distributed import Client
 
-    logging.getLogger("distributed").setLevel(logging.CRITICAL)  # our one line, not its tracebacks
+    _quiet_distributed()
     try:
-        return Client(args.dask, timeout=args.dask_timeout)
+        client = Client(args.dask, timeout=args.dask_timeout)
     except (OSError, TimeoutError) as e:
         raise UsageError(
             f"{PROG} montecarlo: error: no Dask scheduler answered at --dask {args.dask} within "
             f"--dask-timeout {args.dask_timeout:g} s ({type(e).__name__})"
         ) from None
+    _quiet_distributed()  # the client's own loggers exist now
+    return client
+
+
+def _quiet_distributed() -> None:
+    # Our one line, not its tracebacks: distributed's config gives its child loggers
+    # (distributed.client, ...) their own levels, so each one is set, not only the parent.
+    for name in ["distributed", *logging.root.manager.loggerDict]:
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def _status(r: Any, summary: Any) -> int:
