@@ -302,6 +302,7 @@ def test_tune_observer_reports_what_it_optimised():
     s = Sensors()
     r = tune_observer(K_COMFORT, s, grid=2, q_scales=(1e-3, 1.0), max_evals=40)
     assert r.objective <= r.start_objective and r.report.stable and r.evaluations >= 42
+    assert not r.report.passed  # the plain filter: stable, not the decay margin (docs/sensors.md sec. 9)
     # the objective again from the report (6-node rule) and analysis.comfort's passive car
     passive = rms(np.zeros(5), loop_models(grid=2, passive=True), RoadSpectrum(), 0.005).get("wk_acc")
     pts = [tuple(p) for p in r.report.points]

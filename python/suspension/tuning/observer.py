@@ -58,6 +58,11 @@ class ObserverDesign:
         The filter at K's q_scale, nominal masses.
     report : SampledReport
         :func:`~suspension.analysis.verify_sampled` of K with that filter over the vertices and the grid.
+        The tuner works with the plain Kalman filter (decay margin 0), whose leakage mode decays at
+        about 0.004 1/s, so ``report.passed`` (the decay check) is False: run the gain with
+        ``RigController.from_design(K, sensors, q_scale=...)``, whose box filter adds the margin and
+        scales the weight (``defaults.FILTER_Q_RATIOS``, docs/sensors.md sec. 9), and check it with
+        ``analysis.loop_decay``.
     objective : float
         Worst Wk RMS / passive over the grid at (K, q_scale), plus PENALTY times the relative
         excess of the worst deflection, tire load and force over the start's full-state worst [-].
