@@ -309,7 +309,7 @@ impl<S: Arith> SensedLoop<S> {
             // (M36) the mean flow of the period that ends now (zero before the first).
             let delivered = if self.valve_flow { Some(self.vsum.mul(self.inv_n)) } else { None };
             self.vsum = S::splat(0.0);
-            let (u, y) = self.sample(x, st.k1[2], st.k1[3], eta, &noise(), range, delivered);
+            let (u, y) = self.sample(x, [st.k1[2], st.k1[3]], eta, &noise(), range, delivered);
             Some((u, y, range, delivered))
         } else {
             None
@@ -327,7 +327,7 @@ impl<S: Arith> SensedLoop<S> {
     }
 
     /// One controller sample at the start of a step: the plant state `x`, the
-    /// stage-1 body and wheel accelerations, η, the sample's noise (bias
+    /// stage-1 body and wheel accelerations `acc`, η, the sample's noise (bias
     /// included) and, with the authority-aware slave, the valve's flow range
     /// (M35) and the delivered flow v̄ of the last period (M36) in; u_k out,
     /// with the measurements y_k the filter saw.
@@ -338,8 +338,7 @@ impl<S: Arith> SensedLoop<S> {
     pub unsafe fn sample(
         &mut self,
         x: &[S; 6],
-        body_acc: S,
-        wheel_acc: S,
+        acc: [S; 2],
         eta: S,
         noise: &[S; MAX_SENSORS],
         range: Option<(S, S)>,
@@ -350,8 +349,8 @@ impl<S: Arith> SensedLoop<S> {
             // (M32) the signal itself, then bias and noise.
             let clean = match self.signals[j] {
                 Signal::Deflection => x[0],
-                Signal::BodyAcc => body_acc,
-                Signal::WheelAcc => wheel_acc,
+                Signal::BodyAcc => acc[0],
+                Signal::WheelAcc => acc[1],
                 Signal::Pressure => x[4].div(eta),
                 Signal::Spool => x[5],
             };
@@ -441,7 +440,7 @@ mod tests {
                 let x = [t.sin(), 0.0, 0.1, -0.2, eta * t.cos(), 0.0];
                 let noise = [0.01 * t, -0.5, 0.0, 0.0, 0.0];
                 let vbar = (d % 2 == 1).then(|| 0.3 * t.cos());
-                let (u, y) = unsafe { lp.sample(&x, 0.0, 0.0, eta, &noise, None, vbar) };
+                let (u, y) = unsafe { lp.sample(&x, [0.0, 0.0], eta, &noise, None, vbar) };
                 assert_eq!(y[0], x[0] + noise[0]);
                 assert_eq!(y[1], x[4] / eta + noise[1]);
                 assert_eq!(u.to_bits(), rig.step_in(&y[..2], None, vbar).unwrap().to_bits());
