@@ -194,6 +194,58 @@ def test_to_control_names_package_or_works():
         assert sys_.nstates == 5
 
 
+def _numpy_response(A, B, C, D, s):
+    """C (sI - A)^-1 B + D at the complex frequency s, in numpy only."""
+    return C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B) + D
+
+
+def test_to_control_connects_by_name():
+    """The python-control system names its signals in the model's order, and control.interconnect
+    connects it by those names: a road filter into road_velocity and a gain from body_acc to valve
+    give the frequency response computed from the bare matrices."""
+    control = pytest.importorskip("control")
+    m = an.linear_model(CAR, ACT)
+    plant = m.to_control()
+    assert list(plant.input_labels) == ["valve", "road_velocity"]
+    assert list(plant.output_labels) == ["body_acc", "deflection_ratio", "tire_load_ratio"]
+    assert list(plant.state_labels) == ["x1", "x2", "x3", "x4", "x5"]
+    assert list(an.linear_model(CAR, ACT, fmax=3000.0).to_control().output_labels)[-1] == "force_ratio"
+    Bc, Cc = np.hstack([m.B, m.B1]), np.vstack([m.C1, m.C2])
+    unnamed = control.ss(m.A, Bc, Cc, np.zeros((3, 2)))
+    a, k = 30.0, 2.0e-4  # road filter pole [rad/s]; gain [m*sqrt(Pa) per m/s^2]
+    road = control.ss([[-a]], [[a]], [[1.0]], [[0.0]], inputs="white", outputs="road_velocity", name="road")
+    gain = control.ss([], [], [], [[-k]], inputs="body_acc", outputs="valve", name="gain")
+    loop = control.interconnect(
+        [plant, road, gain], inplist=["white"], outlist=["body_acc", "deflection_ratio", "tire_load_ratio"]
+    )
+    assert loop.ninputs == 1 and loop.noutputs == 3 and loop.nstates == 6
+    # the same loop from the matrices: v = -k z1 = -k C1 x, w = the filter's state
+    A = np.zeros((6, 6))
+    A[:5, :5] = m.A - k * m.B @ m.C1
+    A[:5, 5:] = m.B1
+    A[5, 5] = -a
+    B = np.zeros((6, 1))
+    B[5, 0] = a
+    C = np.hstack([Cc, np.zeros((3, 1))])
+    for w in (0.3, 6.0, 60.0, 600.0):
+        s = 1j * w
+        want = _numpy_response(A, B, C, np.zeros((3, 1)), s)
+        np.testing.assert_allclose(np.asarray(loop(s)).reshape(3, 1), want, rtol=1e-9, atol=1e-12)
+        # the open plant, named, has the unnamed system's response column by column
+        np.testing.assert_allclose(np.asarray(plant(s)), np.asarray(unnamed(s)), rtol=1e-12, atol=0)
+        np.testing.assert_allclose(
+            np.asarray(plant(s)), _numpy_response(m.A, Bc, Cc, np.zeros((3, 2)), s), rtol=1e-9, atol=1e-12
+        )
+    # road column of the open plant times the filter = the loop with k = 0
+    open_loop = control.interconnect(
+        [plant, road], inplist=["valve", "white"], outlist=["body_acc"], check_unused=False
+    )
+    s = 1j * 6.0
+    np.testing.assert_allclose(
+        np.asarray(open_loop(s)).reshape(1, 2)[0, 1], np.asarray(unnamed(s))[0, 1] * a / (s + a), rtol=1e-9
+    )
+
+
 def test_design_plot_is_bounded_by_gamma(tmp_path):
     """The plotted curves are the delayed-loop responses: their peak stays below the certified gamma."""
     import matplotlib

@@ -17,7 +17,12 @@ import numpy.typing as npt
 from .. import defaults
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 
-__all__ = ["LinearModel", "linear_model", "vertex_models"]
+__all__ = ["CONTROL_INPUTS", "CONTROL_OUTPUTS", "LinearModel", "linear_model", "vertex_models"]
+
+#: Input names of :meth:`LinearModel.to_control`: v = x6 w0 [m*sqrt(Pa)] and w = dxr/dt [m/s].
+CONTROL_INPUTS = ("valve", "road_velocity")
+#: Output names of :meth:`LinearModel.to_control`: z1 [m/s^2], then the z2 rows [-] (the last only with fmax).
+CONTROL_OUTPUTS = ("body_acc", "deflection_ratio", "tire_load_ratio", "force_ratio")
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,12 +91,31 @@ class LinearModel:
         return self.B @ k
 
     def to_control(self) -> Any:
-        """The model as a python-control state space, for that package's tools.
+        """The model as a python-control state space with named signals, for that package's tools.
+
+        The signals carry names, so ``control.interconnect`` can connect the model
+        by name (docs/model.md sec. 2). In order:
+
+        ========================  ====  ===========================================  =========
+        signal                    kind  what                                         unit
+        ========================  ====  ===========================================  =========
+        ``valve``                 in    v = x6 w0, the virtual valve demand (B)      m*sqrt(Pa)
+        ``road_velocity``         in    w = dxr/dt, the road's vertical velocity     m/s
+        ``body_acc``              out   z1 = d2xs/dt2, the body acceleration (C1)    m/s^2
+        ``deflection_ratio``      out   x1 / zmax, the suspension deflection         -
+        ``tire_load_ratio``       out   kt x2 / ((ms + mu) g), the dynamic tire load -
+        ``force_ratio``           out   S x5 / (eta fmax), only when ``fmax`` given  -
+        ========================  ====  ===========================================  =========
+
+        The states are ``x1`` .. ``x5`` of the class docstring. The system is
+        delay-free: the loop's input delay is not part of it.
 
         Returns
         -------
         control.StateSpace
-            Inputs [v m*sqrt(Pa), w m/s], outputs [z1 m/s^2; z2 -], delay-free.
+            Inputs ``["valve", "road_velocity"]``, outputs ``["body_acc",
+            "deflection_ratio", "tire_load_ratio"]`` (+ ``"force_ratio"``),
+            named ``"suspension"``.
 
         Raises
         ------
@@ -106,7 +130,17 @@ class LinearModel:
         Cc = np.vstack([self.C1, self.C2])
         Dc = np.zeros((Cc.shape[0], 2))
         Dc[: self.C1.shape[0], :1] = self.D1
-        return control.ss(self.A, Bc, Cc, Dc)
+        outputs = list(CONTROL_OUTPUTS[: Cc.shape[0]])
+        return control.ss(
+            self.A,
+            Bc,
+            Cc,
+            Dc,
+            inputs=list(CONTROL_INPUTS),
+            outputs=outputs,
+            states=[f"x{i + 1}" for i in range(self.n)],
+            name="suspension",
+        )
 
 
 def linear_model(
