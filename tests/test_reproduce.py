@@ -278,6 +278,22 @@ def test_adaptation_and_plot_helper(repro):
     plt.close(fig)
 
 
+def test_every_figure_through_plot(repro):
+    """Reproduction.plot returns a Figure for every figure, like every result's plot() (tests/test_plots.py);
+    an unknown name is a ValueError naming it."""
+    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+
+    rep, _ = repro
+    for name in FIGURES:
+        fig = rep.plot(name)
+        assert isinstance(fig, Figure), (name, type(fig))
+        assert any(a.has_data() for a in fig.axes), name
+        plt.close(fig)
+    with pytest.raises(ValueError, match="'fig99'"):
+        rep.plot("fig99")
+
+
 def _numbers(r):
     """The report without its wall times."""
     if isinstance(r, dict):

@@ -252,7 +252,8 @@ def test_design_plot_is_bounded_by_gamma(tmp_path):
 
     matplotlib.use("Agg")
     d = sy.design_master(delay=0.002, method="seed", grid=0)
-    ax = d.plot()
+    fig = d.plot()
+    ax = fig.axes[0]
     peaks = [line.get_ydata().max() for line in ax.get_lines()[:4]]
     assert len(peaks) == 4 and max(peaks) <= d.gamma
     assert max(peaks) == pytest.approx(d.verification.max_hinf, rel=0.02)

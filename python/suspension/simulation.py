@@ -222,12 +222,14 @@ class SimResult:
 
         Returns
         -------
-        matplotlib axes
-            The axes drawn on (an array of axes for a new figure).
+        matplotlib.figure.Figure
+            The figure drawn on (``fig.axes`` holds one panel per quantity), a new
+            one when ``ax`` is None: every result's ``plot()`` returns its figure.
         """
         from .plotting import plot_result
 
-        return plot_result(self, ax=ax, quantities=quantities, label=label)
+        drawn = plot_result(self, ax=ax, quantities=quantities, label=label)
+        return np.atleast_1d(drawn).ravel()[0].figure
 
 
 #: Runs shorter than this many steps get no progress bar: the core runs them

@@ -214,8 +214,6 @@ def _simulate_run(args: argparse.Namespace) -> int:
         raise UsageError(f"{PROG} simulate: error: --out must end in .csv or .npz, got {args.out!r}")
     import io
 
-    import numpy as np
-
     from .. import roads
     from ..controllers import MasterSlave, Passive, ValveCommand
     from ..files import write_atomic
@@ -279,8 +277,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
         say(f"wrote {args.out}")
     if args.plot:
         buf = io.BytesIO()
-        ax = r.plot()
-        np.atleast_1d(ax).ravel()[0].figure.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+        r.plot().savefig(buf, format="png", dpi=110, bbox_inches="tight")
         write_atomic(args.plot, lambda f: f.write(buf.getvalue()), "plot")
         say(f"wrote {args.plot}")
     return exits.FAILED if r.diverged else exits.OK

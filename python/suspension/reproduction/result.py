@@ -195,10 +195,21 @@ class Reproduction:
         Returns
         -------
         matplotlib.figure.Figure
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not a key of ``FIGURES``, or names a figure this run has
+            nothing for (fig12 when the ride trade-off was skipped).
         """
         from .figures import FIGURES
 
-        return FIGURES[name][1](self, ax=ax)
+        if name not in FIGURES:
+            raise ValueError(f"name must be one of {sorted(FIGURES)}, got {name!r}")
+        fig = FIGURES[name][1](self, ax=ax)
+        if fig is None:
+            raise ValueError(f"figure {name!r} has nothing to draw in this reproduction (its stage was skipped)")
+        return fig
 
     def run(self, label: str, vertex: int) -> SimResult:
         """The run of controller ``label`` at vertex ``vertex``.

@@ -94,7 +94,8 @@ class MasterDesign:
 
         Returns
         -------
-        matplotlib axes
+        matplotlib.figure.Figure
+            The figure drawn on (a new one when ``ax`` is None); its first axes holds the curves.
         """
         from ..plotting import pyplot
 
@@ -113,7 +114,7 @@ class MasterDesign:
         ax.set_title(f"method {self.method}, delay {tau * 1e3:g} ms: body acceleration per road velocity", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-        return ax
+        return ax.figure
 
     def save(self, path: Any) -> None:
         """Write the design to a JSON design file (read back by :func:`suspension.load_design`).
