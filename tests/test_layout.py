@@ -14,7 +14,7 @@ PKG = Path(__file__).resolve().parents[1] / "python" / "suspension"
 
 #: Layers from the bottom: a module may import a module of another group only from a lower layer.
 LAYERS = [
-    {"_core", "_version", "units", "defaults", "errors", "validation", "serialize", "threads", "plotting"},
+    {"_core", "_version", "units", "defaults", "errors", "validation", "serialize", "threads", "plotting", "progress"},
     {"params", "files"},
     {"roads", "controllers", "sensors"},
     {"stepping"},

@@ -8,7 +8,6 @@ the GIL) and wraps the arrays in a frozen result object.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -18,6 +17,7 @@ from . import _core, defaults
 from .controllers import Controller, Passive
 from .observer import loop_controller
 from .params import HydraulicActuator, QuarterCar
+from .progress import show_bar
 from .rig import RigController
 from .roads import Bump, Road
 from .stepping import check_decimate, check_delay, check_step, steps_of
@@ -245,9 +245,7 @@ class _StepBar:
 
     @classmethod
     def for_run(cls, n_steps: int, progress: bool | None) -> _StepBar | None:
-        if progress is not None and not isinstance(progress, bool):
-            raise ValueError(f"progress must be True, False or None, got {progress!r}")
-        if n_steps < PROGRESS_STEPS or progress is False or (progress is None and not sys.stderr.isatty()):
+        if not show_bar(progress) or n_steps < PROGRESS_STEPS:
             return None
         try:
             from tqdm.auto import tqdm

@@ -11,6 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NoReturn
 
+from ..progress import show_bar
+
 __all__ = [
     "PROG",
     "UsageError",
@@ -393,7 +395,7 @@ def need_module(module: str, option: str, extra: str) -> None:
 
 
 def show_progress(args: argparse.Namespace) -> bool:
-    """Whether to draw progress bars: on a terminal unless --quiet, elsewhere only with --progress.
+    """Whether to draw progress bars: the API's rule (suspension.progress), --progress True, --quiet False.
 
     Parameters
     ----------
@@ -406,9 +408,7 @@ def show_progress(args: argparse.Namespace) -> bool:
     """
     if getattr(args, "quiet", False):
         return False
-    if getattr(args, "progress", False):
-        return True
-    return sys.stderr.isatty()
+    return show_bar(True if getattr(args, "progress", False) else None)
 
 
 def stage(args: argparse.Namespace) -> Callable[[str], None]:

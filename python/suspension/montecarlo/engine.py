@@ -17,6 +17,7 @@ from ..controllers import MasterSlave, Passive, ValveCommand
 from ..errors import ExecutorLostError
 from ..observer import loop_controller
 from ..params import HydraulicActuator, QuarterCar
+from ..progress import show_bar
 from ..roads import ISO8608_CLASSES, Bump, Iso8608, Profile, Road, from_string
 from ..stepping import check_step, steps_of
 from ..validation import check_int, check_nonnegative, check_positive
@@ -322,7 +323,7 @@ def monte_carlo(
     executor: Any = None,
     threads: int | None = None,
     lanes: int | None = None,
-    progress: bool = True,
+    progress: bool | None = None,
     sensors: Any = None,
     allow_unverified: bool = False,
 ) -> MonteCarloResult:
@@ -372,8 +373,9 @@ def monte_carlo(
     lanes : int, optional
         None: groups of runs through the SIMD lane kernel (rust/lanes.rs); 1: one
         at a time; 4/8/16/32: a given group width. Results are bit-identical.
-    progress : bool
-        A tqdm bar over the chunks.
+    progress : bool, optional
+        A tqdm bar over the chunks on stderr: None (default) only when stderr is a
+        terminal, True or False as asked; the CLI's rule (suspension.progress).
     sensors : Sensors, RigController or sequence of str, optional
         Run the master on sensors (docs/sensors.md sec. 8): one filter for every run,
         designed on ``car`` (the nominal plant; the rows' masses differ from it), run i's
@@ -395,6 +397,7 @@ def monte_carlo(
     LoopCheckError
         For a sensor loop that fails its decay check (a ValueError too).
     """
+    bar_wanted = show_bar(progress)
     car = car or QuarterCar()
     act = actuator or HydraulicActuator()
     if not isinstance(car, QuarterCar) or not isinstance(act, HydraulicActuator):
@@ -437,7 +440,7 @@ def monte_carlo(
         for j in range(n_chunks):
             chunks[j] = store.load(j, min(n, (j + 1) * chunk_size) - j * chunk_size)
     todo = [j for j in range(n_chunks) if chunks[j] is None]
-    bar = _progress_bar(progress, n_chunks, n_chunks - len(todo))
+    bar = _progress_bar(bar_wanted, n_chunks, n_chunks - len(todo))
 
     def done(j: int, m: dict[str, Any]) -> None:
         chunks[j] = m
