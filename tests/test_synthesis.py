@@ -258,3 +258,17 @@ def test_design_plot_is_bounded_by_gamma(tmp_path):
     assert len(peaks) == 4 and max(peaks) <= d.gamma
     assert max(peaks) == pytest.approx(d.verification.max_hinf, rel=0.02)
     ax.figure.savefig(tmp_path / "d.png")
+
+
+def test_save_makes_its_directory_and_names_a_bad_path(tmp_path):
+    """d.save("results/design.json") works in a fresh checkout, as `suspension design --out` does;
+    a directory where the file should go is an OutputPathError naming the path."""
+    from suspension.errors import OutputPathError
+
+    d = sy.comfort_design()
+    path = tmp_path / "results" / "sub" / "design.json"
+    d.save(path)
+    assert sy.load_design(path).K.tolist() == d.K.tolist()
+    (tmp_path / "taken").mkdir()
+    with pytest.raises(OutputPathError, match="taken"):
+        d.save(tmp_path / "taken")

@@ -67,4 +67,41 @@ def test_every_block_of_the_tutorial_runs(tmp_path, monkeypatch, capsys):
             assert p.returncode == 0, (line, p.stderr)
             assert "Traceback" not in p.stderr
     for f in ("wirtinger-5ms.json", "design.json", "bump.png", "mc.png", "mc-c20/manifest.json", "tradeoff.png"):
-        assert (tmp_path / f).exists(), f
+        assert (tmp_path / "results" / f).exists(), f
+    assert (tmp_path / "results" / "my-family" / "tradeoff.json").exists()
+    # run from the checkout's root, it leaves nothing outside results/ (ignored by git)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
+
+
+ROOT = DOC.parents[1]
+#: Where a documented command or call names a file or directory it writes.
+WRITES = [
+    r"--out\s+(\S+)",
+    r"--(?:plot|csv)\s+(\S+)",
+    r"\bout=\"([^\"]+)\"",
+    r"\.save\(\"([^\"]+)\"",
+    r"savefig\(\"([^\"]+)\"",
+]
+
+
+def _written_paths(text: str) -> list[str]:
+    return [m.rstrip("`,;).") for pat in WRITES for m in re.findall(pat, text)]
+
+
+def test_the_readme_and_the_tutorial_write_only_into_results():
+    """The README's and the tutorial's examples keep their outputs inside results/, which git ignores,
+    and so does `suspension tradeoff` on its default --out (issue 23: design.json, mc/, tradeoff/
+    were left untracked in the checkout)."""
+    assert "/results/" in (ROOT / ".gitignore").read_text().splitlines()
+    for doc in (ROOT / "README.md", DOC, ROOT / "docs" / "montecarlo.md"):
+        paths = _written_paths(doc.read_text())
+        assert paths, doc.name
+        outside = [p for p in paths if not p.startswith("results/") and p != "results"]
+        assert not outside, f"{doc.name} writes outside results/: {outside}"
+    import argparse
+
+    from suspension.cli import tradeoff
+
+    p = argparse.ArgumentParser()
+    tradeoff._tradeoff_args(p)
+    assert p.parse_args([]).out.startswith("results/")

@@ -53,9 +53,9 @@ def _grid(text: str) -> int:
 def _tradeoff_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out",
-        default="tradeoff",
+        default="results/tradeoff",
         metavar="DIR",
-        help="output directory for tradeoff.json and tradeoff.png (default: tradeoff)",
+        help="output directory for tradeoff.json and tradeoff.png (default: results/tradeoff, beside reproduce's)",
     )
     p.add_argument(
         "--sweep",

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from .. import analysis as an
-from ..files import write_text
+from ..files import check_output_file, write_text
 from ..serialize import checksum, to_jsonable
 from .scaling import Scaling
 
@@ -249,9 +249,16 @@ def save_design(d: MasterDesign, path: Any) -> None:
     d : MasterDesign
         The design.
     path : str or os.PathLike
-        The file.
+        The file; its directory is created if needed (as ``suspension design --out`` does).
+
+    Raises
+    ------
+    OutputPathError
+        If the file cannot be written there (a directory, an unwritable parent).
     """
     from .._version import __version__
+
+    check_output_file(path, "design file")
 
     content = design_to_dict(d)
     envelope = {
