@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from .. import analysis as an
-from ..files import write_text
+from ..files import check_output_file, write_text
 from ..serialize import checksum, to_jsonable
 from .scaling import Scaling
 
@@ -94,7 +94,8 @@ class MasterDesign:
 
         Returns
         -------
-        matplotlib axes
+        matplotlib.figure.Figure
+            The figure drawn on (a new one when ``ax`` is None); its first axes holds the curves.
         """
         from ..plotting import pyplot
 
@@ -113,7 +114,7 @@ class MasterDesign:
         ax.set_title(f"method {self.method}, delay {tau * 1e3:g} ms: body acceleration per road velocity", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-        return ax
+        return ax.figure
 
     def save(self, path: Any) -> None:
         """Write the design to a JSON design file (read back by :func:`suspension.load_design`).
@@ -248,9 +249,16 @@ def save_design(d: MasterDesign, path: Any) -> None:
     d : MasterDesign
         The design.
     path : str or os.PathLike
-        The file.
+        The file; its directory is created if needed (as ``suspension design --out`` does).
+
+    Raises
+    ------
+    OutputPathError
+        If the file cannot be written there (a directory, an unwritable parent).
     """
     from .._version import __version__
+
+    check_output_file(path, "design file")
 
     content = design_to_dict(d)
     envelope = {
