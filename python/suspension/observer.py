@@ -17,6 +17,7 @@ import numpy as np
 from .errors import LoopCheckError, LoopWarning
 from .params import HydraulicActuator, QuarterCar, Uncertainty
 from .rig import RigController
+from .roads import Iso8608
 from .sensors import Sensors
 
 __all__ = ["loop_controller"]
@@ -92,11 +93,8 @@ def loop_controller(
         return _checked(sensors, car, actuator, allow_unverified, run)
     if isinstance(sensors, (str, bytes)) or not isinstance(sensors, Sensors) and not hasattr(sensors, "__iter__"):
         raise ValueError(f"sensors must be a Sensors, a RigController or a sequence of signal names, got {sensors!r}")
-    spectrum = None
-    if hasattr(road, "road_class") and hasattr(road, "speed"):
-        from .analysis import RoadSpectrum
-
-        spectrum = RoadSpectrum(road.road_class, road.speed)
+    # from_design reads an ISO 8608 road's level itself; any other road keeps its default
+    spectrum = road if isinstance(road, Iso8608) else None
     rig = RigController.from_design(K, sensors, delay, car=car, actuator=actuator, road=spectrum)
     if dt is not None:
         rig.sensors.steps_per_sample(dt)

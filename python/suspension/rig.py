@@ -206,9 +206,11 @@ class RigController:
                 None if points is None else tuple((float(a), float(b)) for a, b in points),
             )
             try:
-                est = _box_filter(*args)
-            except TypeError:  # an unhashable argument: no cache
+                hash(args)
+            except TypeError:  # an unhashable argument (a user's road object): no cache
                 est = _box_filter.__wrapped__(*args)
+            else:
+                est = _box_filter(*args)
         else:
             est = kalman_estimator(
                 sensors, car, actuator, spectrum, q_scale=q_scale, r_scale=r_scale, input_noise=input_noise, decay=decay
