@@ -318,6 +318,8 @@ pub fn simulate_batch_cancellable(
     }
     let kernel = Kernel::detect();
     let width = match lanes {
+        // Faults and the monitor's bypass change a run's loop mid-run: scalar only.
+        _ if cfg.sensing.as_ref().is_some_and(|s| s.scalar_only()) => 1,
         Lanes::Auto => kernel.default_lanes(),
         Lanes::Scalar => 1,
         Lanes::Width(w) => {

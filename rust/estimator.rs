@@ -76,6 +76,8 @@ pub struct Sample<S> {
     pub x_hat: [S; N_STATES],
     /// x̂⁻_{k+1} = Ad·x̂_k + Bd·v_k (M25).
     pub x_pred: [S; N_STATES],
+    /// The innovation y_k − C·x̂⁻_k − D·v_{k-1} (M25), which the fault monitor tests (M39).
+    pub innov: [S; MAX_SENSORS],
 }
 
 impl ObserverMats {
@@ -188,7 +190,7 @@ impl ObserverMats {
             }
             xp[i] = s.add(S::splat(self.bd[i]).mul(v));
         }
-        Sample { u, v, x_hat, x_pred: xp }
+        Sample { u, v, x_hat, x_pred: xp, innov }
     }
 }
 
@@ -220,6 +222,8 @@ pub struct ObserverMaster {
     ring: Vec<f64>,
     head: usize,
     samples: u64,
+    /// The innovation of the last sample (M25), zero before the first.
+    innov: [f64; MAX_SENSORS],
 }
 
 fn check_len(name: &str, a: &[f64], n: usize, shape: &str) -> CoreResult<()> {
@@ -245,9 +249,16 @@ impl ObserverMaster {
             ring: vec![0.0; spec.delay_samples + 1],
             head: 0,
             samples: 0,
+            innov: [0.0; MAX_SENSORS],
         };
         o.reset();
         Ok(o)
+    }
+
+    /// The innovation y_k − C x̂⁻_k − D v of the last sample (M25; m values,
+    /// zero before the first): what the fault monitor tests (M39).
+    pub fn innovation(&self) -> &[f64] {
+        &self.innov[..self.mats.m]
     }
 
     /// Back to the initial state: x̂⁻ = x̂⁻_0, x̂ = 0, the ring of past outputs zero.
@@ -255,6 +266,7 @@ impl ObserverMaster {
         self.x_pred = self.mats.x_pred0;
         self.x_hat = [0.0; N_STATES];
         self.held = 0.0;
+        self.innov = [0.0; MAX_SENSORS];
         self.ring.iter_mut().for_each(|u| *u = 0.0);
         self.head = 0;
         self.samples = 0;
@@ -363,6 +375,7 @@ impl ObserverMaster {
         self.x_hat = o.x_hat;
         self.x_pred = o.x_pred;
         self.held = o.v;
+        self.innov = o.innov;
         self.samples += 1;
         Ok(o.u)
     }

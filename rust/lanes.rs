@@ -153,7 +153,19 @@ pub fn simulate_lanes_cancellable(
     let mut out: Vec<Option<CoreResult<Metrics>>> = Vec::with_capacity(jobs.len());
     let mut valid = Vec::with_capacity(jobs.len());
     for (i, j) in jobs.iter().enumerate() {
-        match validate(j.car, j.act, j.ctrl, j.road, j.cfg) {
+        let scalar = j.cfg.sensing.as_ref().is_some_and(|s| s.sensing.scalar_only());
+        let checked = validate(j.car, j.act, j.ctrl, j.road, j.cfg).and_then(|()| {
+            if scalar {
+                Err(CoreError::invalid(
+                    "sensing",
+                    "with faults or a monitor",
+                    "runs in the scalar loop only (sim::run)",
+                ))
+            } else {
+                Ok(())
+            }
+        });
+        match checked {
             Ok(()) => {
                 out.push(None);
                 valid.push(i);
@@ -577,16 +589,25 @@ unsafe fn run_simd_k<S: Arith, const MIXED: bool, const AUTH: bool, const UNI: b
         let o = if OBS {
             let (lp, noise) = sensed.as_mut().expect("an OBS group");
             // (M32-M35) as sim.rs; each lane's noise from its own generator.
-            let si = lp.step(k, &c, &x, &st, eta, AUTH, || {
-                let (mut nz, mut one) = ([[0.0; MAXW]; MAX_SENSORS], [0.0; MAX_SENSORS]);
-                for l in 0..w {
-                    noise[l].next_into(&mut one);
-                    for i in 0..MAX_SENSORS {
-                        nz[i][l] = one[i];
+            let si = lp.step(
+                k,
+                &c,
+                &x,
+                &st,
+                eta,
+                AUTH,
+                || {
+                    let (mut nz, mut one) = ([[0.0; MAXW]; MAX_SENSORS], [0.0; MAX_SENSORS]);
+                    for l in 0..w {
+                        noise[l].next_into(&mut one);
+                        for i in 0..MAX_SENSORS {
+                            nz[i][l] = one[i];
+                        }
                     }
-                }
-                std::array::from_fn(|i| S::load(&nz[i]))
-            });
+                    std::array::from_fn(|i| S::load(&nz[i]))
+                },
+                |_| {},
+            );
             law::<S, AUTH>(&c, &x, &si.st, si.ud, si.ud_dot, tau_hat)
         } else {
             let uh = dot5(&c.k, &x);

@@ -26,10 +26,13 @@ use crate::batch::{simulate_batch_cancellable, BatchConfig, BatchRow, CtrlKind, 
 use crate::cancel::Cancel;
 use crate::delay::delay_steps;
 use crate::error::CoreError;
+use crate::estimator::MAX_SENSORS;
+use crate::faults::{Fault, FaultKind};
 use crate::iso2631::WkFilter;
 use crate::iso8608::{Iso8608, RoadClass};
 use crate::limits;
 use crate::metrics::Metrics;
+use crate::monitor::{Monitor, MonitorSpec};
 use crate::params::{Actuator, Car, Gain, SlaveParams, State};
 use crate::road::Road;
 use crate::sensing::{Sensing, SensingRun, Signal};
@@ -138,6 +141,45 @@ struct SensingArg {
     piston_velocity: bool,
     #[pyo3(default)]
     valve_flow: bool,
+    /// (channel, kind code, at_lo, at_hi, size) per fault (rust/faults.rs).
+    #[pyo3(default)]
+    faults: Vec<(usize, i64, f64, f64, f64)>,
+    #[pyo3(default)]
+    monitor: Option<MonitorArg>,
+}
+
+/// `FaultMonitor.core_monitor(sensors)`, by attribute (rust/monitor.rs).
+#[derive(FromPyObject, Clone)]
+struct MonitorArg {
+    floor: Vec<f64>,
+    spike: f64,
+    drift: f64,
+    mean_time: f64,
+    scale_time: f64,
+    frozen: usize,
+    missing: usize,
+    arm_time: f64,
+    travel_channel: Option<usize>,
+    travel: f64,
+    travel_window: f64,
+}
+
+impl MonitorArg {
+    fn spec(self) -> MonitorSpec {
+        MonitorSpec {
+            floor: self.floor,
+            spike: self.spike,
+            drift: self.drift,
+            mean_time: self.mean_time,
+            scale_time: self.scale_time,
+            frozen: self.frozen,
+            missing: self.missing,
+            arm_time: self.arm_time,
+            travel_channel: self.travel_channel,
+            travel: self.travel,
+            travel_window: self.travel_window,
+        }
+    }
 }
 
 impl SensingArg {
@@ -157,6 +199,14 @@ impl SensingArg {
             seed: self.seed,
             piston_velocity: self.piston_velocity,
             valve_flow: self.valve_flow,
+            faults: self
+                .faults
+                .into_iter()
+                .map(|(channel, kind, lo, hi, size)| {
+                    Ok(Fault { channel, kind: FaultKind::from_code(kind)?, at: (lo, hi), size })
+                })
+                .collect::<Result<_, CoreError>>()?,
+            monitor: self.monitor.map(MonitorArg::spec),
         })
     }
 }
@@ -492,6 +542,8 @@ fn simulate<'py>(
     })?;
     let res = PyDict::new(py);
     res.set_item("metrics", metrics_dict(py, &out.metrics)?)?;
+    res.set_item("alarm", out.alarm.map(|a| (a.time, a.channel, a.test.name())))?;
+    res.set_item("fault_onsets", out.fault_onsets)?;
     if let Some(tr) = out.trajectory {
         trajectory_dict(py, tr, signals, &res)?;
     }
@@ -857,6 +909,12 @@ impl RigController {
         self.inner.step_in(&v, flow_range, delivered).map_err(value_error)
     }
 
+    /// The innovation of the last sample, y_k − C x̂⁻_k − D v (M25), m floats.
+    #[getter]
+    fn innovation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.innovation())
+    }
+
     /// v_{k+1} = u_{k-d+1}: the other end of the slave's reference ramp (M33).
     #[getter]
     fn held_next(&self) -> f64 {
@@ -896,6 +954,60 @@ impl RigController {
     #[getter]
     fn delay_samples(&self) -> usize {
         self.inner.delay_samples()
+    }
+}
+
+/// The sensor-fault monitor of a rig controller (rust/monitor.rs, M39).
+#[pyclass(module = "suspension._core")]
+struct FaultMonitor {
+    inner: Monitor,
+    m: usize,
+}
+
+#[pymethods]
+impl FaultMonitor {
+    #[new]
+    #[pyo3(signature = (monitor, period))]
+    fn new(monitor: MonitorArg, period: f64) -> PyResult<Self> {
+        let spec = monitor.spec();
+        let m = spec.floor.len();
+        spec.validated(m).map_err(value_error)?;
+        crate::error::positive("period", period).map_err(value_error)?;
+        Ok(FaultMonitor { inner: Monitor::new(&spec, period), m })
+    }
+
+    /// One sample at `t` [s]: y, the innovation and the missing marks (m each), and
+    /// whether the valve lacks authority (the innovation tests pause), the piston's
+    /// travel since the last sample [m] (with a travel test); the alarm (time,
+    /// channel, test) the first time a test fails, else None.
+    #[pyo3(signature = (t, y, innovation, missing, saturated=false, travel=0.0))]
+    #[allow(clippy::too_many_arguments)]
+    fn check(
+        &mut self,
+        t: f64,
+        y: Vec<f64>,
+        innovation: Vec<f64>,
+        missing: Vec<bool>,
+        saturated: bool,
+        travel: f64,
+    ) -> PyResult<Option<(f64, usize, &'static str)>> {
+        let m = self.m;
+        for (name, n) in [("y", y.len()), ("innovation", innovation.len()), ("missing", missing.len())] {
+            if n != m {
+                return Err(PyValueError::new_err(format!("{name} must have {m} values (one per signal), got {n}")));
+            }
+        }
+        let (mut yy, mut nu, mut miss) = ([0.0; MAX_SENSORS], [0.0; MAX_SENSORS], [false; MAX_SENSORS]);
+        yy[..m].copy_from_slice(&y);
+        nu[..m].copy_from_slice(&innovation);
+        miss[..m].copy_from_slice(&missing);
+        Ok(self.inner.check(t, &yy, &nu, &miss, saturated, travel).map(|a| (a.time, a.channel, a.test.name())))
+    }
+
+    /// The latched alarm (time, channel, test), if any.
+    #[getter]
+    fn alarm(&self) -> Option<(f64, usize, &'static str)> {
+        self.inner.alarm().map(|a| (a.time, a.channel, a.test.name()))
     }
 }
 
@@ -952,5 +1064,6 @@ impl SensorNoise {
 fn add_rig(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<RigController>()?;
     m.add_class::<SensorNoise>()?;
+    m.add_class::<FaultMonitor>()?;
     Ok(())
 }

@@ -21,6 +21,8 @@
 use crate::arith::Arith;
 use crate::error::{CoreError, CoreResult};
 use crate::estimator::{ObserverMats, ObserverSpec, MAX_SENSORS, N_STATES};
+use crate::faults::{Fault, FaultInjector};
+use crate::monitor::{Monitor, MonitorSpec};
 use crate::sensors::SensorNoise;
 use crate::slave::flow_range;
 use crate::step::{Coef, Start};
@@ -89,6 +91,10 @@ pub struct Sensing {
     /// The filter predicts with the flow the valve delivered, the mean of x6·w0
     /// over the period (the slave's own x6 and P_L), not the held demand (M36).
     pub valve_flow: bool,
+    /// Faults injected into the samples (M38, rust/faults.rs); onsets drawn per run.
+    pub faults: Vec<Fault>,
+    /// The fault monitor (M39, rust/monitor.rs) and the bypass it opens (M40).
+    pub monitor: Option<MonitorSpec>,
 }
 
 impl Sensing {
@@ -122,6 +128,12 @@ impl Sensing {
             ));
         }
         SensorNoise::new(&self.rms, &self.bias, self.seed, 0)?;
+        for (i, f) in self.faults.iter().enumerate() {
+            f.validated(i, m)?;
+        }
+        if let Some(mon) = &self.monitor {
+            mon.validated(m)?;
+        }
         ObserverMats::new(&ObserverSpec {
             ad: &self.ad,
             bd: &self.bd,
@@ -137,6 +149,22 @@ impl Sensing {
     /// The noise generator of run `run_index`.
     pub fn noise(&self, run_index: u64) -> SensorNoise {
         SensorNoise::new(&self.rms, &self.bias, self.seed, run_index).expect("validated sensing")
+    }
+
+    /// The faults of run `run_index` (M38).
+    pub fn faults(&self, run_index: u64) -> FaultInjector {
+        FaultInjector::new(&self.faults, self.seed, run_index)
+    }
+
+    /// The monitor of a run, if any (M39).
+    pub fn monitor(&self, dt: f64) -> Option<Monitor> {
+        self.monitor.as_ref().map(|m| Monitor::new(m, self.steps_per_sample as f64 * dt))
+    }
+
+    /// Whether a run needs the scalar loop: faults and the monitor's bypass change
+    /// one run's controller in the middle of the run (rust/sim.rs).
+    pub fn scalar_only(&self) -> bool {
+        !self.faults.is_empty() || self.monitor.is_some()
     }
 
     /// Controller samples of a run of `n_steps` steps (k = 0, N, 2N, … ≤ n_steps).
@@ -164,9 +192,10 @@ pub struct SlaveInput<S> {
     pub sample: Option<Taken<S>>,
 }
 
-/// u_k, y_k, the flow range (lo, hi) of a sample (None without the clip) and the
-/// delivered flow v̄ the filter predicted with (None without `valve_flow`, M36).
-pub type Taken<S> = (S, [S; MAX_SENSORS], Option<(S, S)>, Option<S>);
+/// u_k, y_k, the flow range (lo, hi) of a sample (None without the clip), the
+/// delivered flow v̄ the filter predicted with (None without `valve_flow`, M36)
+/// and the innovation (M25).
+pub type Taken<S> = (S, [S; MAX_SENSORS], Option<(S, S)>, Option<S>, [S; MAX_SENSORS]);
 
 /// The sampled master's state of one run (S = f64) or of a lane group.
 #[derive(Clone, Debug)]
@@ -287,8 +316,9 @@ impl<S: Arith> SensedLoop<S> {
 
     /// The sampled master's share of step `k` (M32–M35), the one sequence that
     /// the single run and the lane kernel run: on a sample step the sample (the
-    /// noise from `noise`, with `auth` the flow range of M14a for the clip), then
-    /// the slave's reference and its relative velocity.
+    /// noise from `noise`, the faults of `fault` applied to y after it (M38), with
+    /// `auth` the flow range of M14a for the clip), then the slave's reference and
+    /// its relative velocity.
     ///
     /// # Safety
     /// The `Arith` contract (rust/arith.rs).
@@ -303,14 +333,15 @@ impl<S: Arith> SensedLoop<S> {
         eta: S,
         auth: bool,
         noise: impl FnOnce() -> [S; MAX_SENSORS],
+        fault: impl FnOnce(&mut [S; MAX_SENSORS]),
     ) -> SlaveInput<S> {
         let sample = if self.due(k) {
             let range = if auth { Some(flow_range(c, x[4])) } else { None };
             // (M36) the mean flow of the period that ends now (zero before the first).
             let delivered = if self.valve_flow { Some(self.vsum.mul(self.inv_n)) } else { None };
             self.vsum = S::splat(0.0);
-            let (u, y) = self.sample(x, [st.k1[2], st.k1[3]], eta, &noise(), range, delivered);
-            Some((u, y, range, delivered))
+            let (u, y, innov) = self.sample(x, [st.k1[2], st.k1[3]], eta, &noise(), fault, range, delivered);
+            Some((u, y, range, delivered, innov))
         } else {
             None
         };
@@ -329,21 +360,24 @@ impl<S: Arith> SensedLoop<S> {
     /// One controller sample at the start of a step: the plant state `x`, the
     /// stage-1 body and wheel accelerations `acc`, η, the sample's noise (bias
     /// included) and, with the authority-aware slave, the valve's flow range
-    /// (M35) and the delivered flow v̄ of the last period (M36) in; u_k out,
-    /// with the measurements y_k the filter saw.
+    /// (M35) and the delivered flow v̄ of the last period (M36) in, `fault` applied
+    /// to the noisy samples (M38); u_k out, with the measurements y_k the filter saw
+    /// and its innovation.
     ///
     /// # Safety
     /// The `Arith` contract (rust/arith.rs).
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     pub unsafe fn sample(
         &mut self,
         x: &[S; 6],
         acc: [S; 2],
         eta: S,
         noise: &[S; MAX_SENSORS],
+        fault: impl FnOnce(&mut [S; MAX_SENSORS]),
         range: Option<(S, S)>,
         delivered: Option<S>,
-    ) -> (S, [S; MAX_SENSORS]) {
+    ) -> (S, [S; MAX_SENSORS], [S; MAX_SENSORS]) {
         let mut y = [S::splat(0.0); MAX_SENSORS];
         for j in 0..self.m {
             // (M32) the signal itself, then bias and noise.
@@ -356,6 +390,7 @@ impl<S: Arith> SensedLoop<S> {
             };
             y[j] = clean.add(noise[j]);
         }
+        fault(&mut y);
         let nb = self.ring.len();
         let next = if self.head + 1 == nb { 0 } else { self.head + 1 };
         let v_next = if nb == 1 { None } else { Some(self.ring[next]) };
@@ -378,7 +413,7 @@ impl<S: Arith> SensedLoop<S> {
         self.rel = o.x_hat[2].sub(o.x_hat[3]);
         self.rel_slope = o.x_pred[2].sub(o.x_pred[3]).sub(self.rel).mul(self.inv_h);
         self.next_k += self.every;
-        (o.u, y)
+        (o.u, y, o.innov)
     }
 }
 
@@ -407,6 +442,8 @@ mod tests {
             seed: 3,
             piston_velocity: false,
             valve_flow: false,
+            faults: Vec::new(),
+            monitor: None,
         }
     }
 
@@ -440,7 +477,7 @@ mod tests {
                 let x = [t.sin(), 0.0, 0.1, -0.2, eta * t.cos(), 0.0];
                 let noise = [0.01 * t, -0.5, 0.0, 0.0, 0.0];
                 let vbar = (d % 2 == 1).then(|| 0.3 * t.cos());
-                let (u, y) = unsafe { lp.sample(&x, [0.0, 0.0], eta, &noise, None, vbar) };
+                let (u, y, _) = unsafe { lp.sample(&x, [0.0, 0.0], eta, &noise, |_| {}, None, vbar) };
                 assert_eq!(y[0], x[0] + noise[0]);
                 assert_eq!(y[1], x[4] / eta + noise[1]);
                 assert_eq!(u.to_bits(), rig.step_in(&y[..2], None, vbar).unwrap().to_bits());

@@ -6,8 +6,10 @@ use crate::cancel::Cancel;
 use crate::delay::DelayLine;
 use crate::error::{positive, CoreError, CoreResult};
 use crate::estimator::MAX_SENSORS;
+use crate::faults::FaultInjector;
 use crate::limits::{DIVERGENCE_BOUND, MAX_RECORDED, MAX_STEPS};
 use crate::metrics::{Metrics, MetricsAcc, Scales};
+use crate::monitor::{Alarm, Monitor};
 use crate::params::SlaveParams;
 use crate::params::State;
 use crate::params::{Actuator, Car};
@@ -123,6 +125,11 @@ impl Trajectory {
 pub struct SimOutput {
     pub trajectory: Option<Trajectory>,
     pub metrics: Metrics,
+    /// With a fault monitor: the fault it found, if any; the strut's bypass opened
+    /// at the end of that sample's step (M40).
+    pub alarm: Option<Alarm>,
+    /// The onsets of the sensing's faults in this run [s] (M38), in their order.
+    pub fault_onsets: Vec<f64>,
 }
 
 pub fn validate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: &SimConfig) -> CoreResult<()> {
@@ -236,6 +243,12 @@ pub(crate) fn run(
         diverged_at: f64::NAN,
         sensed: sensed_loop(ctrl, cfg),
         eta: act.eta,
+        injector: cfg.sensing.as_ref().filter(|s| !s.sensing.faults.is_empty()).map(|s| s.sensing.faults(s.run_index)),
+        monitor: cfg.sensing.as_ref().and_then(|s| s.sensing.monitor(cfg.dt)),
+        bypass: Coef::new(car, act, slave.as_ref(), true, cfg.dt),
+        trip: false,
+        bypassed: false,
+        travel: 0.0,
     };
     let isa = Isa::detect();
     let n = cfg.n_steps;
@@ -259,8 +272,9 @@ pub(crate) fn run(
             match unsafe { (isa.hot)(&mut r, k, k1) } {
                 Stop::End => break 'run,
                 Stop::Continue => k = k1,
+                Stop::Switch(kk) => k = kk,
                 Stop::Restart(kk) => match unsafe { (isa.exact)(&mut r, kk) } {
-                    Stop::Continue => k = kk + 1,
+                    Stop::Continue | Stop::Switch(_) => k = kk + 1,
                     _ => break 'run,
                 },
                 Stop::Pending(kk, p) => {
@@ -273,7 +287,9 @@ pub(crate) fn run(
         }
     }
     cancel.progress(n);
-    Some(SimOutput { trajectory: r.traj, metrics: r.acc.finish(r.tau_hat, r.diverged_at) })
+    let alarm = r.monitor.as_ref().and_then(Monitor::alarm);
+    let fault_onsets = r.injector.as_ref().map_or_else(Vec::new, |i| i.onsets().to_vec());
+    Some(SimOutput { trajectory: r.traj, metrics: r.acc.finish(r.tau_hat, r.diverged_at), alarm, fault_onsets })
 }
 
 /// The sampled master and the noise of a run with sensing (validated).
@@ -311,6 +327,17 @@ struct Run<'a> {
     /// With sensing: the sampled master and the run's noise.
     sensed: Option<(SensedLoop<f64>, SensorNoise)>,
     eta: f64,
+    /// With sensing: the run's faults (M38) and the fault monitor (M39).
+    injector: Option<FaultInjector>,
+    monitor: Option<Monitor>,
+    /// The coefficients of the car with the strut's bypass open (M40: the passive
+    /// car's), whether the monitor has just found a fault (the bypass opens at the
+    /// end of the step), and whether it is open.
+    bypass: Coef<f64>,
+    trip: bool,
+    bypassed: bool,
+    /// ∫(x3 − x4) dt since the last sample, for the monitor's travel test (M39).
+    travel: f64,
 }
 
 /// Why `steps` returned.
@@ -319,6 +346,9 @@ enum Stop {
     End,
     /// k_end reached (the end of a road block, or the one exact step), the run goes on.
     Continue,
+    /// The bypass opened at the end of the step before this one (M40): the run
+    /// goes on from it with the passive car's loop.
+    Switch(usize),
     /// Step k's start guessed the w0 floor wrong; nothing of step k was done.
     Restart(usize),
     /// Step k's RK4 guessed wrong; step k is done up to its `advance`.
@@ -346,6 +376,8 @@ struct Isa {
 macro_rules! by_kind {
     ($r:expr, $spec:literal, $k0:expr, $k1:expr) => {
         match ($r.ctrl, $r.traj.is_some()) {
+            (_, false) if $r.bypassed => steps::<$spec, PASSIVE, false>($r, $k0, $k1),
+            (_, true) if $r.bypassed => steps::<$spec, PASSIVE, true>($r, $k0, $k1),
             (Controller::MasterSlave(p), false) if $r.sensed.is_some() && p.authority => {
                 steps::<$spec, OBS_AUTH, false>($r, $k0, $k1)
             }
@@ -396,6 +428,7 @@ macro_rules! isa_copies {
             let xn = advance::<f64, false>(&r.c, &r.x, &p.st, p.du, p.rd_mid, p.rd_end).0;
             let (mut x, mut tau_hat, mut diverged_at) = (r.x, r.tau_hat, r.diverged_at);
             let end = commit(r, &mut x, &mut tau_hat, &mut diverged_at, xn, p.tau_hat_dot, k);
+            open_bypass(&mut r.trip, &mut r.bypassed, &mut r.c, &r.bypass, &mut x);
             (r.x, r.tau_hat, r.diverged_at) = (x, tau_hat, diverged_at);
             end
         }
@@ -414,6 +447,21 @@ impl Isa {
             return Isa { hot: hot_fma, exact: exact_fma, finish: finish_fma };
         }
         Isa { hot: hot_plain, exact: exact_plain, finish: finish_plain }
+    }
+}
+
+/// At the end of a step whose sample found a fault (M39): the bypass joins the
+/// chambers (M40), P_L = 0 from now on, the spool is idle, and the car is the
+/// passive car (ks, cs), with the same arithmetic. Takes the run's fields apart
+/// so that it can run while the road's block is borrowed.
+#[inline(always)]
+fn open_bypass(trip: &mut bool, bypassed: &mut bool, c: &mut Coef<f64>, bypass: &Coef<f64>, x: &mut [f64; 6]) {
+    if *trip {
+        *trip = false;
+        *bypassed = true;
+        *c = *bypass;
+        x[4] = 0.0;
+        x[5] = 0.0;
     }
 }
 
@@ -485,12 +533,29 @@ fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0:
             }
             (OBS | OBS_AUTH, _) => unsafe {
                 let (lp, noise) = r.sensed.as_mut().expect("a run with sensing");
-                let si = lp.step(k, &c, &x, &st, r.eta, KIND == OBS_AUTH, || {
+                let (t, inj) = (k as f64 * dt, &mut r.injector);
+                let mut missing = [false; MAX_SENSORS];
+                let noisy = || {
                     let mut nz = [0.0; MAX_SENSORS];
                     noise.next_into(&mut nz);
                     nz
+                };
+                let si = lp.step(k, &c, &x, &st, r.eta, KIND == OBS_AUTH, noisy, |y| {
+                    if let Some(inj) = inj.as_mut() {
+                        missing = inj.apply(t, y);
+                    }
                 });
-                if let (true, Some(tr), Some((uk, y, range, vbar))) = (REC, r.traj.as_mut(), si.sample) {
+                if let (Some(mon), Some((_, y, range, _, innov))) = (r.monitor.as_mut(), si.sample) {
+                    // (M39) a fault found: the bypass opens at the end of this step (M40).
+                    let saturated = range.is_some_and(|(lo, hi)| lo >= 0.0 || hi <= 0.0);
+                    r.trip = mon.check(t, &y, &innov, &missing, saturated, r.travel).is_some();
+                    r.travel = 0.0;
+                }
+                if r.monitor.is_some() {
+                    // the piston's travel, the integral of the velocity the slave measures (M34, M39)
+                    r.travel += st.stage.rel * dt;
+                }
+                if let (true, Some(tr), Some((uk, y, range, vbar, _))) = (REC, r.traj.as_mut(), si.sample) {
                     tr.y.extend_from_slice(&y[..lp.signals()]);
                     tr.u_master.push(uk);
                     if let Some((lo, hi)) = range {
@@ -546,6 +611,10 @@ fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0:
         }
         if commit(r, &mut x, &mut tau_hat, &mut diverged_at, xn, tau_hat_dot, k) {
             ret!(Stop::End);
+        }
+        open_bypass(&mut r.trip, &mut r.bypassed, &mut r.c, &r.bypass, &mut x);
+        if KIND != PASSIVE && r.bypassed {
+            ret!(Stop::Switch(k + 1));
         }
     }
     ret!(Stop::Continue)
