@@ -20,6 +20,7 @@ LAYERS = [
     {"stepping"},
     {"analysis"},
     {"rig"},
+    {"faults"},
     {"observer"},
     {"simulation"},
     {"synthesis"},

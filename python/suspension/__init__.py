@@ -45,6 +45,8 @@ _NAMES = {
     "tune_observer": ".tuning",
     "RigController": ".rig",
     "load_rig": ".rig",
+    "SensorFault": ".faults",
+    "FaultMonitor": ".faults",
 }
 #: Subpackages and modules reachable as attributes (``suspension.analysis``).
 _MODULES = (
@@ -61,6 +63,7 @@ _MODULES = (
     "defaults",
     "sensors",
     "rig",
+    "faults",
 )
 
 __all__ = [
@@ -99,6 +102,9 @@ __all__ = [
     "RigController",
     "load_rig",
     "rig",
+    "SensorFault",
+    "FaultMonitor",
+    "faults",
 ]
 
 

@@ -20,6 +20,7 @@ __all__ = [
     "RoadKind",
     "RigController",
     "SensorNoise",
+    "FaultMonitor",
     "MAX_STEPS",
     "MAX_RECORDED",
     "MAX_BATCH_STEPS",
@@ -141,6 +142,9 @@ class SimulateDict(TypedDict, total=False):
     y: npt.NDArray[np.float64]
     u_master: npt.NDArray[np.float64]
     flow_range: npt.NDArray[np.float64]
+    delivered: npt.NDArray[np.float64]
+    alarm: tuple[float, int, str] | None
+    fault_onsets: list[float]
 
 class SensingLike(Protocol):
     """What the compiled loop reads of ``RigController.core_sensing`` (rust/sensing.rs)."""
@@ -159,6 +163,8 @@ class SensingLike(Protocol):
     seed: int
     piston_velocity: bool
     valve_flow: bool
+    faults: list[tuple[int, int, float, float, float]]
+    monitor: Any
 
 class BatchDict(TypedDict):
     peak_acc: npt.NDArray[np.float64]
@@ -233,6 +239,23 @@ def wk_filter(acc: npt.NDArray[np.float64], dt: float) -> npt.NDArray[np.float64
 def _panic_probe() -> None: ...
 
 @final
+class FaultMonitor:
+    """The sensor-fault monitor of a rig controller (rust/monitor.rs, M39)."""
+
+    def __new__(cls, monitor: Any, period: float) -> FaultMonitor: ...
+    def check(
+        self,
+        t: float,
+        y: list[float],
+        innovation: list[float],
+        missing: list[bool],
+        saturated: bool = False,
+        travel: float = 0.0,
+    ) -> tuple[float, int, str] | None: ...
+    @property
+    def alarm(self) -> tuple[float, int, str] | None: ...
+
+@final
 class RigController:
     """The observer-based master of a test rig (rust/estimator.rs): M25 filter, u = K x_hat, delay ring."""
 
@@ -258,6 +281,8 @@ class RigController:
     def held(self) -> float: ...
     @property
     def held_next(self) -> float: ...
+    @property
+    def innovation(self) -> npt.NDArray[np.float64]: ...
     @property
     def samples(self) -> int: ...
     @property

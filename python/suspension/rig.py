@@ -233,6 +233,11 @@ class RigController:
         return self._ctrl.x_pred
 
     @property
+    def innovation(self) -> np.ndarray:
+        """The last sample's innovation y_k - C x_pred_k - D v (docs/model.md M25) [signal units]."""
+        return self._ctrl.innovation
+
+    @property
     def held(self) -> float:
         """v_k = u_{k-d}: the demand the filter takes the plant to hold now [m*sqrt(Pa)]."""
         return float(self._ctrl.held)
@@ -486,8 +491,7 @@ def sensor_noise(sensors: Sensors, seed: int = 0, run_index: int = 0) -> _core.S
 @functools.lru_cache(maxsize=64)
 def _box_filter(K: tuple[float, ...], sensors: Sensors, delay: float, car: QuarterCar, actuator: HydraulicActuator,
                 road: Any, q_scale: float, r_scale: float, input_noise: float, points: Any) -> Any:  # fmt: skip
-    # A search of some twenty Riccati solutions (0.1-0.2 s): a Monte Carlo or a study that
-    # builds the same loop again gets the same filter at once; every argument is frozen.
+    # Some twenty Riccati solutions (0.1-0.2 s): a study that builds the same loop again gets it at once.
     from .analysis import box_filter
 
     est, _ = box_filter(

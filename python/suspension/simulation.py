@@ -8,6 +8,7 @@ the GIL) and wraps the arrays in a frozen result object.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -15,6 +16,7 @@ import numpy as np
 
 from . import _core, defaults
 from .controllers import Controller, Passive
+from .faults import FaultEvent, FaultMonitor, SensorFault, core_faults
 from .observer import loop_controller
 from .params import HydraulicActuator, QuarterCar
 from .progress import show_bar
@@ -139,6 +141,11 @@ class SimResult:
         delivered over the period before each sample [m*sqrt(Pa)], which the filter
         predicts with (docs/model.md M36): ``sensors.step(y[k], flow_range[k],
         delivered[k])`` replays the run.
+    fault : FaultEvent or None
+        With a fault monitor: the fault it found (time, signal, test); the strut's bypass
+        opened at the end of that step (docs/model.md M40). None: none found.
+    fault_onsets : numpy.ndarray or None
+        With sensors: the onset of each of the run's faults [s], in their order.
     """
 
     t: np.ndarray
@@ -165,6 +172,8 @@ class SimResult:
     u_master: np.ndarray | None = None
     flow_range: np.ndarray | None = None
     delivered: np.ndarray | None = None
+    fault: FaultEvent | None = None
+    fault_onsets: np.ndarray | None = None
 
     @property
     def t_samples(self) -> np.ndarray | None:
@@ -297,6 +306,8 @@ def simulate(
     progress: bool | None = None,
     sensors: Any = None,
     allow_unverified: bool = False,
+    faults: Sequence[SensorFault] = (),
+    monitor: FaultMonitor | None = None,
 ) -> SimResult:
     """Integrate the hydraulic quarter car (docs/model.md eqs. M1-M6) in closed loop.
 
@@ -345,6 +356,13 @@ def simulate(
         The sensor loop must pass the decay check of ``observer.loop_controller`` over the mass
         box about ``car`` (docs/sensors.md sec. 9); True runs one that fails it after a
         one-line ``LoopWarning`` instead of raising ``LoopCheckError``.
+    faults : sequence of SensorFault
+        With sensors: faults of the sensors (docs/model.md M38), onsets drawn per run like the
+        noise; their onsets in this run are ``SimResult.fault_onsets``.
+    monitor : FaultMonitor, optional
+        With sensors: the controller's fault monitor (M39); the first fault it finds opens the
+        strut's bypass (M40: the passive car from the end of that step on), reported in
+        ``SimResult.fault``. None: no monitor.
 
     Returns
     -------
@@ -374,6 +392,10 @@ def simulate(
             sensors, kw["slave"].K, delay, car, actuator, road, allow_unverified=allow_unverified, dt=dt
         )
         kw["sensing"] = rig.core_sensing(dt, getattr(road, "seed", 0))
+        kw["sensing"].faults = core_faults(faults, rig.sensors)
+        kw["sensing"].monitor = None if monitor is None else _monitor(monitor).core_monitor(rig.sensors)
+    elif faults or monitor is not None:
+        raise ValueError("faults and monitor act on the sensors: give sensors= as well")
     bar = _StepBar.for_run(n, progress)
     try:
         raw = _core.simulate(
@@ -401,6 +423,19 @@ def simulate(
         if bar is not None:
             bar.close()
     return _result(raw, car, actuator, controller, road, dt, delay, zmax, rig)
+
+
+def _event(alarm: Any, rig: RigController | None) -> FaultEvent | None:
+    """The core's alarm (time, channel, test) as a FaultEvent."""
+    if alarm is None or rig is None:
+        return None
+    return FaultEvent(float(alarm[0]), rig.sensors.signals[alarm[1]], str(alarm[2]))
+
+
+def _monitor(monitor: Any) -> FaultMonitor:
+    if not isinstance(monitor, FaultMonitor):
+        raise ValueError(f"monitor must be a FaultMonitor or None, got {monitor!r:.80}")
+    return monitor
 
 
 def _result(
@@ -448,4 +483,6 @@ def _result(
         u_master=raw.get("u_master"),
         flow_range=raw.get("flow_range"),
         delivered=raw.get("delivered"),
+        fault=_event(raw.get("alarm"), rig),
+        fault_onsets=None if rig is None else np.asarray(raw.get("fault_onsets", []), dtype=float),
     )

@@ -109,6 +109,18 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         help="write the trajectory: .csv (t, states, u, force, tau_hat, body_acc) or .npz",
     )
     p.add_argument("--plot", default=None, metavar="FILE.png", help="write a PNG of the run")
+    p.add_argument(
+        "--monitor",
+        action="store_true",
+        help="with --sensors: the sensor-fault monitor; a fault opens the strut's bypass (docs/sensors.md sec. 10)",
+    )
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="SIGNAL:KIND@T",
+        help="with --sensors: a sensor fault (KIND stuck, dropout, spike or drift) from T s on; repeatable",
+    )
     add_sensor_options(p)
     add_common(p)
 
@@ -206,6 +218,39 @@ def _sensors(args: argparse.Namespace, ctl: Any, delay: float) -> Any:
     return RigController.from_design(ctl.K, sensors, delay)
 
 
+def _faults(args: argparse.Namespace) -> tuple[list[Any], Any]:
+    """The SensorFaults of --fault and the FaultMonitor of --monitor (None without it)."""
+    from ..faults import FaultMonitor, SensorFault
+
+    if (args.fault or args.monitor) and args.sensors is None:
+        raise ValueError("--fault and --monitor act on the sensors: give --sensors as well")
+    faults = []
+    for text in args.fault:
+        head, at, t = text.partition("@")
+        signal, colon, kind = head.partition(":")
+        if not (colon and at):
+            raise ValueError(f"--fault {text!r} must be SIGNAL:KIND@T, e.g. pressure:stuck@1.5")
+        try:
+            onset = float(t)
+        except ValueError:
+            raise ValueError(f"--fault {text!r}: the time {t!r} is not a number of seconds") from None
+        faults.append(SensorFault(signal.strip(), kind.strip(), at=onset))
+    return faults, FaultMonitor() if args.monitor else None
+
+
+def _fault_lines(faults: list[Any], monitor: Any, fault: Any) -> list[str]:
+    """What --fault and --monitor did: the faults injected, the fault found (or none)."""
+    lines = ["faults: " + "; ".join(f"{f.signal} {f.kind} from {f.at:g} s" for f in faults)] if faults else []
+    if monitor is not None:
+        lines.append(
+            "monitor: no fault found"
+            if fault is None
+            else f"monitor: {fault.signal} failed the {fault.test} test at t = {fault.time:.4g} s; "
+            "the strut's bypass opened (the passive car from then on)"
+        )
+    return lines
+
+
 def _simulate_run(args: argparse.Namespace) -> int:
     for f in (args.out, args.plot):
         if f:
@@ -239,6 +284,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
         speed = defaults.BUMP_SPEED_KMH * defaults.KMH if speed is None else speed
         road = roads.bump(args.bump_height, args.bump_frequency, speed, length=args.bump_length)
         sensors = _sensors(args, ctl, delay)
+        faults, monitor = _faults(args)
         say(f"simulating {args.controller} for {args.t_end:g} s at dt {args.dt:g} s, delay {delay * 1e3:g} ms")
         r = simulate(
             car,
@@ -252,6 +298,8 @@ def _simulate_run(args: argparse.Namespace) -> int:
             progress=show_progress(args),
             sensors=sensors,
             allow_unverified=args.allow_unverified,
+            faults=faults,
+            monitor=monitor,
         )
     except ValueError as e:
         raise UsageError(f"{PROG} simulate: error: {e}") from None
@@ -260,6 +308,8 @@ def _simulate_run(args: argparse.Namespace) -> int:
     )
     if sensors is not None:
         print(_sensors_line(sensors, args.dt))
+    for line in _fault_lines(faults, monitor, r.fault):
+        print(line)
     print(
         f"road: {road.height * 1e3:g} mm bump, {road.length:.4g} m long, at {road.speed:.4g} m/s "
         f"({road.speed / defaults.KMH:.4g} km/h); delay {delay * 1e3:g} ms; {args.t_end:g} s at dt {args.dt:g} s"
