@@ -236,3 +236,24 @@ def test_reproduce_exits_3_when_a_member_failed(failed, monkeypatch, tmp_path, c
     assert rc == (3 if failed else 0)
     assert ("FAILED: trade-off member tire load <= 0.19: ISO 8608 C at 20 m/s: 6 runs worse" in out) == failed
     assert ("\n1 result failed its own checks: exit status 3\n" in out) == failed
+
+
+def test_a_design_that_passes_by_little_is_flagged_marginal():
+    # The case: the seed design at 2.6 ms passed with a worst root of -0.10 1/s (a 10 s
+    # time constant) and an LMI margin of -1.3e-6, unflagged.
+    from suspension import defaults
+    from suspension.analysis import VerificationReport
+
+    def rep(root, lmi):
+        return VerificationReport(
+            0.0026, 5.0, ((973.0, 114.0),), (complex(root, 1.0),), (3.0,), (1.0,), 0.003, root, 3.0, lmi
+        )
+
+    m = rep(-0.10, -1.3e-6)
+    assert m.passed and len(m.marginal) == 2
+    assert "rightmost root -0.1 1/s" in m.marginal[0] and "time constant of 10 s" in m.marginal[0]
+    assert "LMI margin -1.3e-06" in m.marginal[1]
+    assert m.as_dict()["marginal"] == list(m.marginal) and "MARGINAL: " in m.summary()
+    # the thresholds are the stated ones, exclusive
+    assert rep(-defaults.MARGINAL_DECAY * 1.01, -defaults.MARGINAL_LMI * 1.01).marginal == ()
+    assert len(rep(-defaults.MARGINAL_DECAY * 0.99, None).marginal) == 1

@@ -78,6 +78,14 @@ SENSOR_RATE = 1000.0
 #: whose slowest mode decays slower than this (a time constant beyond 2 s) is stable on paper
 #: only, as the 0.0035 1/s mode of the plain filter was (docs/sensors.md sec. 9).
 LOOP_MIN_DECAY = 0.5
+#: A verified design is flagged *marginal* (it passes, but by little) when its rightmost root is
+#: slower than this decay [1/s] (a time constant above 2 s) ...
+MARGINAL_DECAY = 0.5
+#: ... or when its LMI certificate holds by less than this (worst block eigenvalue above
+#: -MARGINAL_LMI in the synthesis's scaled coordinates [-]). A gamma-optimal design sits near the
+#: boundary by construction: the shipped 5 ms Wirtinger and comfort designs hold by 3.0e-5; the
+#: seed's design at 2.6 ms by 1.3e-6, which is the solver's tolerance, not a margin.
+MARGINAL_LMI = 1e-5
 #: Largest filter decay margin [1/s] the box filter searches (``analysis.box_filter``): beyond
 #: about 1.3 1/s at 1 kHz the light vertices slow down again, and at 2 kHz beyond 0.7 1/s.
 FILTER_MAX_DECAY = 3.0

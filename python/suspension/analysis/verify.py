@@ -78,6 +78,21 @@ class VerificationReport:
         """True when every check passed."""
         return not self.failures
 
+    @property
+    def marginal(self) -> tuple[str, ...]:
+        """Why a design passes only by little: its slowest mode decays slower than
+        ``defaults.MARGINAL_DECAY`` [1/s], or its LMI certificate holds by less than
+        ``defaults.MARGINAL_LMI``; empty when neither."""
+        out = []
+        if math.isfinite(self.worst_root) and self.worst_root > -defaults.MARGINAL_DECAY:
+            out.append(
+                f"rightmost root {self.worst_root:.3g} 1/s, slower than -{defaults.MARGINAL_DECAY:g} 1/s "
+                f"(a time constant of {-1 / self.worst_root if self.worst_root < 0 else math.inf:.3g} s)"
+            )
+        if self.lmi_margin is not None and self.lmi_margin > -defaults.MARGINAL_LMI:
+            out.append(f"LMI margin {self.lmi_margin:.3g}, within {defaults.MARGINAL_LMI:g} of infeasible")
+        return tuple(out)
+
     def as_dict(self) -> dict[str, Any]:
         """The numbers as plain data (for JSON reports and design files)."""
         return {
@@ -90,6 +105,7 @@ class VerificationReport:
             "lmi_margin": self.lmi_margin,
             "checks": dict(self.checks),
             "failures": list(self.failures),
+            "marginal": list(self.marginal),
             "points": [list(p) for p in self.points],
             "roots": [[r.real, r.imag] for r in self.roots],
             "hinf": list(self.hinf),
@@ -105,6 +121,7 @@ class VerificationReport:
             + (f", worst LMI margin {self.lmi_margin:.3g}" if self.lmi_margin is not None else "")
         ]
         lines += [f"FAIL: {f}" for f in self.failures]
+        lines += [f"MARGINAL: {m}" for m in self.marginal]
         return "\n".join(lines)
 
 
