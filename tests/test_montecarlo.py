@@ -239,8 +239,12 @@ def test_corrupt_or_mismatched_directory_is_an_error(tmp_path):
     mc.monte_carlo(SEED_K, cols, out=out, **kw)
     snapshot = {p.name: p.read_bytes() for p in out.iterdir()}
 
-    with pytest.raises(ValueError, match="already holds"):
+    with pytest.raises(ValueError, match="already holds this Monte-Carlo run: resume it"):
         mc.monte_carlo(SEED_K, cols, out=out, **kw)
+    # another run in the directory: the advice is another directory, never --resume (issue 23)
+    with pytest.raises(ValueError, match=r"another run \(n 6 there, 8 here\): choose another directory") as e:
+        mc.monte_carlo(SEED_K, {"ms": np.linspace(800, 1100, 8)}, out=out, **kw)
+    assert "resume it" not in str(e.value)
     with pytest.raises(ValueError, match="another run"):
         mc.monte_carlo(SEED_K, cols, out=out, resume=True, **dict(kw, t_end=0.06))
     with pytest.raises(ValueError, match="another run"):

@@ -159,14 +159,18 @@ class Store:
             write_atomic(os.path.join(self.path, "inputs.npz"), lambda f: _savez(f, inputs), "inputs file")
             return
         old = _read_manifest(self.path)
-        if not resume:
-            raise ValueError(
-                f"results directory {self.path!r} already holds a Monte-Carlo run: resume it (resume=True, or "
-                f"--resume on the command line) or choose another directory"
-            )
         diff = _differences(old, self.manifest)
         if diff:
-            raise ValueError(f"results directory {self.path!r} belongs to another run: {diff}")
+            # resuming cannot help: say so, and what differs, whether or not resume was asked for
+            raise ValueError(
+                f"results directory {self.path!r} already holds another run ({diff}): choose another directory "
+                "or delete it; resume continues only the same run"
+            )
+        if not resume:
+            raise ValueError(
+                f"results directory {self.path!r} already holds this Monte-Carlo run: resume it (resume=True, or "
+                f"--resume on the command line) or choose another directory"
+            )
         # A write cut short by a killed process leaves a temporary file that was never renamed
         # into place: it holds nothing valid, and no other writer runs (we hold the lock).
         for name in os.listdir(self.path):
