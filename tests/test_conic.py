@@ -175,3 +175,39 @@ def test_backend_choice_is_checked():
         design_master(delay=0.002, backend="nope")
     with pytest.raises(ValueError, match="CLARABEL"):
         design_master(delay=0.002, backend="conic", solver="SCS")
+
+
+class _FlakyClarabel:
+    """Clarabel whose solver raises on the calls listed (counted from 1), else the real one."""
+
+    def __init__(self, fail):
+        self.fail, self.calls = set(fail), 0
+
+    def __getattr__(self, name):  # the cones and the settings: Clarabel's own
+        return getattr(clarabel, name)
+
+    def DefaultSolver(self, *a):
+        self.calls += 1
+        if self.calls in self.fail:
+            raise RuntimeError("a numerical failure")
+        return clarabel.DefaultSolver(*a)
+
+
+def test_a_solver_error_is_tried_again_and_never_taken_for_infeasibility(monkeypatch):
+    # issue 23: an infeasibility verdict quoted {'solver_error': 1, 'optimal': 1}
+    from suspension.synthesis import conic
+
+    ref = design_master(delay=0.005, method="wirtinger")
+    flaky = _FlakyClarabel({1})
+    monkeypatch.setattr(conic, "_clarabel", lambda: flaky)
+    d = design_master(delay=0.005, method="wirtinger")
+    # the first call failed; its retry (more iterations and regularisation) is the solve
+    assert flaky.calls >= 2 and d.gamma == pytest.approx(ref.gamma, rel=1e-5) and d.verification.passed
+    # a point that fails twice is inconclusive: the verdict says what each status meant and that it
+    # is not a proof
+    monkeypatch.setattr(conic, "_clarabel", lambda: _FlakyClarabel({2, 3}))  # a point of the delay search
+    with pytest.raises(InfeasibleDesignError) as e:
+        design_master(delay=0.003, method="seed", verify=False)  # its delay search solves more points
+    msg = str(e.value)
+    assert "solver_error (the solver failed twice: no evidence either way)" in msg
+    assert "1 of " in msg and "not a proof of infeasibility" in msg

@@ -46,6 +46,14 @@ GUESS_MARGIN = 3e-5
 #: decomposition on (with it off the seed method's min-delta solve stops early, docs/synthesis.md).
 SETTINGS: dict[str, Any] = {"max_threads": 1}
 
+#: A solve that ends without an answer ("solver_error", "user_limit") is tried once more with these
+#: settings over the problem's own: four times the iterations and ten times the static
+#: regularisation. Such a status is no evidence either way (docs/synthesis.md sec. 6); the second
+#: try's status is the one recorded.
+RETRY_SETTINGS: dict[str, Any] = {"max_iter": 800, "static_regularization_constant": 1e-7}
+#: Statuses that say nothing about feasibility.
+INCONCLUSIVE = ("solver_error", "user_limit")
+
 # Clarabel's statuses in cvxpy's words, so that both paths report the same
 _STATUS = {
     "Solved": "optimal",
@@ -147,6 +155,7 @@ class ConicLMIProblem:
         self.solves = 0
         self.solve_time = 0.0
         self.statuses: list[str] = []
+        self.retries = 0
 
     def data(self, tau: float, eps_d: float | None = None) -> dict[str, Any]:
         """Clarabel's data at a delay and slack (kept for this problem's later solves at the same pair).
@@ -225,21 +234,28 @@ class ConicLMIProblem:
         D = self.data(tau, eps_d)
         b = D["b0"] - margin * D["diag"]
         b[0] = -float(delta_lb)
-        st = clarabel.DefaultSettings()
-        st.verbose = False
-        for k, v in self.settings.items():
-            setattr(st, k, v)
-        x = z = None
-        try:
-            sol = clarabel.DefaultSolver(D["P"], D["q"], D["A"], b, D["cones"], st).solve()
-            status = _STATUS.get(str(sol.status), "solver_error")
-            x, z = np.asarray(sol.x, float), np.asarray(sol.z, float)
-        except Exception:  # a solver failure counts as infeasible (conservative), as on the cvxpy path
-            status = "solver_error"
+        status, x, z = self._clarabel_solve(clarabel, D, b, self.settings)
+        if status in INCONCLUSIVE:
+            self.retries += 1
+            status, x, z = self._clarabel_solve(clarabel, D, b, {**self.settings, **RETRY_SETTINGS})
         self.solve_time += time.perf_counter() - t0
         self.solves += 1
         self.statuses.append(status)
         return status, x, z
+
+    @staticmethod
+    def _clarabel_solve(clarabel: Any, D: dict[str, Any], b: np.ndarray, settings: dict[str, Any]) -> tuple:
+        """One Clarabel call: (status, x, z); a raise or a numerical stop is "solver_error" with no vectors."""
+        st = clarabel.DefaultSettings()
+        st.verbose = False
+        for k, v in settings.items():
+            setattr(st, k, v)
+        try:
+            sol = clarabel.DefaultSolver(D["P"], D["q"], D["A"], b, D["cones"], st).solve()
+        except Exception:  # a solver failure counts as infeasible (conservative), as on the cvxpy path
+            return "solver_error", None, None
+        status = _STATUS.get(str(sol.status), "solver_error")
+        return status, np.asarray(sol.x, float), np.asarray(sol.z, float)
 
     def values(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """The variables (keyed as :func:`~.blocks.make_variables`) at a solver vector.

@@ -140,6 +140,7 @@ class LMIProblem:
         self.solves = 0
         self.solve_time = 0.0
         self.statuses: list = []
+        self.retries = 0
 
     def values(self) -> dict:
         """The variables' values of the last solve, as float numpy arrays keyed like ``V``."""
@@ -150,18 +151,24 @@ class LMIProblem:
         for k, v in delay_scalars(self.method, tau, eps_d).items():
             self.par[k].value = v
         t0 = time.perf_counter()
+        status = self._try()
+        if status in ("solver_error", "user_limit"):  # no evidence either way: once more (conic.RETRY_SETTINGS)
+            self.retries += 1
+            status = self._try()
+        self.solve_time += time.perf_counter() - t0
+        self.solves += 1
+        self.statuses.append(status)
+        return status
+
+    def _try(self) -> str:
         try:
             with warnings.catch_warnings():
                 # cvxpy warns on optimal_inaccurate; the status is recorded and the point checked in numpy
                 warnings.simplefilter("ignore", UserWarning)
                 self.problem.solve(solver=self.solver)
-            status = self.problem.status
+            return str(self.problem.status)
         except self.cp.error.SolverError:
-            status = "solver_error"
-        self.solve_time += time.perf_counter() - t0
-        self.solves += 1
-        self.statuses.append(status)
-        return status
+            return "solver_error"
 
     def guess(self, tau: float, eps_d: float | None = None) -> float | None:
         """Direct min of delta (delta_lb = 0): a starting guess only.

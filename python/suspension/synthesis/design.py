@@ -126,14 +126,19 @@ def _lmi_branch(
                 status="solver_error",
                 solver=solver,
             ) from None
-        counts = {st: prob.statuses.count(st) for st in dict.fromkeys(prob.statuses)}
         largest = (
             largest_certified_delay(prob, delay_s, gamma_hi) * sc.t0 if (search_delay and method != "brl") else None
         )
         msg = f"method {method!r}: no certificate at delay {delay * 1e3:.4g} ms"
         if largest is not None:
             msg += f"; largest certified delay {largest * 1e3:.3g} ms"
-        msg += f" (searched gamma <= {gamma_hi:g}, solver {solver}, statuses {counts})"
+        msg += f" (searched gamma <= {gamma_hi:g}, solver {solver}; solves: {_status_words(prob.statuses)})"
+        n_bad = sum(st in ("solver_error", "user_limit") for st in prob.statuses)
+        if n_bad:
+            msg += (
+                f"; {n_bad} of {len(prob.statuses)} solves were inconclusive even when tried again, so this is "
+                "the verdict of the other solves, not a proof of infeasibility"
+            )
         raise InfeasibleDesignError(msg, largest_delay=largest, method=method) from None
     notes = (
         "brl certifies the delay-free loop only; verified at the requested delay"
@@ -408,3 +413,22 @@ def verify_design(design: MasterDesign, *, grid: int = 3, raise_on_fail: bool = 
     if raise_on_fail and not rep.passed:
         raise DesignVerificationError("design failed verification:\n" + rep.summary(), rep)
     return rep
+
+
+#: What each solver status says about the LMIs at the gamma (and delay) of that solve.
+STATUS_MEANING = {
+    "optimal": "a point, a certificate only where its blocks check negative in numpy",
+    "optimal_inaccurate": "a point to a loose tolerance, checked in numpy likewise",
+    "infeasible": "no certificate",
+    "infeasible_inaccurate": "no certificate, to a loose tolerance",
+    "unbounded": "an unbounded problem (no certificate)",
+    "unbounded_inaccurate": "an unbounded problem, to a loose tolerance",
+    "solver_error": "the solver failed twice: no evidence either way",
+    "user_limit": "the iteration limit, twice: no evidence either way",
+}
+
+
+def _status_words(statuses: list[str]) -> str:
+    """The solves' statuses counted, each with what it means ("3 infeasible (no certificate), ...")."""
+    counts = {st: statuses.count(st) for st in dict.fromkeys(statuses)}
+    return ", ".join(f"{n} {st} ({STATUS_MEANING.get(st, 'unknown status')})" for st, n in counts.items())
