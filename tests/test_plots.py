@@ -87,3 +87,28 @@ def test_monte_carlo_plot_is_a_figure():
 def test_tradeoff_plot_is_a_figure():
     t = s.load_tradeoff(s.synthesis.TRADEOFF_FILE, verify=False)
     _check(t.plot(), 2)
+
+
+def _boxes(fig, ax):
+    """The renderer's boxes of the axes' texts, and its lines' data points in display coordinates."""
+    import numpy as np
+
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    pts = np.vstack([ax.transData.transform(ln.get_xydata()) for ln in ax.lines])
+    return [(t.get_text(), t.get_window_extent(r)) for t in ax.texts], pts, ax.get_window_extent(r)
+
+
+def test_the_tradeoff_damper_labels_clear_each_other_and_the_markers():
+    # issue 23, fig12: the damper labels overlapped each other and the markers, with no units
+    fam = s.load_tradeoff(s.synthesis.TRADEOFF_FILE)
+    fig = fam.plot()
+    for ax in fig.axes:
+        texts, pts, frame = _boxes(fig, ax)
+        assert len(texts) == len(fam.passive) and all(t.endswith(" N s/m") for t, _ in texts)
+        for i, (a, ba) in enumerate(texts):
+            assert frame.contains(ba.x0, ba.y0) and frame.contains(ba.x1, ba.y1), a
+            assert not any(ba.overlaps(bb) for _, bb in texts[i + 1 :]), a
+            inside = [(x, y) for x, y in pts if ba.x0 - 2 <= x <= ba.x1 + 2 and ba.y0 - 2 <= y <= ba.y1 + 2]
+            assert not inside, (a, inside)
+    plt.close(fig)

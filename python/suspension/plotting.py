@@ -7,7 +7,7 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["pyplot", "plot_result", "LABELS"]
+__all__ = ["pyplot", "plot_result", "label_points", "LABELS"]
 
 #: Quantity name -> (label, unit) of the time plots.
 LABELS = {
@@ -35,6 +35,87 @@ def pyplot() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+#: Where :func:`label_points` tries a label, in points from its marker, in order.
+_OFFSETS = (
+    (6, 6),
+    (6, -13),
+    (-8, 8),
+    (-8, -15),
+    (8, 16),
+    (8, -24),
+    (-8, 20),
+    (-8, -28),
+    (14, -2),
+    (-14, -2),
+    (0, 30),
+    (0, -36),
+)
+
+
+def label_points(ax: Any, xy: Sequence[tuple[float, float]], labels: Sequence[str], **text: Any) -> list[Any]:
+    """Label markers so that no label covers another label or any line's marker of the axes.
+
+    Each label takes the first place of a fixed list of offsets around its point where its box
+    stays inside the axes and meets no label placed before it and no data point of the axes'
+    lines (a 4-point margin); if none is free, the first place.
+
+    Parameters
+    ----------
+    ax : matplotlib axes
+        The axes, with its lines already drawn and its limits final.
+    xy : sequence of (float, float)
+        The points, in data coordinates.
+    labels : sequence of str
+        One text per point.
+    **text
+        To ``ax.annotate`` (``fontsize``, ``color``...).
+
+    Returns
+    -------
+    list of matplotlib.text.Annotation
+    """
+    import numpy as np
+
+    fig = ax.figure
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    pts = np.vstack([ax.transData.transform(ln.get_xydata()) for ln in ax.lines] or [np.zeros((0, 2))])
+    pad = 4 * fig.dpi / 72
+    frame = ax.get_window_extent(r)
+    placed: list[Any] = []
+    out = []
+    for (x, y), lab in zip(xy, labels):
+        ann = None
+        for i, (dx, dy) in enumerate(_OFFSETS):
+            a = ax.annotate(lab, (x, y), xytext=(dx, dy), textcoords="offset points", **text)
+            b = a.get_window_extent(r)
+            if dx < 0:  # left of the point: the text ends at the offset
+                a.set_horizontalalignment("right")
+                b = a.get_window_extent(r)
+            inside = frame.x0 <= b.x0 and b.x1 <= frame.x1 and frame.y0 <= b.y0 and b.y1 <= frame.y1
+            free = (
+                inside
+                and not any(b.overlaps(q) for q in placed)
+                and not np.any(
+                    (pts[:, 0] >= b.x0 - pad)
+                    & (pts[:, 0] <= b.x1 + pad)
+                    & (pts[:, 1] >= b.y0 - pad)
+                    & (pts[:, 1] <= b.y1 + pad)
+                )
+            )
+            if free or i == len(_OFFSETS) - 1:
+                if not free:
+                    a.remove()
+                    a = ax.annotate(lab, (x, y), xytext=_OFFSETS[0], textcoords="offset points", **text)
+                    b = a.get_window_extent(r)
+                ann = a
+                placed.append(b)
+                break
+            a.remove()
+        out.append(ann)
+    return out
 
 
 def plot_result(res: Any, ax: Any = None, quantities: Sequence[str] = ("body_acc",), label: str | None = None) -> Any:

@@ -291,7 +291,7 @@ def fig9(rep, ax=None):
 
 def fig10(rep, ax=None):
     """Max-over-vertices swept Hinf norm and rightmost root against delay, our designs and the published K."""
-    fig, axs = _axes(ax, 2, 1, (8, 7))
+    fig, axs = _axes(ax, 2, 1, (11, 7))
     sw = rep.delay_sweep
     d = np.asarray(sw["delays"]) * 1e3
     names = [de.name for de in rep.designs] + ["published K"]
@@ -301,9 +301,12 @@ def fig10(rep, ax=None):
         if nm not in sw:
             continue
         h = np.where(np.isfinite(sw[nm]["hinf"]), sw[nm]["hinf"], np.nan)
-        lab = nm if nm == "published K" else f"our K ({nm})"
-        axs[0].semilogy(d, h, "o-", ms=3, color=cols[nm], label=lab)
-        axs[1].plot(d, sw[nm]["rightmost_root"], "o-", ms=3, color=cols[nm], label=lab)
+        pub = nm == "published K"
+        lab = nm if pub else f"our K ({nm})"
+        # the published K dashed, wide and underneath: a design with nearly its curve stays visible on top
+        style = dict(ls="--", lw=3.0, alpha=0.55, zorder=1) if pub else dict(ls="-", lw=1.2, zorder=3)
+        axs[0].semilogy(d, h, marker="o", ms=3, color=cols[nm], label=lab, **style)
+        axs[1].plot(d, sw[nm]["rightmost_root"], marker="o", ms=3, color=cols[nm], label=lab, **style)
     for de in rep.designs:
         axs[0].semilogy(
             [de.design.delay * 1e3],
@@ -331,7 +334,8 @@ def fig10(rep, ax=None):
     for a in axs:
         a.axvline(rep.config["delay"] * 1e3, color="k", ls="--", lw=0.8)
         a.grid(True, which="both", alpha=0.3)
-        a.legend(fontsize=7, loc="best")
+        # beside the panel, not on it: the top panel's curves fill its whole height
+        a.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     axs[0].set_ylabel("max over vertices of swept ‖z1/ẋr‖∞ [1/s]\n(gaps: unstable)", fontsize=8)
     axs[1].set_ylabel("max over vertices of Re(rightmost root) [1/s]", fontsize=8)
     axs[1].set_xlabel("input delay τ [ms] (dashed: spec delay)")

@@ -206,7 +206,7 @@ class Tradeoff:
             Two panels: median Wk RMS [m/s^2] against the p99 of the per-run maximum
             deflection over zmax, and against the p99 of the maximum tire-load ratio.
         """
-        from ..plotting import pyplot
+        from ..plotting import label_points, pyplot
 
         plt = pyplot()
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.3), sharey=True)
@@ -223,8 +223,6 @@ class Tradeoff:
                 color="gray",
                 label="passive, cs 500-4000 N s/m",
             )
-            for p in self.passive:
-                ax.annotate(f"{p['cs']:g}", (p[key], p["wk_median"]), fontsize=7, color="gray")
             if self.comfort is not None and self.comfort.point:
                 q = self.comfort.point
                 ax.plot(q[key], q["wk_median"], "*", ms=12, color="C2", label="comfort design (bump <= 0.9 x passive)")
@@ -236,6 +234,10 @@ class Tradeoff:
         axes[0].legend(fontsize=7)
         fig.suptitle(f"nonlinear Monte Carlo, {self.road.runs} runs of {self.road.t_end:g} s over the mass box")
         fig.tight_layout()
+        for ax, key in zip(axes, ("deflection_p99", "tire_p99")):
+            # each passive damper's cs [N s/m] beside its marker, clear of the other labels and markers
+            pts = [(p[key], p["wk_median"]) for p in self.passive]
+            label_points(ax, pts, [f"{p['cs']:g} N s/m" for p in self.passive], fontsize=7, color="gray")
         return fig
 
 
