@@ -100,6 +100,12 @@ def test_report_json_has_every_row_with_numbers_and_verdicts(repro):
     for d in r["designs"]:
         assert d["verification"]["passed"] is True
         assert d["verification"]["delay_margin"] >= d["run_delay"]
+    # against the passive car: the count of vertices at or above 1 and their values, never "some"
+    why = rows["body_acc_vs_open_loop"]["why"]
+    above = [float(v) for v in re.findall(r"[\d.]+", rows["body_acc_vs_open_loop"]["ours_text"].split("/ passive:")[1])]
+    k = sum(v >= 1 for v in above)
+    assert "some vertex" not in why
+    assert (f"at {k} of {len(above)} vertices" in why) if k else (f"< 1 at all {len(above)} vertices" in why), why
     with open(os.path.join(out, "report.md"), encoding="utf-8") as f:
         md = f.read()
     assert "| claim | seed | ours | agrees |" in md
@@ -238,6 +244,7 @@ def test_the_ride_section_agrees_with_direct_monte_carlo_calls(repro):
 
     md = markdown(rep.report)
     assert "## 7. Ride against the passive car" in md and "| 0.24 |" in md and "fig12_ride_tradeoff.png" in md
+    assert "runs on the w0 floor |" in md and "A run *on the w0 floor* had at least one step" in md
     # the member whose nonlinear checks failed when the family was tuned is marked, with the reason,
     # read here from the shipped file's JSON; the others say "passed"
     env = json.loads(open(TRADEOFF_FILE).read())
@@ -294,6 +301,25 @@ def test_every_figure_through_plot(repro):
         rep.plot("fig99")
 
 
+def test_fig10_keeps_its_legend_off_the_curves_and_the_published_k_under_ours(repro):
+    # issue 23: the legend covered the top panel, and a design's curve hid under the published K's
+    import matplotlib.pyplot as plt
+
+    rep, _ = repro
+    fig = rep.plot("delay")
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        leg = ax.get_legend()
+        assert leg is not None and not leg.get_window_extent(r).overlaps(ax.get_window_extent(r))
+        lines = {ln.get_label(): ln for ln in ax.lines}
+        pub = lines["published K"]
+        ours = [ln for lab, ln in lines.items() if lab.startswith("our K")]
+        assert ours and pub.get_linestyle() == "--"
+        assert all(ln.get_zorder() > pub.get_zorder() and ln.get_linewidth() < pub.get_linewidth() for ln in ours)
+    plt.close(fig)
+
+
 def _numbers(r):
     """The report without its wall times."""
     if isinstance(r, dict):
@@ -306,6 +332,7 @@ def _numbers(r):
 def test_numbers_and_figures_do_not_depend_on_the_pool(repro, tmp_path):
     """The same configuration run in this process alone (workers=1) and on the process pool: the same
     report.json (wall times aside) and byte-identical figures; nothing of the first run is reused."""
+    from suspension.reproduction.markdown import markdown
     from suspension.reproduction.parallel import default_workers
     from suspension.reproduction.run import FIGURE_KEYS
 
@@ -316,6 +343,10 @@ def test_numbers_and_figures_do_not_depend_on_the_pool(repro, tmp_path):
         pooled = run_reproduction(out, workers=2, **SMALL)
     serial = run_reproduction(str(tmp_path / "serial"), workers=1, **SMALL)
     assert serial.report["timing"] and pooled.report["timing"]
+    # wall and CPU time, the CPU time over the pool's workers too (issue 23: "ride 0.0" for ~1000 runs)
+    for rep_ in (serial, pooled):
+        t = rep_.report["timing"]
+        assert t["total"] > 0 and t["cpu"] > 0 and "CPU time" in markdown(rep_.report)
     reports = []
     for d in (out, tmp_path / "serial"):
         with open(os.path.join(d, "report.json"), encoding="utf-8") as f:
@@ -335,3 +366,17 @@ def test_bad_overrides():
     with pytest.raises(ValueError, match="unknown method"):
         check_config({"methods": ["magic"]})
     assert check_config({})["delay"] == 0.005
+
+
+def test_the_design_table_marks_a_marginal_design(repro):
+    import copy
+
+    from suspension.reproduction.markdown import markdown
+
+    rep, _ = repro
+    r = copy.deepcopy(rep.report)
+    flagged = [d["name"] for d in r["designs"] if d["verification"] and d["verification"]["marginal"]]
+    assert ("(MARGINAL: " in markdown(r)) == bool(flagged), flagged
+    r["designs"][0]["verification"]["marginal"] = ["rightmost root -0.1 1/s, slower than -0.5 1/s"]
+    md = markdown(r)
+    assert "passed (MARGINAL: rightmost root -0.1 1/s, slower than -0.5 1/s)" in md

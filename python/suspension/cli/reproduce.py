@@ -123,7 +123,8 @@ def _reproduce_run(args: argparse.Namespace) -> int:
         elif isinstance(ours, float):
             ours = f"{ours:.4g}"
         print(f"  {'agrees' if c['agrees'] else 'differs'}: {c['claim']}: seed {c['seed']}, ours {ours}")
-    print(f"total {rep['timing']['total']:.1f} s")
+    t = rep["timing"]
+    print(f"total {t['total']:.1f} s wall, {t.get('cpu', float('nan')):.1f} s CPU over every process")
     failed = failures(rep)
     for f in failed:
         print(f"  FAILED: {f}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 __all__ = ["markdown"]
@@ -78,9 +79,14 @@ def _designs(r: dict[str, Any]) -> list[str]:
     ]
     for d in r["designs"]:
         v = d["verification"] or {}
-        vt = ("passed" if v.get("passed") else "FAILED") + (
-            f": worst root {_fmt(v.get('worst_root'))} 1/s, swept H∞ {_fmt(v.get('max_hinf'))}, "
-            f"delay margin {_fmt((v.get('delay_margin') or 0) * 1e3)} ms, LMI margin {_fmt(v.get('lmi_margin'))}"
+        marginal = v.get("marginal") or []
+        vt = (
+            ("passed" if v.get("passed") else "FAILED")
+            + (" (MARGINAL: " + "; ".join(marginal) + ")" if marginal else "")
+            + (
+                f": worst root {_fmt(v.get('worst_root'))} 1/s, swept H∞ {_fmt(v.get('max_hinf'))}, "
+                f"delay margin {_fmt((v.get('delay_margin') or 0) * 1e3)} ms, LMI margin {_fmt(v.get('lmi_margin'))}"
+            )
         )
         L.append(
             f"| {d['name']} ({d['role']}) | {d['method']} | {d['design_delay'] * 1e3:.4g} | {_fmt(d['gamma'])} | "
@@ -173,6 +179,13 @@ def _ride_roads(rd: dict[str, Any]) -> list[str]:
                 f"{_fmt(n['tire_p99'])} | {_fmt(n['max_force']) if ctl != 'passive' else '–'} | {n['diverged']} | "
                 f"{n['floor_runs']} |"
             )
+    L += [
+        "",
+        "A run *on the w0 floor* had at least one step with the valve in its no-flow region: the "
+        "load pressure beyond the supply pressure on the side the valve opens to, where the orifice "
+        "passes no oil and w0 is held at its floor (docs/model.md sec. 3). Such a run asked the "
+        "actuator for more than it can give there.",
+    ]
     return L
 
 
@@ -253,9 +266,17 @@ def _figures(r: dict[str, Any]) -> list[str]:
     L: list[str] = []
     if r.get("figures"):
         L += ["", "## 8. Figures", ""] + [f"![{f}]({f})" for f in r["figures"]]
-    t = r.get("timing", {})
+    t = dict(r.get("timing", {}))
     if t:
-        L += ["", "Timing [s]: " + ", ".join(f"{k} {v:.1f}" for k, v in t.items())]
+        wall, cpu, workers = t.pop("total", math.nan), t.pop("cpu", math.nan), t.pop("workers", math.nan)
+        L += [
+            "",
+            f"Wall time {wall:.1f} s; CPU time {cpu:.1f} s over the main process and its {workers:.0f} worker "
+            "processes. The time the main process waited at each stage [s] (the stages overlap on the "
+            "pool: one whose work was done while an earlier one was collected shows about 0): "
+            + ", ".join(f"{k} {v:.1f}" for k, v in t.items())
+            + ".",
+        ]
     return L
 
 

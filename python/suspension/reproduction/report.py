@@ -332,11 +332,20 @@ def _claims_stability(c: _Ctx) -> list[dict[str, Any]]:
                     if a_ok
                     else "the master-slave peak is not smaller than the closed valve's at every vertex"
                 )
-                + ("; against the passive car the ratio is " + ("< 1" if max(ratios_p) < 1 else ">= 1 at some vertex")),
+                + "; against the passive car "
+                + _vertex_count(ratios_p),
             }
         )
 
     return claims
+
+
+def _vertex_count(ratios: list[float]) -> str:
+    """How many vertices have a ratio >= 1, with their values: never "some"."""
+    above = [f"{v:.3g}" for v in ratios if v >= 1.0]
+    if not above:
+        return f"the ratio is < 1 at all {len(ratios)} vertices"
+    return f"the ratio is >= 1 at {len(above)} of {len(ratios)} vertices ({', '.join(above)})"
 
 
 def _runs_json(rep: Reproduction) -> list[dict[str, Any]]:

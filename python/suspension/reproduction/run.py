@@ -377,6 +377,16 @@ def _stages(pool: TaskPool, cfg: dict, out_dir: str | None, say: Callable, bar: 
     return rep, spec, other, figs
 
 
+def _cpu_seconds() -> float:
+    """CPU time [s] of this process and of its finished children (the pool's workers), user and system."""
+    try:
+        import resource
+    except ImportError:  # not on Windows: this process only
+        return time.process_time()
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def run_reproduction(
     out_dir: str | None = None,
     *,
@@ -418,6 +428,7 @@ def run_reproduction(
         os.makedirs(out_dir, exist_ok=True)
     timing: dict[str, float] = {}
     n_stages = 6 if cfg["figures"] else 5
+    wall0, cpu0 = time.perf_counter(), _cpu_seconds()
     with blas_threads(1), TaskPool(default_workers() if workers is None else workers) as pool:
         rep, spec, other, figs = _stages(pool, cfg, out_dir, say, bar, timing)
         say(f"[5/{n_stages}] report")
@@ -436,7 +447,9 @@ def run_reproduction(
                 paths = write_all(rep, out_dir, progress=progress)
             rep.report["figures"] = [os.path.basename(p) for p in paths]
             timing["figures"] = time.perf_counter() - t0
-    rep.report["timing"] = dict(timing, total=sum(timing.values()))
+    # the stages' figures are the main process's waits; the pool's workers (joined by now) count in cpu
+    wall, cpu = time.perf_counter() - wall0, _cpu_seconds() - cpu0
+    rep.report["timing"] = dict(timing, total=wall, cpu=cpu, workers=float(pool.workers))
     if out_dir is not None:
         write_report(rep.report, out_dir)
     return rep
