@@ -45,6 +45,10 @@ use crate::estimator::MAX_SENSORS;
 /// authority [s] (module docs).
 pub const BLIND_HOLD: f64 = 0.05;
 
+/// The longest travel window [s]: its ring holds one entry per sample (60 s at
+/// 1 kHz: 1 MB), so a window is bounded like every other allocation.
+pub const MAX_TRAVEL_WINDOW: f64 = 60.0;
+
 /// Which test failed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Test {
@@ -127,6 +131,13 @@ impl MonitorSpec {
         positive("monitor.scale_time", self.scale_time)?;
         positive("monitor.travel", self.travel)?;
         positive("monitor.travel_window", self.travel_window)?;
+        if self.travel_window > MAX_TRAVEL_WINDOW {
+            return Err(CoreError::invalid(
+                "monitor.travel_window",
+                self.travel_window,
+                format!("must be at most {MAX_TRAVEL_WINDOW} s (its ring holds one entry per sample)"),
+            ));
+        }
         if let Some(c) = self.travel_channel.filter(|&c| c >= m) {
             return Err(CoreError::invalid("monitor.travel_channel", c, format!("must be below the {m} signals")));
         }
@@ -500,5 +511,7 @@ mod tests {
         assert!(e.starts_with("monitor.frozen"), "{e}");
         let e = MonitorSpec { arm_time: f64::NAN, ..spec(1) }.validated(1).unwrap_err().to_string();
         assert!(e.starts_with("monitor.arm_time"), "{e}");
+        let e = MonitorSpec { travel_window: 1e6, ..spec(1) }.validated(1).unwrap_err().to_string();
+        assert!(e.starts_with("monitor.travel_window") && e.contains("at most 60"), "{e}");
     }
 }

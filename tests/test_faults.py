@@ -166,6 +166,10 @@ def test_bad_fault_and_monitor_inputs_are_named():
         FaultMonitor(spike=0.0)
     with pytest.raises(ValueError, match="FaultMonitor.frozen must be >= 1"):
         FaultMonitor(frozen=0)
+    with pytest.raises(ValueError, match="FaultMonitor.travel_window = 1000000.0 s must be at most 60"):
+        FaultMonitor(travel_window=1e6)  # its ring would hold 10^9 samples
+    with pytest.raises(ValueError, match="FaultMonitor.frozen"):
+        FaultMonitor(frozen=True)
     with pytest.raises(ValueError, match="give sensors="):
         s.simulate(controller=s.MasterSlave(DESIGN), delay=DELAY, monitor=MON)
     with pytest.raises(ValueError, match=r"faults\[0\].signal 'spool' is not in the sensor set"):

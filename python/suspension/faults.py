@@ -140,7 +140,7 @@ class FaultMonitor:
         many of the two samples' noise, sqrt(2) sigma (> 0). Only with a deflection sensor and
         the slave's velocity; it finds a deflection drift the filter takes into its estimate.
     travel_window : float
-        The travel test's window [s], > 0.
+        The travel test's window [s], > 0 and at most 60 (its ring holds one entry per sample).
 
     Raises
     ------
@@ -162,6 +162,8 @@ class FaultMonitor:
         for name in ("spike", "drift", "mean_time", "scale_time", "travel", "travel_window"):
             object.__setattr__(self, name, check_positive(f"FaultMonitor.{name}", getattr(self, name)))
         object.__setattr__(self, "arm_time", check_nonnegative("FaultMonitor.arm_time", self.arm_time))
+        if self.travel_window > 60.0:
+            raise ValueError(f"FaultMonitor.travel_window = {self.travel_window!r} s must be at most 60 s")
         for name in ("frozen", "missing"):
             n = check_int(f"FaultMonitor.{name}", getattr(self, name))
             if n < 1:
