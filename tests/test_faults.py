@@ -140,6 +140,12 @@ def test_the_rig_guard_finds_what_the_compiled_loop_finds():
     RIG.reset()
     assert guard.fault is not None and (guard.fault.signal, guard.fault.test) == ("body_acc", "missing")
     assert guard.fault.time == pytest.approx(3e-3)
+    fresh = FaultGuard(RIG)
+    with pytest.raises(ValueError, match=r"\['pressure'\] missing \(NaN\) before any sample"):
+        fresh.step([0.0, 0.0, 0.0, np.nan])
+    with pytest.raises(ValueError, match="y must be a sequence of 4 numbers"):
+        fresh.step("abcd")
+    RIG.reset()
 
 
 def test_a_clean_run_with_the_monitor_is_the_run_without_it():

@@ -347,9 +347,14 @@ class FaultGuard:
             if set(y) != set(signals):
                 check_sample(signals, y)  # names the unknown or missing signal
             raw = [y[s] for s in signals]
+        elif isinstance(y, (str, bytes)) or not hasattr(y, "__len__"):
+            raise ValueError(f"y must be a sequence of {len(signals)} numbers {list(signals)}, got {y!r:.80}")
         else:
             raw = y.tolist() if hasattr(y, "tolist") else list(y)
         missing = [type(v) is float and math.isnan(v) for v in raw]
+        first = [signals[i] for i, m in enumerate(missing[: len(signals)]) if m and math.isnan(self._last[i])]
+        if first:
+            raise ValueError(f"y: {first} missing (NaN) before any sample of them arrived; nothing to hold")
         vals = check_sample(signals, [self._last[i] if m else v for i, (v, m) in enumerate(zip(raw, missing))])
         u = self.rig.step(vals, flow_range, delivered)
         self._last = vals
