@@ -465,7 +465,7 @@ mod tests {
         vec![Road::profile(h).unwrap()]
     }
 
-    fn bits(m: &[Metrics]) -> Vec<[u64; 14]> {
+    fn bits(m: &[Metrics]) -> Vec<[u64; 15]> {
         m.iter()
             .map(|m| {
                 [
@@ -482,6 +482,7 @@ mod tests {
                     m.final_tau_hat.to_bits(),
                     m.w0_floor_steps,
                     m.diverged_at.to_bits(),
+                    m.bypass_at.to_bits(),
                     m.samples,
                 ]
             })

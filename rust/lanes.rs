@@ -878,6 +878,7 @@ mod tests {
             && f(a.final_tau_hat, b.final_tau_hat)
             && a.w0_floor_steps == b.w0_floor_steps
             && f(a.diverged_at, b.diverged_at)
+            && f(a.bypass_at, b.bypass_at)
             && a.samples == b.samples
     }
 

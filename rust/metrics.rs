@@ -33,6 +33,9 @@ pub struct Metrics {
     pub w0_floor_steps: u64,
     /// Time at which the state stopped being finite or bounded; NaN if never.
     pub diverged_at: f64,
+    /// Time of the sample whose fault the monitor found, after which the strut's
+    /// bypass opened (docs/model.md M39–M40) [s]; NaN if never (or no monitor).
+    pub bypass_at: f64,
     /// Samples accumulated.
     pub samples: u64,
 }
@@ -54,6 +57,7 @@ impl Metrics {
             final_tau_hat: f64::NAN,
             w0_floor_steps: 0,
             diverged_at: f64::NAN,
+            bypass_at: f64::NAN,
             samples: 0,
         }
     }
@@ -136,6 +140,7 @@ impl Totals {
             final_tau_hat,
             w0_floor_steps: self.floor_steps,
             diverged_at,
+            bypass_at: f64::NAN,
             samples: self.samples,
         }
     }

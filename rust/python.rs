@@ -422,6 +422,7 @@ fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict
     d.set_item("final_tau_hat", m.final_tau_hat)?;
     d.set_item("w0_floor_steps", m.w0_floor_steps)?;
     d.set_item("diverged_at", m.diverged_at)?;
+    d.set_item("bypass_at", m.bypass_at)?;
     d.set_item("samples", m.samples)?;
     Ok(d)
 }
@@ -791,6 +792,7 @@ fn simulate_batch<'py>(
         final_tau_hat,
         w0_floor_steps,
         diverged_at,
+        bypass_at,
         samples
     );
     Ok(d)

@@ -289,7 +289,9 @@ pub(crate) fn run(
     cancel.progress(n);
     let alarm = r.monitor.as_ref().and_then(Monitor::alarm);
     let fault_onsets = r.injector.as_ref().map_or_else(Vec::new, |i| i.onsets().to_vec());
-    Some(SimOutput { trajectory: r.traj, metrics: r.acc.finish(r.tau_hat, r.diverged_at), alarm, fault_onsets })
+    let mut metrics = r.acc.finish(r.tau_hat, r.diverged_at);
+    metrics.bypass_at = alarm.map_or(f64::NAN, |a| a.time);
+    Some(SimOutput { trajectory: r.traj, metrics, alarm, fault_onsets })
 }
 
 /// The sampled master and the noise of a run with sensing (validated).

@@ -87,10 +87,12 @@ def test_a_metric_that_does_not_apply_says_so(tmp_path):
     rc, out, err = run(["simulate", "--controller", "passive", "--t-end", "0.1", "--quiet"], tmp_path)
     assert rc == 0, err
     ref = s.simulate(controller=s.Passive(), t_end=0.1, delay=0.0, progress=False).metrics
-    na = [k for k, v in ref.as_dict().items() if isinstance(v, float) and math.isnan(v) and k != "diverged_at"]
+    own = {"diverged_at", "bypass_at"}  # each says it in its own words
+    na = [k for k, v in ref.as_dict().items() if isinstance(v, float) and math.isnan(v) and k not in own]
     assert na  # the passive car has no tracking error nor tau_hat
     for k in na:
         assert lines_of(out)[k] == "n/a (does not apply to this controller)", k
+    assert lines_of(out)["bypass_at"] == "n/a (the strut's bypass never opened)"
     assert "controller: passive\n" in out and "master:" not in out
 
 

@@ -206,3 +206,43 @@ def test_the_cli_runs_the_monitor_and_names_bad_faults():
         assert r.returncode == 2 and said in r.stderr and "Traceback" not in r.stderr, r.stderr
     r = subprocess.run([sys.executable, "-m", "suspension", "simulate", "--monitor"], capture_output=True, text=True)
     assert r.returncode == 2 and "give --sensors as well" in r.stderr
+
+
+def test_monte_carlo_runs_the_faults_and_the_monitor_as_simulate_does():
+    from suspension import montecarlo as mc
+
+    ms, mu = np.array([973.0, 800.0, 1150.0, 900.0]), np.array([114.0, 95.0, 130.0, 120.0])
+    road = Iso8608("C", 20.0, seed=5)
+    fault = SensorFault("pressure", "stuck", at=(1.0, 2.0))
+    kw = dict(road=road, t_end=3.0, delay=DELAY, sensors=RIG, progress=False)
+    res = mc.monte_carlo(DESIGN, {"ms": ms, "mu": mu}, faults=[fault], monitor=MON, **kw)
+    assert res.bypassed.all() and np.isfinite(res.metrics["bypass_at"]).all()
+    for i in range(ms.size):
+        r = _run(_car(ms[i], mu[i]), road=dataclasses.replace(road, run_index=i), t_end=3.0, faults=[fault])
+        assert r.fault is not None and 0 <= r.fault.time - r.fault_onsets[0] <= 0.005
+        # the run of the batch (scalar loop) is the single run, bit for bit, bypass time included
+        got = {k: v[i].item() for k, v in res.metrics.items()}
+        np.testing.assert_equal(got, r.metrics.as_dict())
+    # a clean batch with the monitor: no bypass; without the monitor: bypass_at is NaN throughout
+    clean = mc.monte_carlo(DESIGN, {"ms": ms, "mu": mu}, monitor=MON, **dict(kw, t_end=10.0))
+    assert not clean.bypassed.any()
+    with pytest.raises(ValueError, match="give sensors= as well"):
+        mc.monte_carlo(DESIGN, 2, road=road, t_end=0.1, delay=DELAY, monitor=MON, progress=False)
+
+
+def test_a_results_directory_of_an_earlier_version_still_reads_back(tmp_path):
+    # its chunks have no bypass_at column: the runs had no monitor, so it reads back as NaN
+    from suspension import montecarlo as mc
+
+    out = tmp_path / "mc"
+    kw = dict(road=Iso8608("C", 20.0, seed=1), t_end=0.2, delay=DELAY, chunk_size=2, progress=False)
+    first = mc.monte_carlo(DESIGN, 4, out=out, **kw)
+    chunks = sorted(out.glob("chunk_*.npz"))
+    assert len(chunks) == 2
+    for p in chunks:
+        with np.load(p) as z:
+            old = {k: z[k] for k in z.files if k != "bypass_at"}
+        np.savez(p, **old)
+    again = mc.monte_carlo(DESIGN, 4, out=out, resume=True, **kw)
+    assert np.isnan(again.metrics["bypass_at"]).all() and not again.bypassed.any()
+    np.testing.assert_equal(again.metrics, first.metrics)

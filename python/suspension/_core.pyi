@@ -127,6 +127,7 @@ class MetricsDict(TypedDict):
     w0_floor_steps: int
     diverged_at: float
     samples: int
+    bypass_at: float
 
 class SimulateDict(TypedDict, total=False):
     metrics: MetricsDict
@@ -181,6 +182,7 @@ class BatchDict(TypedDict):
     w0_floor_steps: npt.NDArray[np.uint64]
     diverged_at: npt.NDArray[np.float64]
     samples: npt.NDArray[np.uint64]
+    bypass_at: npt.NDArray[np.float64]
 
 def simulate(
     car: CarLike,

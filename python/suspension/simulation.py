@@ -54,6 +54,9 @@ class Metrics:
         Time the state stopped being finite or bounded [s]; NaN if never.
     samples : int
         Samples accumulated.
+    bypass_at : float
+        With a fault monitor: the time of the sample whose fault it found, after which the
+        strut's bypass opened (docs/model.md M39-M40) [s]; NaN if never or without a monitor.
     """
 
     peak_acc: float
@@ -70,6 +73,7 @@ class Metrics:
     w0_floor_steps: int
     diverged_at: float
     samples: int
+    bypass_at: float = math.nan
 
     @property
     def diverged(self) -> bool:

@@ -24,6 +24,7 @@ METRIC_UNITS: dict[str, str] = {
     "w0_floor_steps": "-",
     "diverged_at": "s",
     "samples": "-",
+    "bypass_at": "s",
 }
 
 

@@ -178,6 +178,9 @@ def _metric_lines(m: Any, kept: int, decimate: int) -> list[str]:
         if k == "diverged_at":
             out.append(f"{k} = did not diverge")
             continue
+        if k == "bypass_at" and math.isnan(v):
+            out.append(f"{k} = n/a (the strut's bypass never opened)")
+            continue
         if k == "samples":
             out.append(f"{k} = {kept} kept (one every {decimate} steps of {v}; the metrics are over every step)")
             continue

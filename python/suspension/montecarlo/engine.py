@@ -7,7 +7,9 @@ chunk size, the thread count, the executor or on resuming.
 
 from __future__ import annotations
 
+import dataclasses
 import os
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -15,6 +17,7 @@ import numpy as np
 from .. import _core, defaults
 from ..controllers import MasterSlave, Passive, ValveCommand
 from ..errors import ExecutorLostError
+from ..faults import FaultMonitor, SensorFault, core_faults
 from ..observer import loop_controller
 from ..params import HydraulicActuator, QuarterCar
 from ..progress import show_bar
@@ -255,9 +258,13 @@ def _sensing(
     seed: int,
     config: dict[str, Any],
     allow_unverified: bool,
+    faults: Sequence[SensorFault] = (),
+    monitor: FaultMonitor | None = None,
 ) -> Any:
     """The compiled loop's sensing of a batch (None: full state); records it in ``config`` (the manifest)."""
     if sensors is None:
+        if faults or monitor is not None:
+            raise ValueError("faults and monitor act on the sensors: give sensors= as well")
         return None
     if ctrl is None:
         raise ValueError("sensors need a master-slave controller (a design or a gain), not the passive car")
@@ -270,7 +277,16 @@ def _sensing(
         sensors, ctrl.K, float(delays[0]), car, act, road, allow_unverified=allow_unverified, points=corners, dt=dt
     )
     config["sensors"] = rig.to_dict()  # absent without sensors: earlier manifests keep their hash
-    return rig.core_sensing(dt, seed)
+    ns = rig.core_sensing(dt, seed)
+    ns.faults = core_faults(faults, rig.sensors)
+    if faults:  # absent without them, likewise
+        config["faults"] = [dataclasses.asdict(f) for f in faults]
+    if monitor is not None:
+        if not isinstance(monitor, FaultMonitor):
+            raise ValueError(f"monitor must be a FaultMonitor or None, got {monitor!r:.80}")
+        ns.monitor = monitor.core_monitor(rig.sensors)
+        config["monitor"] = dataclasses.asdict(monitor)
+    return ns
 
 
 def _keep_finished(chunks: list[dict[str, Any] | None], store: Store | None) -> int:
@@ -326,6 +342,8 @@ def monte_carlo(
     progress: bool | None = None,
     sensors: Any = None,
     allow_unverified: bool = False,
+    faults: Sequence[SensorFault] = (),
+    monitor: FaultMonitor | None = None,
 ) -> MonteCarloResult:
     """Run one closed-loop simulation per sample row in the compiled core (docs/montecarlo.md).
 
@@ -384,6 +402,13 @@ def monte_carlo(
     allow_unverified : bool
         Run a sensor loop that fails the decay check of ``observer.loop_controller`` (over the
         box about ``car``) after a ``LoopWarning``, instead of refusing it.
+    faults : sequence of SensorFault
+        With sensors: faults of every run's sensors (docs/model.md M38), each run drawing its
+        onsets from (seed, run index). Such runs take the scalar loop (no SIMD lanes).
+    monitor : FaultMonitor, optional
+        With sensors: the fault monitor (M39) in every run; the first fault it finds opens the
+        strut's bypass (M40). ``metrics["bypass_at"]`` and ``MonteCarloResult.bypassed`` say
+        which runs and when. Such runs take the scalar loop.
 
     Returns
     -------
@@ -417,7 +442,7 @@ def monte_carlo(
         road.check_run(n_steps, dt)
     config = _config(kind, ctrl, car, act, road, t_end, dt, n_steps, seed, zmax, force_limit)
     config["limits"] = limits
-    sensing = _sensing(sensors, ctrl, inputs, car, act, road, dt, seed, config, allow_unverified)
+    sensing = _sensing(sensors, ctrl, inputs, car, act, road, dt, seed, config, allow_unverified, faults, monitor)
     chash = config_hash(config, inputs)
     n_chunks = -(-n // chunk_size)
     manifest = _manifest(config, chash, n, chunk_size, n_chunks)

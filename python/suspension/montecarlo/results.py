@@ -32,7 +32,11 @@ METRICS = (
     "w0_floor_steps",
     "diverged_at",
     "samples",
+    "bypass_at",
 )
+#: Metrics a results directory written by an earlier version may lack, and the value they take
+#: when it is read back (the runs it holds had no monitor: no bypass).
+ADDED_METRICS = {"bypass_at": float("nan")}
 
 
 def _interval(k: int, n: int, level: float, method: str) -> tuple[float, float]:
@@ -191,6 +195,11 @@ class MonteCarloResult:
         """Boolean mask of the runs whose state blew up (``diverged_at`` is not nan)."""
         return ~np.isnan(self.metrics["diverged_at"])
 
+    @property
+    def bypassed(self) -> np.ndarray:
+        """Boolean mask of the runs whose fault monitor opened the strut's bypass (``bypass_at`` is not nan)."""
+        return ~np.isnan(self.metrics["bypass_at"])
+
     def __len__(self) -> int:
         return self.n
 
@@ -203,6 +212,7 @@ class MonteCarloResult:
             del d["road_class"]
         d.update(self.metrics)
         d["diverged"] = self.diverged
+        d["bypassed"] = self.bypassed
         return pd.DataFrame(d)
 
     def violations(self) -> dict:

@@ -20,7 +20,7 @@ from .. import defaults
 from ..errors import ResultsInUseError
 from ..files import check_output_dir, write_atomic
 from ..serialize import read_json_file
-from .results import METRICS, MonteCarloResult
+from .results import ADDED_METRICS, METRICS, MonteCarloResult
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "Store", "load"]
 
@@ -240,6 +240,8 @@ class Store:
                 f"({e}); delete it to recompute that chunk"
             ) from None
         h = str(got.pop("config_hash", ""))
+        for k, fill in ADDED_METRICS.items():  # a chunk of an earlier version: its runs had none
+            got.setdefault(k, np.full(size, fill))
         if h != self.manifest["config_hash"] or any(k not in got or got[k].shape != (size,) for k in METRICS):
             raise ValueError(
                 f"results directory {self.path!r}: chunk file {os.path.basename(p)} does not match "
