@@ -246,3 +246,16 @@ def test_a_results_directory_of_an_earlier_version_still_reads_back(tmp_path):
     again = mc.monte_carlo(DESIGN, 4, out=out, resume=True, **kw)
     assert np.isnan(again.metrics["bypass_at"]).all() and not again.bypassed.any()
     np.testing.assert_equal(again.metrics, first.metrics)
+
+
+def test_the_montecarlo_cli_runs_the_monitor():
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "suspension", "montecarlo", "--n", "3", "--t-end", "3", "--road", "iso8608:C"]
+    cmd += ["--delay", "0.005", "--sensors", "deflection,body_acc,wheel_acc,pressure", "--quiet"]
+    r = subprocess.run([*cmd, "--monitor"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "monitor: 0 of 3 runs opened the strut's bypass (a sensor fault found)" in r.stdout
+    r = subprocess.run([*cmd[:10], "--monitor"], capture_output=True, text=True)
+    assert r.returncode == 2 and "give --sensors as well" in r.stderr and "Traceback" not in r.stderr

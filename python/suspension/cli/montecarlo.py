@@ -147,6 +147,12 @@ def _execution_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--csv", default=None, metavar="FILE", help="also write one row per run to a CSV file")
     p.add_argument("--plot", default=None, metavar="FILE.png", help="write histograms and scatter plots")
     add_sensor_options(p)
+    p.add_argument(
+        "--monitor",
+        action="store_true",
+        help="with --sensors: the sensor-fault monitor in every run; a fault opens the strut's bypass "
+        "(docs/sensors.md sec. 10; the runs then take the scalar loop)",
+    )
 
 
 def _montecarlo_args(p: argparse.ArgumentParser) -> None:
@@ -260,6 +266,7 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         master_line += f", master: {master_source(args, d_master, ctl)}"
     samples = sample(args.n, dists, method=args.method, seed=args.seed)
     sensors = sensors_of(args, args.controller == "master-slave")
+    monitor = _monitor(args, sensors)
     executor = _dask_client(args) if args.dask else None
     say(f"{args.n} runs of {args.t_end:g} s at dt {args.dt:g} s on {args.road}, chunks of {args.chunk_size}")
     r = monte_carlo(
@@ -278,10 +285,13 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         progress=show_progress(args),
         sensors=sensors,
         allow_unverified=args.allow_unverified,
+        monitor=monitor,
     )
     print(master_line)
     summary = r.summary()
     print(summary)
+    if args.monitor:
+        print(_monitor_line(r))
     if args.csv:
         text = r.to_pandas().to_csv(index=False).encode()
         write_atomic(args.csv, lambda f: f.write(text), "CSV file")
@@ -292,6 +302,26 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         write_atomic(args.plot, lambda f: f.write(buf.getvalue()), "plot")
         say(f"wrote {args.plot}")
     return _status(r, summary)
+
+
+def _monitor(args: argparse.Namespace, sensors: Any) -> Any:
+    """The FaultMonitor of --monitor (None without it); it needs --sensors."""
+    if not args.monitor:
+        return None
+    if sensors is None:
+        raise ValueError("--monitor acts on the sensors: give --sensors as well")
+    from ..faults import FaultMonitor
+
+    return FaultMonitor()
+
+
+def _monitor_line(r: Any) -> str:
+    """How many runs opened the bypass, and the first time one did."""
+    k = int(r.bypassed.sum())
+    first = min((t for t in r.metrics["bypass_at"].tolist() if not math.isnan(t)), default=math.nan)
+    return f"monitor: {k} of {r.n} runs opened the strut's bypass (a sensor fault found)" + (
+        f", the first at t = {first:.4g} s" if k else ""
+    )
 
 
 def _dask_client(args: argparse.Namespace) -> Any:
