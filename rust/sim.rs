@@ -614,9 +614,12 @@ fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0:
         if commit(r, &mut x, &mut tau_hat, &mut diverged_at, xn, tau_hat_dot, k) {
             ret!(Stop::End);
         }
-        open_bypass(&mut r.trip, &mut r.bypassed, &mut r.c, &r.bypass, &mut x);
-        if KIND != PASSIVE && r.bypassed {
-            ret!(Stop::Switch(k + 1));
+        // Only the sampled master has a monitor: the other kinds' loops carry no check.
+        if KIND == OBS || KIND == OBS_AUTH {
+            open_bypass(&mut r.trip, &mut r.bypassed, &mut r.c, &r.bypass, &mut x);
+            if r.bypassed {
+                ret!(Stop::Switch(k + 1));
+            }
         }
     }
     ret!(Stop::Continue)
