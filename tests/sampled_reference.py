@@ -1,6 +1,6 @@
 """A plain time-domain reference of the sampled observer loop (docs/sensors.md sec. 3), for the tests.
 
-It shares no code with ``suspension.analysis.sampled*``: the continuous plant is advanced with
+It shares no code with ``suspension.analysis.sampled``: the continuous plant is advanced with
 scipy.linalg.expm over sub-steps of the sampling period (the road velocity held on each sub-step,
 as docs/model.md M16), and the sensors, the filter and the delay line are a loop over samples
 written out as the equations read:

@@ -234,7 +234,9 @@ def test_every_module_is_in_the_module_map():
         if len(rel.parts) == 1:
             ok = rel.name in rows
         else:
-            ok = rel.name == "__init__.py" or f"`{rel.stem}`" in rows.get(rel.parts[0] + "/", "")
+            # a module of a nested subpackage is named with its path: `sampled/loop` in the analysis/ row
+            name = "/".join([*rel.parts[1:-1], rel.stem])
+            ok = rel.name == "__init__.py" or f"`{name}`" in rows.get(rel.parts[0] + "/", "")
         if not ok:
             missing.append(str(rel))
     for p in sorted((PKG.parents[1] / "rust").glob("*.rs")):
@@ -278,3 +280,30 @@ def test_no_helper_has_a_tests_name():
             if any(_is_fixture(d) for d in node.decorator_list) or returns:
                 bad.append(f"{p.name}:{node.lineno} {node.name}")
     assert not bad, f"helpers named like tests: {bad}"
+
+
+def _packages() -> list[Path]:
+    return [PKG, *sorted(p for p in PKG.rglob("*") if p.is_dir() and (p / "__init__.py").exists())]
+
+
+@pytest.mark.parametrize("pkg", _packages(), ids=lambda p: str(p.relative_to(PKG.parent)))
+def test_module_names_in_a_package_tell_themselves_apart(pkg):
+    # issue 23: spectra.py (road and Wk spectra) beside spectrum.py (delay-equation roots), and
+    # sampled.py, sampledrms.py, sampledverify.py. Two names that differ only in a short ending
+    # do not say which is which, and three that share a long stem are a subpackage.
+    import os
+
+    names = sorted(
+        [p.stem for p in pkg.glob("*.py") if p.stem != "__init__"]
+        + [p.name for p in pkg.iterdir() if (p / "__init__.py").exists()]
+    )
+    bad = []
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            c = len(os.path.commonprefix([a, b]))
+            if c >= 5 and max(len(a), len(b)) - c <= 3:
+                bad.append(f"{a} / {b}: they differ only in their endings")
+        stem = [b for b in names if b != a and len(os.path.commonprefix([a, b])) >= 6]
+        if len(stem) >= 2:
+            bad.append(f"{a} / {' / '.join(stem)}: one stem, make them a subpackage")
+    assert not bad, "\n".join(bad)

@@ -24,9 +24,14 @@ from suspension.analysis import (
     wk_magnitude,
 )
 from suspension.analysis.estimator import check_detectable, discretize, kalman_estimator
-from suspension.analysis.sampled import loop_matrices, spectral_radius
-from suspension.analysis.sampledrms import sampled_gain, sampled_rms, wk_state_space
-from suspension.analysis.sampledverify import verify_sampled
+from suspension.analysis.sampled import (
+    loop_matrices,
+    sampled_gain,
+    sampled_rms,
+    spectral_radius,
+    verify_sampled,
+    wk_state_space,
+)
 from suspension.params import HydraulicActuator, QuarterCar
 from suspension.roads import Iso8608
 from suspension.sensors import DEFAULT_NOISE, SIGNALS, Sensors

@@ -28,7 +28,7 @@ def reference_verify(K, delay: float, grid: int = 3):
         A1 = m.loop(K)
         r = an.rightmost_root_dde(m.A, A1, delay)
         roots.append(r)
-        modes = an.spectrum.mode_frequencies(m.A, A1, delay)
+        modes = an.roots.mode_frequencies(m.A, A1, delay)
         norms.append(
             an.hinf_norm_dde(m.A, A1, m.B1, m.C1, delay, check_stability=False, extra_freqs=[r.imag, *modes])[0]
             if r.real < 0
@@ -81,7 +81,7 @@ def test_mode_frequencies_come_from_the_converged_collocation():
     A1 = m.loop(K_WIRT)
     r, modes = an.rightmost_root_and_modes(m.A, A1, 0.005)
     assert r == an.rightmost_root_dde(m.A, A1, 0.005)
-    ref = an.spectrum.mode_frequencies(m.A, A1, 0.005)
+    ref = an.roots.mode_frequencies(m.A, A1, 0.005)
     # the slow, lightly damped modes are resolved by both collocations (N = 24 and the converged N)
     slow = [f for f in ref if f < 1000.0]
     assert slow and all(min(abs(f - g) for g in modes) <= 1e-6 * f for f in slow)

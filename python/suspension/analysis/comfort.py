@@ -5,7 +5,7 @@ For each output o of :data:`~.response.OUTPUTS` and mass point,
     sigma_o^2 = int_fmin^fmax |W_o(f)|^2 |Y_o(f)|^2 S_w(f) df,
 
 with Y_o the exact-delay response to road velocity (:func:`~.response.output_response`),
-S_w the ISO 8608 road-velocity PSD (:class:`~.spectra.RoadSpectrum`) and W_o = Wk
+S_w the ISO 8608 road-velocity PSD (:class:`~.iso_spectra.RoadSpectrum`) and W_o = Wk
 (ISO 2631-1) for ``wk_acc``, 1 otherwise. The integral is a composite Gauss-Legendre
 rule in log f whose breakpoints follow the lightly damped roots of the delayed loop; its
 error is estimated against the same rule with every panel halved (``error=True``).
@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from .iso_spectra import RoadSpectrum, wk_magnitude
 from .response import (
     OUTPUTS,
     LoopModel,
@@ -31,8 +32,7 @@ from .response import (
     quadrature_rule,
     rightmost_root_grad,
 )
-from .spectra import RoadSpectrum, wk_magnitude
-from .spectrum import characteristic_roots_dde
+from .roots import characteristic_roots_dde
 
 __all__ = ["LoopFigures", "evaluate", "rms", "plant_rules"]
 

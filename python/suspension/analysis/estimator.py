@@ -22,8 +22,8 @@ import scipy.linalg as sla
 from ..params import HydraulicActuator, QuarterCar
 from ..sensors import Sensors
 from ..validation import check_nonnegative
+from .iso_spectra import RoadSpectrum
 from .model import LinearModel, linear_model
-from .spectra import RoadSpectrum
 
 __all__ = ["Estimator", "discretize", "check_detectable", "kalman_estimator", "STATE_NAMES", "STATE_SCALE"]
 

@@ -12,7 +12,7 @@ from scipy.optimize import minimize_scalar
 
 from ..params import HydraulicActuator, QuarterCar
 from .model import LinearModel, linear_model
-from .spectrum import mode_frequencies, rightmost_root_dde
+from .roots import mode_frequencies, rightmost_root_dde
 
 __all__ = [
     "frequency_response",

@@ -13,7 +13,7 @@ from scipy.optimize import brentq
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from .frequency import ModalForm
 from .model import linear_model
-from .spectrum import rightmost_root_dde
+from .roots import rightmost_root_dde
 
 __all__ = ["delay_margin_dde", "delay_margin"]
 

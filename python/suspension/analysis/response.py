@@ -29,7 +29,7 @@ import scipy.linalg as sla
 
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from .model import linear_model
-from .spectrum import characteristic_roots_dde, refine_root
+from .roots import characteristic_roots_dde, refine_root
 
 __all__ = [
     "OUTPUTS",

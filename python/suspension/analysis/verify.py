@@ -20,7 +20,7 @@ from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from .frequency import hinf_norm_dde, hinf_norm_rank1
 from .margins import delay_margin
 from .model import linear_model
-from .spectrum import rightmost_root_and_modes
+from .roots import rightmost_root_and_modes
 
 __all__ = ["VerificationReport", "verify"]
 

@@ -2,14 +2,14 @@
 
 * :func:`loop_decay` -- the slowest decay rate of the sampled observer loop (M25, M28) with a
   filter already built, on the plant at the nominal masses and the box's vertices (or given
-  points): the decay check that :func:`~.sampledverify.verify_sampled` makes of a design, alone
+  points): the decay check that :func:`~.verify.verify_sampled` makes of a design, alone
   and in a few milliseconds, so that a run can check its loop before it starts;
 * :func:`box_filter` -- the Kalman filter whose decay margin alpha (M37) maximises that rate
   over the box. A filter tuned at one point is not robust: at 1 kHz alpha = 0 leaves the
   actuator's leakage mode at 0.004 1/s (the drift), and alpha = 5 1/s makes the light vertices
   unstable; the best alpha depends on the rate and the gain, so it is searched.
 
-As :func:`~.sampledverify.verify_sampled`, this is the loop of the linear model (M7): the slave is
+As :func:`~.verify.verify_sampled`, this is the loop of the linear model (M7): the slave is
 taken to track v = u_{k-d}.
 """
 
@@ -22,14 +22,14 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from .. import defaults
-from ..params import HydraulicActuator, QuarterCar, Uncertainty
-from ..sensors import Sensors
-from ..validation import check_positive
-from .estimator import Estimator, discretize, kalman_estimator
-from .model import linear_model
-from .sampled import loop_matrices, spectral_radius
-from .spectra import RoadSpectrum
+from ... import defaults
+from ...params import HydraulicActuator, QuarterCar, Uncertainty
+from ...sensors import Sensors
+from ...validation import check_positive
+from ..estimator import Estimator, discretize, kalman_estimator
+from ..iso_spectra import RoadSpectrum
+from ..model import linear_model
+from .loop import loop_matrices, spectral_radius
 
 __all__ = ["LoopDecay", "loop_decay", "box_filter"]
 
@@ -121,7 +121,7 @@ def loop_decay(
     min_decay: float = defaults.LOOP_MIN_DECAY,
     points: Any = None,
 ) -> LoopDecay:
-    """The decay check of :func:`~.sampledverify.verify_sampled` alone, for a filter already built.
+    """The decay check of :func:`~.verify.verify_sampled` alone, for a filter already built.
 
     The filter keeps its own model; the plant takes the masses of ``car`` and of the four
     vertices of ``uncertainty`` about it (or the given ``points``), so a filter designed at

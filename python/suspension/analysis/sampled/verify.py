@@ -7,7 +7,7 @@ filter at the nominal masses:
 * the swept peak of the road-velocity -> body-acceleration gain of the sampled loop (M31);
 * the time-averaged Wk RMS (and the other outputs) with the ISO road and the sensor noise (M30).
 
-As :func:`~.verify.verify`, it is a check of the master loop on the linear model (M7): the slave
+As :func:`~suspension.analysis.verify.verify`, it is a check of the master loop on the linear model (M7): the slave
 is taken to track v = u_{k-d} exactly.
 """
 
@@ -21,16 +21,16 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import minimize_scalar
 
-from .. import defaults
-from ..params import HydraulicActuator, QuarterCar, Uncertainty
-from ..sensors import Sensors
-from ..validation import check_nonnegative
+from ... import defaults
+from ...params import HydraulicActuator, QuarterCar, Uncertainty
+from ...sensors import Sensors
+from ...validation import check_nonnegative
+from ..estimator import Estimator
+from ..iso_spectra import RoadSpectrum
+from ..model import LinearModel, linear_model
 from .boxfilter import box_filter
-from .estimator import Estimator
-from .model import LinearModel, linear_model
-from .sampled import loop_matrices, spectral_radius
-from .sampledrms import SAMPLED_OUTPUTS, SampledGain, sampled_rms
-from .spectra import RoadSpectrum
+from .loop import loop_matrices, spectral_radius
+from .rms import SAMPLED_OUTPUTS, SampledGain, sampled_rms
 
 __all__ = ["SampledReport", "verify_sampled", "sampled_hinf"]
 
@@ -45,7 +45,7 @@ def sampled_hinf(
     fmin: float = 0.05,
     points: int = 160,
 ) -> tuple[float, float]:
-    """Swept peak of :func:`~.sampledrms.sampled_gain` from ``fmin`` to the Nyquist frequency.
+    """Swept peak of :func:`~.rms.sampled_gain` from ``fmin`` to the Nyquist frequency.
 
     A log grid, then a bounded scalar search in log f between the neighbours of the largest node.
 
@@ -118,7 +118,7 @@ class SampledReport:
     hinf_freq : numpy.ndarray
         (P,) its frequency [Hz].
     sigma : numpy.ndarray
-        (P, 5) RMS of :data:`~.sampledrms.SAMPLED_OUTPUTS` [SI units] with road and noise.
+        (P, 5) RMS of :data:`~.rms.SAMPLED_OUTPUTS` [SI units] with road and noise.
     rel_error : numpy.ndarray
         (P, 5) estimated relative quadrature error of sigma^2 over the period [-].
     period : float
@@ -163,7 +163,7 @@ class SampledReport:
         return self.stable and bool(np.all(self.decay >= self.min_decay))
 
     def get(self, output: str) -> np.ndarray:
-        """RMS of one output of :data:`~.sampledrms.SAMPLED_OUTPUTS` per point [SI unit].
+        """RMS of one output of :data:`~.rms.SAMPLED_OUTPUTS` per point [SI unit].
 
         Parameters
         ----------

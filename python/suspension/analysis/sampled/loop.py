@@ -20,7 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .estimator import discretize
+from ..estimator import discretize
 
 __all__ = [
     "DiscreteLoop",

@@ -1,9 +1,9 @@
 """RMS figures and the swept road-to-acceleration gain of the sampled-data loop (docs/sensors.md sec. 3).
 
 * :func:`wk_state_space` -- a state-space realisation of ISO 2631-1 Wk (the four analog sections
-  of :func:`~.spectra.wk_magnitude` in series);
+  of :func:`..iso_spectra.wk_magnitude` in series);
 * :func:`augmented_plant` -- the plant with the road velocity as shaped white noise
-  (w = xi s/(s + 2 pi n_c v): exactly the road PSD of :class:`~.spectra.RoadSpectrum`) and the
+  (w = xi s/(s + 2 pi n_c v): exactly the road PSD of :class:`..iso_spectra.RoadSpectrum`) and the
   Wk states driven by the body acceleration (M29);
 * :func:`sampled_rms` -- the time-averaged (cyclostationary) RMS of the outputs of
   :data:`SAMPLED_OUTPUTS` with the road and the sensor noise: the discrete Lyapunov equation of
@@ -21,10 +21,10 @@ import numpy as np
 import numpy.typing as npt
 import scipy.linalg as sla
 
-from .estimator import Estimator, discretize
-from .model import LinearModel
-from .sampled import DiscreteLoop, loop_matrices
-from .spectra import WK_CONSTANTS, RoadSpectrum
+from ..estimator import Estimator, discretize
+from ..iso_spectra import WK_CONSTANTS, RoadSpectrum
+from ..model import LinearModel
+from .loop import DiscreteLoop, loop_matrices
 
 __all__ = [
     "SAMPLED_OUTPUTS",
@@ -58,7 +58,7 @@ def wk_state_space() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     Returns
     -------
     Aw, Bw, Cw, Dw : numpy.ndarray
-        (8, 8), (8, 1), (1, 8), (1, 1); |Cw (j w - Aw)^-1 Bw + Dw| = :func:`~.spectra.wk_magnitude`.
+        (8, 8), (8, 1), (1, 8), (1, 1); |Cw (j w - Aw)^-1 Bw + Dw| = :func:`..iso_spectra.wk_magnitude`.
     """
     c = WK_CONSTANTS
     w1, w2, w3, w4, w5, w6 = (2 * math.pi * c[k] for k in ("f1", "f2", "f3", "f4", "f5", "f6"))
