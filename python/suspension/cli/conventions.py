@@ -1,15 +1,15 @@
-"""What ``simulate`` and ``montecarlo`` share beyond the common options: one vehicle speed
-(``--speed`` in m/s, or ``--speed-kmh``), and the line that names the master a run used (the
-shipped design or a design file, with its checksum)."""
+"""What the subcommands share beyond the common options: one vehicle speed (``--speed`` in m/s,
+or ``--speed-kmh``), the run length and step, the mass box, and the line that names the master a
+run used (the shipped design or a design file, with its checksum)."""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any
 
-from .common import PROG, UsageError, pos_float
+from .common import PROG, UsageError, nonneg_float, pos_float
 
-__all__ = ["add_speed_options", "speed_of", "master_source"]
+__all__ = ["add_speed_options", "add_run_length", "add_mass_box", "speed_of", "master_source"]
 
 
 def add_speed_options(p: argparse.ArgumentParser, default_help: str) -> None:
@@ -35,6 +35,43 @@ def add_speed_options(p: argparse.ArgumentParser, default_help: str) -> None:
         metavar="KMH",
         help="instead of --speed: the vehicle speed in [km/h] (45 km/h = 12.5 m/s)",
     )
+
+
+def add_run_length(p: argparse.ArgumentParser, t_end: float = 3.0) -> None:
+    """--t-end [s] and --dt [s]: how long a run is and its integration step.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand's parser.
+    t_end : float, optional
+        The default run length [s].
+    """
+    p.add_argument(
+        "--t-end", dest="t_end", type=pos_float, default=t_end, metavar="S", help=f"run length [s] (default {t_end:g})"
+    )
+    p.add_argument("--dt", type=pos_float, default=1e-4, metavar="S", help="integration step [s] (default 1e-4)")
+
+
+def add_mass_box(p: argparse.ArgumentParser) -> None:
+    """--ms-uncertainty and --mu-uncertainty [kg]: the half-widths of the mass box (the seed's by default).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand's parser.
+    """
+    from .. import defaults
+
+    for name, mass, seed in (("ms", "sprung", defaults.MS_UNCERTAINTY), ("mu", "unsprung", defaults.MU_UNCERTAINTY)):
+        p.add_argument(
+            f"--{name}-uncertainty",
+            dest=f"{name}_uncertainty",
+            type=nonneg_float,
+            default=seed,
+            metavar="KG",
+            help=f"half-width of the {mass}-mass box [kg] (seed: {seed:g})",
+        )
 
 
 def speed_of(args: argparse.Namespace) -> float | None:

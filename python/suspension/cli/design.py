@@ -8,6 +8,7 @@ import sys
 from .. import defaults
 from . import exits
 from .common import PROG, Command, UsageError, add_common, nonneg_float, nonneg_int, pos_float, stage, writable_file
+from .conventions import add_mass_box
 
 __all__ = ["COMMAND"]
 
@@ -24,22 +25,7 @@ def _design_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--delay", type=nonneg_float, default=defaults.DELAY, metavar="S", help="input delay tau [s] (seed: 0.005)"
     )
-    p.add_argument(
-        "--ms-uncertainty",
-        dest="ms_uncertainty",
-        type=nonneg_float,
-        default=defaults.MS_UNCERTAINTY,
-        metavar="KG",
-        help="half-width of the sprung-mass box [kg] (seed: 195)",
-    )
-    p.add_argument(
-        "--mu-uncertainty",
-        dest="mu_uncertainty",
-        type=nonneg_float,
-        default=defaults.MU_UNCERTAINTY,
-        metavar="KG",
-        help="half-width of the unsprung-mass box [kg] (seed: 25)",
-    )
+    add_mass_box(p)
     p.add_argument(
         "--zmax", type=pos_float, default=defaults.ZMAX, metavar="M", help="deflection bound [m] (seed: 0.08)"
     )

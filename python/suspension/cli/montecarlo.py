@@ -29,7 +29,7 @@ from .common import (
     writable_dir,
     writable_file,
 )
-from .conventions import add_speed_options, master_source, speed_of
+from .conventions import add_mass_box, add_run_length, add_speed_options, master_source, speed_of
 
 __all__ = ["COMMAND", "DASK_TIMEOUT", "dask_address"]
 
@@ -83,22 +83,7 @@ def _run_options(p: argparse.ArgumentParser) -> None:
 
 def _sample_options(p: argparse.ArgumentParser) -> None:
     """What varies between runs, and how it is sampled."""
-    p.add_argument(
-        "--ms-uncertainty",
-        dest="ms_uncertainty",
-        type=nonneg_float,
-        default=defaults.MS_UNCERTAINTY,
-        metavar="KG",
-        help="sprung mass box half-width [kg] (seed: 195)",
-    )
-    p.add_argument(
-        "--mu-uncertainty",
-        dest="mu_uncertainty",
-        type=nonneg_float,
-        default=defaults.MU_UNCERTAINTY,
-        metavar="KG",
-        help="unsprung mass box half-width [kg] (seed: 25)",
-    )
+    add_mass_box(p)
     p.add_argument(
         "--tau-spread",
         dest="tau_spread",
@@ -113,8 +98,7 @@ def _sample_options(p: argparse.ArgumentParser) -> None:
 
 def _execution_options(p: argparse.ArgumentParser) -> None:
     """Run length, chunks, threads, executors and outputs."""
-    p.add_argument("--t-end", dest="t_end", type=pos_float, default=3.0, metavar="S", help="run length [s] (default 3)")
-    p.add_argument("--dt", type=pos_float, default=1e-4, metavar="S", help="integration step [s] (default 1e-4)")
+    add_run_length(p)
     p.add_argument(
         "--chunk-size",
         dest="chunk_size",

@@ -23,7 +23,7 @@ from .common import (
     stage,
     writable_file,
 )
-from .conventions import add_speed_options, master_source, speed_of
+from .conventions import add_run_length, add_speed_options, master_source, speed_of
 
 __all__ = ["COMMAND"]
 
@@ -84,8 +84,7 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         help="true valve time constant [s] (default 1/30)",
     )
     _road_options(p)
-    p.add_argument("--t-end", dest="t_end", type=pos_float, default=3.0, metavar="S", help="run length [s] (default 3)")
-    p.add_argument("--dt", type=pos_float, default=1e-4, metavar="S", help="integration step [s] (default 1e-4)")
+    add_run_length(p)
     p.add_argument(
         "--h1",
         type=pos_float,
