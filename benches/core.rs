@@ -14,7 +14,8 @@ use suspension::lanes::{simulate_lanes_using, Kernel, LaneJob};
 use suspension::params::SlaveParams;
 use suspension::params::{Actuator, Car};
 use suspension::road::Road;
-use suspension::sim::{simulate, Controller};
+use suspension::cancel::Cancel;
+use suspension::sim::{simulate, simulate_cancellable, Controller, SimConfig};
 use suspension::slave::{adapt, law};
 use suspension::step::{advance, dot5, start, Coef};
 
@@ -104,6 +105,16 @@ fn trajectory(c: &mut Criterion) {
     g.sample_size(20).measurement_time(Duration::from_secs(3)).warm_up_time(Duration::from_secs(1));
     g.bench_function("bump_3s_dt1e-4_master_slave_scalar", |b| {
         b.iter(|| simulate(black_box(&car), &act, &ctrl, &road, &cfg).unwrap())
+    });
+    // Exactly the path of `suspension.simulate(..., decimate=1000)` (issue 23): the trajectory
+    // recorded every 1000th step, through the cancellable entry point the binding calls with
+    // a fresh flag. A regression of the single-trajectory path shows here.
+    let rec = SimConfig { record: true, decimate: 1000, ..seed_cfg() };
+    g.bench_function("bump_3s_dt1e-4_master_slave_simulate_decimate1000", |b| {
+        b.iter(|| {
+            let cancel = Cancel::new();
+            simulate_cancellable(black_box(&car), &act, &ctrl, &road, &rec, &cancel).unwrap()
+        })
     });
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("fma") {
