@@ -174,3 +174,40 @@ def test_ten_minutes_of_iso_c_at_the_light_vertex():
 def test_bad_filter_options_name_the_parameter(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_the_two_sensor_set_is_refused_by_the_bump_screen_with_the_reason():
+    # issue 19: "the two-sensor set either meets the bump and ISO C targets or is refused with
+    # the reason". It passes the linear decay check and then, on the seed's bump, is worse than
+    # the passive car at the heavy vertices where the same gain on the full state is better.
+    two = ("deflection", "body_acc")
+    with pytest.raises(LoopCheckError, match=r"bump at ms = 1168 kg, mu = 89 kg .* 1\.0\dx the passive car"):
+        s.simulate(controller=s.MasterSlave(DESIGN), road=Bump(), t_end=0.5, delay=DELAY, sensors=two)
+    with pytest.warns(LoopWarning, match="seed's bump"):
+        s.simulate(
+            controller=s.MasterSlave(DESIGN), road=Bump(), t_end=0.5, delay=DELAY, sensors=two, allow_unverified=True
+        )
+    # the default set passes it at every point of the box
+    s.simulate(controller=s.MasterSlave(DESIGN), road=Bump(), t_end=0.5, delay=DELAY, sensors=s.Sensors())
+
+
+def test_the_bump_screen_gives_the_figures_of_three_plain_simulations():
+    # Reference: the public simulate() of the passive car, of the full state and of the given
+    # RigController (run after its warning), at each point; the screen's own compiled runs must
+    # give the same peaks to the bit.
+    from suspension.observer import bump_screen
+
+    rig = s.RigController.from_design(K, ("deflection", "body_acc"), DELAY)
+    ctl = s.MasterSlave(DESIGN)
+    points = [(NOM.ms, NOM.mu), VERTICES[2]]
+    got = bump_screen(rig, ctl, NOM, s.HydraulicActuator(), 1e-4, points)
+    for g, (ms, mu) in zip(got, points):
+        car = _car(ms, mu)
+        kw = dict(road=Bump(), t_end=3.0, decimate=1000)
+        assert g.passive == s.simulate(car, controller=s.Passive(), **kw).metrics.peak_acc
+        assert g.full_state == s.simulate(car, controller=ctl, delay=DELAY, **kw).metrics.peak_acc
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", LoopWarning)
+            r = s.simulate(car, controller=ctl, delay=DELAY, sensors=rig, allow_unverified=True, **kw)
+        assert g.sensors == r.metrics.peak_acc
+    assert not got[0].refused and got[1].refused  # (1168, 89): 1.03x passive against 0.685x

@@ -393,7 +393,15 @@ def simulate(
         if kw.get("slave") is None:
             raise ValueError(f"sensors need a MasterSlave controller, got {type(controller).__name__}")
         rig = loop_controller(
-            sensors, kw["slave"].K, delay, car, actuator, road, allow_unverified=allow_unverified, dt=dt
+            sensors,
+            kw["slave"].K,
+            delay,
+            car,
+            actuator,
+            road,
+            allow_unverified=allow_unverified,
+            dt=dt,
+            slave=controller,
         )
         kw["sensing"] = rig.core_sensing(dt, getattr(road, "seed", 0))
         kw["sensing"].faults = core_faults(faults, rig.sensors)
