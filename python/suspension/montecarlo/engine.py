@@ -273,7 +273,7 @@ def _sensing(
         raise ValueError(f"sensors: every run must have the filter's one delay, got delays {delays[:5].tolist()} s")
     ms, mu = inputs["ms"], inputs["mu"]
     corners = [(float(a), float(b)) for a in (ms.min(), ms.max()) for b in (mu.min(), mu.max())]
-    checks = dict(allow_unverified=allow_unverified, points=corners, dt=dt, slave=ctrl)
+    checks: dict[str, Any] = dict(allow_unverified=allow_unverified, points=corners, dt=dt, slave=ctrl)
     rig = loop_controller(sensors, ctrl.K, float(delays[0]), car, act, road, **checks)
     config["sensors"] = rig.to_dict()  # absent without sensors: earlier manifests keep their hash
     ns = rig.core_sensing(dt, seed)
