@@ -172,6 +172,26 @@ class VarLayout:
             self._add(name, *rec.specs[i])
         self._add("delta", (1, 1), False)
 
+    @classmethod
+    def of(cls, specs: list[tuple[str, tuple[int, int], bool]]) -> VarLayout:
+        """A layout of the given variables (name, shape, symmetric), in order, then delta.
+
+        Parameters
+        ----------
+        specs : list of (str, (int, int), bool)
+            Each variable's name, shape and symmetry.
+
+        Returns
+        -------
+        VarLayout
+        """
+        out = cls.__new__(cls)
+        out.spec, out.m = {}, 0
+        for name, shape, sym in specs:
+            out._add(name, shape, sym)
+        out._add("delta", (1, 1), False)
+        return out
+
     def _add(self, name: str, shape: tuple[int, int], symmetric: bool) -> None:
         r, c = shape
         self.spec[name] = (self.m, (r, c), symmetric)

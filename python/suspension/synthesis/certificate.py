@@ -28,16 +28,16 @@ from .. import analysis as an
 from .. import defaults
 from ..errors import InfeasibleDesignError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
-from .blocks import lmi_margin
-from .conic import ConicLMIProblem
 from .design import check_spec
-from .problem import LMIProblem, bisect_gamma
+from .fixedgain import ConicFixedGainProblem, FixedGainProblem
+from .legendre import MAX_ORDER, implied_gram, solve_legendre
+from .problem import bisect_gamma
 from .scaling import Plant, Scaling
 
 __all__ = ["CERTIFY_METHODS", "Certificate", "FixedGainProblem", "ConicFixedGainProblem", "certify"]
 
 #: The Lyapunov-Krasovskii conditions :func:`certify` can use with K fixed.
-CERTIFY_METHODS = ("wirtinger", "seed")
+CERTIFY_METHODS = ("wirtinger", "seed", "legendre")
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,7 +51,7 @@ class Certificate:
     delay : float
         The constant input delay [s].
     method : str
-        "wirtinger" or "seed": the condition used.
+        "wirtinger", "seed" or "legendre": the condition used.
     gamma : float or None
         The certified H-infinity level from road velocity dxr/dt to body acceleration over
         the whole mass box [1/s] (within ``rtol`` above the smallest certifiable); None: no
@@ -77,6 +77,8 @@ class Certificate:
         The LMI variables of the certificate, scaled coordinates (K is K_s X or K_s P_bar).
     scaling : Scaling or None
         The coordinates of ``variables``.
+    order : int
+        The Bessel-Legendre order N of ``method="legendre"`` (0 for the others).
     """
 
     K: np.ndarray
@@ -92,6 +94,7 @@ class Certificate:
     statuses: tuple[str, ...] = ()
     variables: dict[str, Any] = field(default_factory=dict, repr=False)
     scaling: Scaling | None = field(default=None, repr=False)
+    order: int = 0
 
     @property
     def certified(self) -> bool:
@@ -120,188 +123,8 @@ class Certificate:
             "lmi_margin": self.lmi_margin,
             "solve_time": self.solve_time,
             "solves": self.solves,
+            "order": self.order,
         }
-
-
-class FixedGainProblem(LMIProblem):
-    """The synthesis problem of a method with K_bar tied to a fixed scaled gain: K_bar = K_s X (or K_s P_bar).
-
-    The LMIs, variables and solve are those of :class:`~.problem.LMIProblem`; only the linear
-    equality is added, and :meth:`check` accepts a point only if the blocks rebuilt with
-    K_bar := K_s X (exactly) are negative definite.
-
-    Parameters
-    ----------
-    method : {"wirtinger", "seed"}
-        The LMI method.
-    plants : sequence of Plant
-        The scaled vertex plants.
-    Ks : numpy.ndarray
-        The fixed gain in the scaled coordinates, (1, n) [-].
-    umax : float or None
-        Bound on the scaled input |v_s| [-]; None: no input bound.
-    eps : float
-        Energy level of the peak bounds [-].
-    solver : str
-        cvxpy SDP solver.
-    margin : float
-        Strictness of the solved LMIs, blocks <= -margin I [-].
-
-    Attributes
-    ----------
-    Ks : numpy.ndarray
-        The fixed scaled gain.
-    """
-
-    def __init__(self, method: str, plants: Sequence[Plant], Ks: np.ndarray, umax, eps, solver, margin) -> None:
-        super().__init__(method, plants, umax, eps, solver, margin)
-        self.Ks = np.asarray(Ks, float).reshape(1, -1)
-        link = self.V["K"] == self.Ks @ self.V[self.congruence]
-        self.problem = self.cp.Problem(self.problem.objective, [*self.problem.constraints, link])
-
-    @property
-    def congruence(self) -> str:
-        """The variable K_bar is K_s times: "X" (Wirtinger) or "P" (P_bar, seed)."""
-        return "X" if self.method == "wirtinger" else "P"
-
-    def check(self, delta: float, tau: float, eps_d: float | None = None) -> tuple[bool, str, dict | None, float]:
-        """Is gamma^2 = delta certified for the fixed K? (as :meth:`LMIProblem.check`, K_bar := K_s X exactly)
-
-        Parameters
-        ----------
-        delta : float
-            gamma^2 [1/s^2].
-        tau : float
-            Delay in scaled time [-].
-        eps_d : float, optional
-            Wirtinger's descriptor slack in scaled time [-].
-
-        Returns
-        -------
-        feasible : bool
-            True if the rebuilt blocks with the exact fixed gain are negative definite.
-        status : str
-            The solver's status.
-        V : dict or None
-            The variables' values, with "K" replaced by K_s X (or K_s P_bar).
-        margin : float
-            The worst eigenvalue of those blocks [-] (nan without values).
-        """
-        _ok, status, V, _m = super().check(delta, tau, eps_d)
-        if V is None:
-            return False, status, None, math.nan
-        Vx = dict(V, K=self.Ks @ V[self.congruence])
-        marg, _ = lmi_margin(self.method, Vx, self.plants, tau, float(delta), self.umax, self.eps, eps_d=eps_d)
-        return marg < 0, status, Vx, marg
-
-
-class ConicFixedGainProblem(ConicLMIProblem):
-    """:class:`FixedGainProblem` on the direct Clarabel path: K_bar = K_s X (or K_s P_bar) as equality rows.
-
-    The data are those of :class:`~.conic.ConicLMIProblem` with n rows of a zero cone added, so a
-    certificate costs one Clarabel solve and no cvxpy canonicalisation.
-
-    Parameters
-    ----------
-    method : {"wirtinger", "seed"}
-        The LMI method.
-    plants : sequence of Plant
-        The scaled vertex plants.
-    Ks : numpy.ndarray
-        The fixed gain in the scaled coordinates, (1, n) [-].
-    umax : float or None
-        Bound on the scaled input |v_s| [-]; None: no input bound.
-    eps : float
-        Energy level of the peak bounds [-].
-    margin : float
-        Strictness of the solved LMIs, blocks <= -margin I [-].
-    """
-
-    TRUST_INACCURATE_POINT = True  # the seed method's min-delta solve at 2 ms: one solve, not two
-
-    def __init__(
-        self, method: str, plants: Sequence[Plant], Ks: np.ndarray, umax: Any, eps: float, margin: float
-    ) -> None:
-        super().__init__(method, plants, umax, eps, margin)
-        self.Ks = np.asarray(Ks, float).reshape(1, -1)
-
-    @property
-    def congruence(self) -> str:
-        """The variable K_bar is K_s times: "X" (Wirtinger) or "P" (P_bar, seed)."""
-        return "X" if self.method == "wirtinger" else "P"
-
-    def data(self, tau: float, eps_d: float | None = None) -> dict[str, Any]:
-        """The synthesis data with the rows K_bar - K_s X = 0 (a zero cone) appended.
-
-        Parameters
-        ----------
-        tau, eps_d : float
-            Delay and descriptor slack in scaled time [-].
-
-        Returns
-        -------
-        dict
-            As :meth:`~.conic.ConicLMIProblem.data`.
-        """
-        key = ("fixed", float(tau), eps_d)
-        if key in self._data:
-            return self._data[key]
-        import clarabel
-        import scipy.sparse as sps
-
-        D = dict(super().data(tau, eps_d))
-        L = self.layout
-        link = L.aff("K") - self.Ks @ L.aff(self.congruence)  # (1, n): every entry must be 0
-        rows = link.C[:, 0, :].T  # (n, N): constant, then the coefficient of each scalar
-        D["A"] = sps.csc_matrix(sps.vstack([D["A"], sps.csc_matrix(rows[:, 1:])]))
-        D["b0"] = np.concatenate([D["b0"], -rows[:, 0]])
-        D["diag"] = np.concatenate([D["diag"], np.zeros(rows.shape[0])])
-        D["cones"] = [*D["cones"], clarabel.ZeroConeT(rows.shape[0])]
-        self._data[key] = D
-        return D
-
-    def check(self, delta: float, tau: float, eps_d: float | None = None) -> tuple[bool, str, dict | None, float]:
-        """As :meth:`FixedGainProblem.check`, on the direct path.
-
-        Parameters
-        ----------
-        delta : float
-            gamma^2 [1/s^2].
-        tau : float
-            Delay in scaled time [-].
-        eps_d : float, optional
-            Wirtinger's descriptor slack in scaled time [-].
-
-        Returns
-        -------
-        feasible : bool
-            True if the rebuilt blocks with the exact fixed gain are negative definite.
-        status : str
-            The solver's status.
-        V : dict or None
-            The variables' values, with "K" replaced by K_s X (or K_s P_bar).
-        margin : float
-            The worst eigenvalue of those blocks [-] (nan without values).
-        """
-        # The kept point (taken: the parent would rebuild it with the solver's K_bar) with the
-        # exact fixed gain first; else the parent's feasibility solve.
-        kept = self._points.get((float(tau), eps_d))
-        if kept is not None and kept[0][self.i_delta] <= delta * (1 + 1e-7):
-            del self._points[(float(tau), eps_d)]
-            ok, Vx, marg = self._exact(self.values(kept[0]), delta, tau, eps_d)
-            if ok:
-                return True, kept[1], Vx, marg
-        _ok, status, V, _m = super().check(delta, tau, eps_d)
-        if V is None:
-            return False, status, None, math.nan
-        ok, Vx, marg = self._exact(V, delta, tau, eps_d)
-        return ok, status, Vx, marg
-
-    def _exact(self, V: dict, delta: float, tau: float, eps_d: float | None) -> tuple[bool, dict, float]:
-        """The blocks rebuilt at ``V`` with "K" replaced by K_s X (or K_s P_bar): (negative definite, V, margin)."""
-        Vx = dict(V, K=self.Ks @ V[self.congruence])
-        marg, _ = lmi_margin(self.method, Vx, self.plants, tau, float(delta), self.umax, self.eps, eps_d=eps_d)
-        return marg < 0, Vx, marg
 
 
 def _unstable(K: np.ndarray, car, actuator, uncertainty, delay: float) -> list[str]:
@@ -355,6 +178,35 @@ def _conic_backend(solver: str, backend: str | None) -> bool:
     return backend == "conic"
 
 
+def _legendre(K, delay, models, plants, Ks, sc: Scaling, order: int, lim: dict, rtol: float, t0: float):
+    """certify(method="legendre"): the bracket from the vertices' swept norms, the hierarchy, the implied bounds."""
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= MAX_ORDER:
+        raise ValueError(f"order must be an integer from 1 to {MAX_ORDER}, got {order!r}")
+    # A sweep samples the frequency axis, so its peak is below every vertex's norm and so below
+    # any certificate: a level below it is uncertifiable and only brackets the bisection.
+    swept = max(an.hinf_norm_dde(m.A, m.loop(K), m.B1, m.C1, delay, m.D1 @ K.reshape(1, -1))[0] for m in models)
+    lo = (1 - 1e-4) * swept if lim["gamma"] is None else 0.999 * float(lim["gamma"])
+    hi = lim["gamma_hi"] if lim["gamma"] is None else float(lim["gamma"])
+    sol = solve_legendre(plants, Ks, delay / sc.t0, int(order), lo, hi, rtol)
+    what = f"Bessel-Legendre order {order} with K fixed, over the mass box at delay {delay * 1e3:.4g} ms"
+    if sol.gamma is None:
+        why = f"the {what} are infeasible up to gamma = {hi:g} (the LMI is only sufficient)"
+        return Certificate(K, delay, "legendre", None, why, solve_time=time.perf_counter() - t0, solves=sol.solves,
+                           statuses=sol.statuses, order=int(order))  # fmt: skip
+    n, energy = len(K), lim["eps"] / sol.gamma**2
+    Wi = [implied_gram(sol.variables, k, delay / sc.t0, int(order), n) for k in range(len(plants))]
+    rows = [max(math.sqrt(max(lim["eps"] * float(p.C2[j] @ W @ p.C2[j]), 0.0)) for p, W in zip(plants, Wi))
+            for j in range(plants[0].C2.shape[0])]  # fmt: skip
+    u = sc.su * max(math.sqrt(max(lim["eps"] * float((Ks @ W @ Ks.T)[0, 0]), 0.0)) for W in Wi)
+    bounds = {"deflection": rows[0] * lim["zmax"], "tire_load_ratio": rows[1], "u": u, "energy": energy}
+    if lim["fmax"] is not None and len(rows) > 2:
+        bounds["force"] = rows[2] * lim["fmax"]
+    holds = rows[0] <= 1 and rows[1] <= 1 and (lim["umax"] is None or u <= lim["umax"]) and max(rows) <= 1
+    why = f"{what}; the peak bounds are implied by its functional, not imposed" + ("" if holds else " (not all met)")
+    return Certificate(K, delay, "legendre", sol.gamma, why, holds, bounds, sol.margin, time.perf_counter() - t0,
+                       sol.solves, sol.statuses, sol.variables, sc, int(order))  # fmt: skip
+
+
 def _check_args(K: np.ndarray, method: str, delay: float, gamma: float | None) -> None:
     if K.shape != (5,) or not np.all(np.isfinite(K)):
         raise ValueError(f"K must be 5 finite gains [m*sqrt(Pa) per state unit], got {K!r}")
@@ -381,10 +233,11 @@ def certify(
     peak: bool = True,
     gamma: float | None = None,
     gamma_hi: float = 1e3,
-    rtol: float = 1e-3,
+    rtol: float | None = None,
     eps_d: float | None = None,
     solver: str = "CLARABEL",
     backend: str | None = None,
+    order: int = 1,
 ) -> Certificate:
     """The smallest certified H-infinity level of the fixed gain v = K x over the whole mass box.
 
@@ -398,9 +251,12 @@ def certify(
         The model.
     uncertainty : Uncertainty
         The mass box [kg]; its four vertices enter the LMIs, which then hold on the whole box.
-    method : {"wirtinger", "seed"}
+    method : {"wirtinger", "seed", "legendre"}
         The condition: the Wirtinger-based functional or the seed's corrected Theorem 2
-        (docs/synthesis.md sec. 3, 5), with K fixed.
+        (docs/synthesis.md sec. 3, 5), with K fixed; or the Bessel-Legendre hierarchy of
+        order ``order`` with a full Finsler slack (sec. 13: the H-infinity level alone, the
+        peak bounds implied by its functional; ``peak``, ``eps_d``, ``solver`` and ``backend``
+        do not apply).
     zmax : float
         Deflection bound of the first peak row [m].
     umax : float or None
@@ -416,8 +272,9 @@ def certify(
         Check this level only [1/s] (one solve) instead of searching the smallest.
     gamma_hi : float
         Largest gamma tried [1/s].
-    rtol : float
-        Relative tolerance of the gamma bisection [-].
+    rtol : float, optional
+        Relative tolerance of the gamma bisection [-] (default 1e-3; 2.5e-3 for "legendre",
+        whose every solve costs more and whose level is then within 0.25 % of its order's best).
     eps_d : float, optional
         Wirtinger's descriptor slack [s] (default 3 delay, as the synthesis).
     solver : str
@@ -426,6 +283,8 @@ def certify(
         "conic" builds Clarabel's data directly (one solve per bisection step, no cvxpy
         canonicalisation); "cvxpy" builds a cvxpy problem. Default: "conic" for Clarabel,
         "cvxpy" otherwise.
+    order : int
+        The Bessel-Legendre order N of ``method="legendre"``, 1 to ``legendre.MAX_ORDER``.
 
     Returns
     -------
@@ -444,7 +303,7 @@ def certify(
     conic = _conic_backend(solver, backend)
     K = np.asarray(K, float).ravel()
     _check_args(K, method, float(delay), gamma)
-    check_spec(uncertainty, car, delay, zmax, umax, eps, fmax, method)
+    check_spec(uncertainty, car, delay, zmax, umax, eps, fmax, "wirtinger" if method == "legendre" else method)
     delay = float(delay)
     bad = _unstable(K, car, actuator, uncertainty, delay)
     if bad:
@@ -455,6 +314,9 @@ def certify(
     plants = [sc.plant(m) for m in models]
     Ks = sc.scale_gain(K).reshape(1, -1)
     tau_s, eps_ds = delay / sc.t0, None if eps_d is None else float(eps_d) / sc.t0
+    if method == "legendre":
+        lim = {"zmax": zmax, "umax": umax, "fmax": fmax, "eps": eps, "gamma": gamma, "gamma_hi": gamma_hi}
+        return _legendre(K, delay, models, plants, Ks, sc, order, lim, 2.5e-3 if rtol is None else rtol, t0)
     solves, statuses = 0, list[str]()
     for with_peak in (True, False) if peak else (False,):
         used = plants if with_peak else [Plant.make(p.A, p.B, p.B1, p.C1, p.D1) for p in plants]
@@ -465,7 +327,7 @@ def certify(
             else FixedGainProblem(method, used, Ks, umax_s, eps, solver, 1e-8)
         )
         try:
-            res = _solve(prob, tau_s, gamma, gamma_hi, rtol, eps_ds)
+            res = _solve(prob, tau_s, gamma, gamma_hi, 1e-3 if rtol is None else rtol, eps_ds)
         except InfeasibleDesignError:  # pragma: no cover - bisect_gamma returns None instead
             res = None
         solves, statuses = solves + prob.solves, statuses + list(prob.statuses)

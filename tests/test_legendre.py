@@ -1,0 +1,126 @@
+"""The Bessel-Legendre certificate of a fixed gain (docs/synthesis.md sec. 13, issue 22).
+
+References: the exact delay margin pi / 2 of x' = -x(t - h) (the characteristic equation
+s + e^{-s h} = 0 has its roots on the imaginary axis at s = +-j, h = pi / 2); the swept
+H-infinity norm of ``analysis.hinf_norm_dde`` on a grid of the mass box, code that shares nothing
+with the LMIs; today's Wirtinger certificate (its descriptor slack is a special case of the full
+Finsler slack here, so order 1 can only be tighter).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import suspension as s
+from suspension import analysis as an
+from suspension import defaults
+from suspension.synthesis import certify
+from suspension.synthesis.blocks import NumpyOps
+from suspension.synthesis.legendre import (
+    MAX_ORDER,
+    LegendreSelectors,
+    check_level,
+    legendre_blocks,
+    legendre_feasible,
+)
+from suspension.synthesis.scaling import Plant
+from suspension.synthesis.shipped import comfort_design
+
+DESIGN = comfort_design()
+K, DELAY = DESIGN.K, DESIGN.delay
+
+
+@pytest.fixture(scope="module")
+def cert():
+    return certify(K, DELAY, method="legendre", order=1)
+
+
+def _margin(order: int, tol: float = 1e-5) -> float:
+    """The largest h certified for x' = -x(t - h) at ``order`` (bisection on the stability check)."""
+    plant = Plant.make([[0.0]], [[1.0]], [[0.0]], [[0.0]])  # A = 0, A_d = B K = -1, no w, no z
+    lo, hi = 0.5, 1.6
+    while hi - lo > tol:
+        h = 0.5 * (lo + hi)
+        lo, hi = (h, hi) if check_level([plant], np.array([[-1.0]]), h, order, 1.0)[0] else (lo, h)
+    return lo
+
+
+def test_the_hierarchy_approaches_the_exact_delay_margin_from_below():
+    exact = math.pi / 2
+    h = [_margin(n) for n in (1, 2, 3)]
+    assert all(v < exact for v in h)  # sound: never beyond the true margin
+    assert h[0] < h[1] <= h[2] + 1e-5  # nested
+    # the stated accuracy (docs/synthesis.md sec. 13): 0.3 % at order 1, 1e-4 at 2, 1e-5 at 3
+    assert h[0] >= (1 - 3e-3) * exact and h[1] >= (1 - 1e-4) * exact and h[2] >= (1 - 1e-5) * exact
+
+
+def test_the_certificate_is_above_the_swept_norm_over_the_box_and_within_5_percent(cert):
+    car, act = s.QuarterCar(), s.HydraulicActuator()
+    box = s.Uncertainty()
+    swept = 0.0
+    for ms in np.linspace(car.ms - box.ms, car.ms + box.ms, 3):
+        for mu in np.linspace(car.mu - box.mu, car.mu + box.mu, 3):
+            swept = max(swept, _swept(car, act, ms, mu))
+    assert cert.certified and cert.method == "legendre" and cert.order == 1
+    assert swept < cert.gamma <= 1.05 * swept
+    assert cert.lmi_margin < 0
+
+
+def _swept(car, act, ms, mu):
+    m = an.linear_model(car, act, ms, mu)
+    return an.hinf_norm_dde(m.A, m.loop(K), m.B1, m.C1, DELAY, m.D1 @ K.reshape(1, -1), points=4000)[0]
+
+
+def test_order_one_is_no_looser_than_the_descriptor_wirtinger_certificate(cert):
+    w = certify(K, DELAY, peak=False)
+    assert w.certified and cert.gamma <= w.gamma  # 5.29 against 8.36 for the comfort design
+
+
+def _scaled(cert):
+    """The certificate's own scaled vertices, gain and delay."""
+    sc, car = cert.scaling, s.QuarterCar()
+    models = [an.linear_model(car, s.HydraulicActuator(), ms, mu) for ms, mu in s.Uncertainty().vertices(car)]
+    return [sc.plant(m) for m in models], sc.scale_gain(K).reshape(1, -1), DELAY / sc.t0
+
+
+def test_a_level_of_order_n_is_certified_at_order_n_plus_1(cert):
+    # nested conditions: an order-N solution extends to order N + 1, so its level stays certified
+    # (the scaled problem of the certificate itself)
+    plants, Ks, h = _scaled(cert)
+    ok, margin = check_level(plants, Ks, h, 2, cert.gamma)
+    assert ok and margin < 0
+    two = certify(K, DELAY, method="legendre", order=2)
+    assert two.gamma <= cert.gamma * (1 + 1e-9)
+
+
+def test_the_rebuild_rejects_a_perturbed_solution(cert):
+    plants, Ks, h = _scaled(cert)
+    sel = LegendreSelectors.make(1, 5, 1)
+    V = dict(cert.variables)
+    assert legendre_feasible(legendre_blocks(V, plants, Ks, h, cert.gamma**2, sel, NumpyOps))[0]
+    # below the true norm no variables can pass; the certificate's own fail there
+    assert not legendre_feasible(legendre_blocks(V, plants, Ks, h, (0.95 * cert.gamma) ** 2, sel, NumpyOps))[0]
+    for name, change in (("M", lambda M: 0 * M), ("R_0", lambda R: -R), ("P_2", lambda P: P - 10 * np.eye(len(P)))):
+        bad = {**V, name: change(V[name])}
+        ok, margin, worst = legendre_feasible(legendre_blocks(bad, plants, Ks, h, cert.gamma**2, sel, NumpyOps))
+        assert not ok and margin > 0, (name, worst)
+    # another gain with the same variables: the proof is for the given K only
+    ok, _, _ = legendre_feasible(legendre_blocks(V, plants, 1.2 * Ks, h, cert.gamma**2, sel, NumpyOps))
+    assert not ok
+
+
+def test_the_implied_peak_bounds_are_reported_not_imposed(cert):
+    assert "not imposed" in cert.reason
+    b = cert.peak_bounds
+    assert set(b) >= {"deflection", "tire_load_ratio", "u", "energy"}
+    assert b["energy"] == pytest.approx(defaults.EPS / cert.gamma**2)
+    assert cert.peak_holds == (b["deflection"] <= defaults.ZMAX and b["tire_load_ratio"] <= 1)
+
+
+@pytest.mark.parametrize("order", [0, MAX_ORDER + 1, 1.5, True, "2"])
+def test_a_bad_order_is_refused_with_its_value(order):
+    with pytest.raises(ValueError, match=r"order must be an integer from 1 to"):
+        certify(K, DELAY, method="legendre", order=order)
