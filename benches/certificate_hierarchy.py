@@ -10,6 +10,7 @@ wheel-hop floor sqrt(kt mu) / ms at the light vertex is printed once.
 
 Run from the root of the checkout (about 2 minutes on 2 cores):
     PYTHONPATH=python python benches/certificate_hierarchy.py [--orders 1,2,3] [--quick] [--plot FILE.png]
+    PYTHONPATH=python python benches/certificate_hierarchy.py --synthesis    # about 4 minutes
 
 ``--plot`` draws the certified gamma over the swept norm against the order (the descriptor
 Wirtinger certificate of the gain alone at N = 0), one line per design.
@@ -69,8 +70,12 @@ def main() -> None:
     ap.add_argument("--orders", default="1,2,3")
     ap.add_argument("--quick", action="store_true", help="the comfort design and one synthesis delay only")
     ap.add_argument("--plot", default=None, metavar="FILE.png")
+    ap.add_argument("--synthesis", action="store_true", help="design_master(method='legendre') at 1-8 ms instead")
     a = ap.parse_args()
     orders = [int(v) for v in a.orders.split(",")]
+    if a.synthesis:
+        synthesis()
+        return
     car = s.QuarterCar()
     light_ms, light_mu = car.ms - s.Uncertainty().ms, car.mu - s.Uncertainty().mu
     print(
@@ -91,6 +96,25 @@ def main() -> None:
         row("wirtinger synthesis", dd.K, dd.delay, dd.gamma, orders)
     if a.plot:
         plot(a.plot, orders)
+
+
+def synthesis() -> None:
+    """design_master(method="legendre") at the shipped delays: its level, the swept norm, the time."""
+    from suspension.synthesis import design_master
+
+    print("| delay [ms] | certified gamma | swept norm (ratio) | Wirtinger synthesis recorded | K steps | time |")
+    print("|---|---|---|---|---|---|")
+    for delay in [v for v in shipped_delays() if v > 0]:
+        t0 = time.perf_counter()
+        d = design_master(method="legendre", delay=delay)
+        dt = time.perf_counter() - t0
+        sw = swept(d.K, delay)
+        steps = d.status.split("(")[1].rstrip(")")
+        rec = default_design(delay).gamma
+        print(
+            f"| {delay * 1e3:g} | {d.gamma:.4f} | {sw:.4f} ({d.gamma / sw:.3f}) | {rec:.4f} | {steps} | {dt:.1f} s |",
+            flush=True,
+        )
 
 
 def plot(path: str, orders: list[int]) -> None:

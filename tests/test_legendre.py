@@ -124,3 +124,56 @@ def test_the_implied_peak_bounds_are_reported_not_imposed(cert):
 def test_a_bad_order_is_refused_with_its_value(order):
     with pytest.raises(ValueError, match=r"order must be an integer from 1 to"):
         certify(K, DELAY, method="legendre", order=order)
+
+
+def test_the_alternating_synthesis_certifies_a_lower_level_than_its_start():
+    # design_master(method="legendre"): the Wirtinger start is certified first (its level), then
+    # each K step with the slack fixed and the M step that re-certifies the new gain can only
+    # lower it; the result passes the package's verification and stays above the swept norm of
+    # independent code over the box
+    from suspension.synthesis import design_master
+
+    d = design_master(method="legendre", delay=DELAY, rounds=1)
+    steps = [float(v) for v in d.status.split("(")[1].rstrip(")").split(" -> ")]
+    assert len(steps) == 2 and steps[1] < steps[0] and d.gamma == pytest.approx(steps[1], rel=1e-3)
+    assert d.certificate and d.verification.passed and d.lmi_margin < 0
+    assert d.gamma < 5.25  # the start: 5.33; five rounds reach 4.81 (docs/synthesis.md sec. 13)
+    car, act = s.QuarterCar(), s.HydraulicActuator()
+    swept = 0.0
+    for ms, mu in [(car.ms, car.mu), *s.Uncertainty().vertices(car)]:
+        m = an.linear_model(car, act, ms, mu)
+        swept = max(swept, an.hinf_norm_dde(m.A, m.loop(d.K), m.B1, m.C1, DELAY, m.D1 @ d.K.reshape(1, -1))[0])
+    assert swept < d.gamma
+    # certify() finds a certificate of this K at its level on its own
+    assert certify(d.K, DELAY, method="legendre", gamma=d.gamma * 1.003).certified
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(order=0), "order must be an integer"),
+        (dict(delay=0.0), "needs a delay > 0"),
+        (dict(rounds=-1), "rounds"),
+        (dict(eps_d=0.01), "takes the options order and rounds"),
+    ],
+)
+def test_the_alternating_synthesis_refuses_bad_options(kw, match):
+    from suspension.synthesis import design_master
+
+    with pytest.raises(ValueError, match=match):
+        design_master(method="legendre", **{"delay": DELAY, **kw})
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--method", "legendre", "--order", "9"], "order must be an integer from 1 to 8, got 9"),
+        (["--order", "2"], "--order 2 applies to --method legendre only"),
+    ],
+)
+def test_the_cli_refuses_a_bad_order_with_exit_2(args, match):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "suspension", "design", *args], capture_output=True, text=True)
+    assert r.returncode == 2 and match in r.stderr and "Traceback" not in r.stderr

@@ -7,7 +7,18 @@ import sys
 
 from .. import defaults
 from . import exits
-from .common import PROG, Command, UsageError, add_common, nonneg_float, nonneg_int, pos_float, stage, writable_file
+from .common import (
+    PROG,
+    Command,
+    UsageError,
+    add_common,
+    nonneg_float,
+    nonneg_int,
+    pos_float,
+    pos_int,
+    stage,
+    writable_file,
+)
 from .conventions import add_mass_box
 
 __all__ = ["COMMAND"]
@@ -17,10 +28,18 @@ def _design_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--method",
         default="wirtinger",
-        choices=["seed", "wirtinger", "direct", "brl"],
+        choices=["seed", "wirtinger", "direct", "brl", "legendre"],
         help="synthesis method: wirtinger (less conservative LMI, certifies the seed's 5 ms), seed (Theorem 2, "
-        "corrected; certifies up to about 2.6 ms), direct (structured search, no certificate), brl (delay-free) "
-        "(default: wirtinger)",
+        "corrected; certifies up to about 2.6 ms), direct (structured search, no certificate), brl (delay-free), "
+        "legendre (K and its Bessel-Legendre certificate by alternating LMIs, about 25 s; the peak bounds not "
+        "imposed) (default: wirtinger)",
+    )
+    p.add_argument(
+        "--order",
+        type=pos_int,
+        default=1,
+        metavar="N",
+        help="with --method legendre: the Bessel-Legendre order, 1 to 8 (default 1)",
     )
     p.add_argument(
         "--delay", type=nonneg_float, default=defaults.DELAY, metavar="S", help="input delay tau [s] (seed: 0.005)"
@@ -72,6 +91,8 @@ def _design_run(args: argparse.Namespace) -> int:
     from ..synthesis import design_master
     from ..threads import blas_threads
 
+    if args.order != 1 and args.method != "legendre":
+        raise UsageError(f"{PROG} design: error: --order {args.order} applies to --method legendre only")
     say = stage(args)
     car = QuarterCar()
     try:
@@ -93,6 +114,7 @@ def _design_run(args: argparse.Namespace) -> int:
                 method=args.method,
                 fmax=args.fmax,
                 grid=args.verify_grid,
+                **({"order": args.order} if args.method == "legendre" else {}),
             )
     except (InfeasibleDesignError, DesignVerificationError, SolverError) as e:
         print(f"{PROG} design: {type(e).__name__}: {str(e).splitlines()[0]}", file=sys.stderr)

@@ -21,15 +21,25 @@ from ..controllers import SEED_K
 from ..errors import DesignVerificationError, InfeasibleDesignError, SolverError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..validation import check_nonnegative, check_positive
-from .blocks import gain_from_variables, lmi_margin
+from .blocks import NumpyOps, gain_from_variables, lmi_margin
 from .direct import direct_search
+from .legendre import LegendreSelectors, legendre_blocks, legendre_feasible
+from .legendre_design import ROUNDS, legendre_branch
 from .problem import largest_certified_delay, lmi_design, make_problem, search_eps_d
 from .result import MasterDesign
 from .scaling import Scaling
 
 __all__ = ["METHODS", "MasterDesign", "design_master", "verify_design", "check_spec"]
 
-METHODS = ("seed", "brl", "wirtinger", "direct")
+METHODS = ("seed", "brl", "wirtinger", "direct", "legendre")
+
+
+def _order(order: Any) -> int:
+    from .legendre import MAX_ORDER
+
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= MAX_ORDER:
+        raise ValueError(f"order must be an integer from 1 to {MAX_ORDER}, got {order!r}")
+    return int(order)
 
 
 def check_spec(
@@ -255,7 +265,10 @@ def design_master(
         Energy level epsilon of the peak bounds (28)-(29) [-].
     method : str
         "seed" (Theorem 2, corrected), "wirtinger" (less conservative), "brl"
-        (delay-free bounded real lemma) or "direct" (structured search, no certificate).
+        (delay-free bounded real lemma), "direct" (structured search, no certificate) or
+        "legendre" (K and the Bessel-Legendre certificate of order ``order`` by alternating
+        LMIs from the Wirtinger design, docs/synthesis.md sec. 13: the H-infinity level
+        alone, the peak bounds not imposed).
     fmax : float, optional
         Bound on the actuator force |S x5 / eta| [N], an extra z2 row (docs/synthesis.md, sec. 1).
     solver, verify, search_delay
@@ -269,7 +282,9 @@ def design_master(
     grid : int
         Mass grid n x n of the verification (and of the direct search) [-].
     **opts
-        ``rho``, ``qbar`` ("seed"), ``eps_d`` [s] or "search" ("wirtinger"); ``backend`` (problem.make_problem).
+        ``rho``, ``qbar`` ("seed"), ``eps_d`` [s] or "search" ("wirtinger"); ``backend`` (problem.make_problem);
+        ``order`` ("legendre", default 1) and ``rounds`` (its K steps at most, default
+        ``legendre_design.ROUNDS``).
 
     Returns
     -------
@@ -317,6 +332,14 @@ def design_master(
             direct_maxiter,
             grid,
         )
+    elif method == "legendre":
+        rounds = check_nonnegative("rounds", opts.pop("rounds", ROUNDS))
+        out = legendre_branch(
+            plants, sc, delay, umax_s, eps, solver, gamma_hi, _order(opts.pop("order", 1)), int(rounds)
+        )
+        spec["order"] = out.pop("order")
+        if opts:
+            raise ValueError(f"method 'legendre' takes the options order and rounds, got {sorted(opts)}")
     else:
         out = _lmi_branch(method, plants, sc, delay, umax_s, eps, solver, gamma_hi, rtol, search_delay, opts)
         spec["eps_d"], spec["opts"] = out["eps_d"], dict(opts)
@@ -382,6 +405,12 @@ def verify_design(design: MasterDesign, *, grid: int = 3, raise_on_fail: bool = 
         umax_s = None if spec["umax"] is None else spec["umax"] / sc.su
         tau_s = 0.0 if design.method == "brl" else design.delay / sc.t0
         eps_d = spec.get("eps_d")
+        if design.method == "legendre":
+            sel = LegendreSelectors.make(int(spec["order"]), plants[0].A.shape[0], plants[0].B1.shape[1])
+            Ks = sc.scale_gain(design.K).reshape(1, -1)
+            blocks = legendre_blocks(design.variables, plants, Ks, tau_s, design.gamma**2, sel, NumpyOps)
+            _ok, lmi_m, _where = legendre_feasible(blocks)
+            return _checked(design, grid, lmi_m, [], raise_on_fail)
         lmi_m, where = lmi_margin(
             design.method,
             design.variables,
@@ -396,6 +425,11 @@ def verify_design(design: MasterDesign, *, grid: int = 3, raise_on_fail: bool = 
         K_impl = sc.unscale_gain(gain_from_variables(design.method, design.variables))
         if not np.allclose(K_impl, design.K, rtol=1e-6, atol=1e-9 * max(1.0, float(np.abs(K_impl).max()))):
             extra.append(f"K {design.K} differs from the gain of the LMI variables {K_impl}")
+    return _checked(design, grid, lmi_m, extra, raise_on_fail)
+
+
+def _checked(design: MasterDesign, grid: int, lmi_m: float | None, extra: list[str], raise_on_fail: bool):
+    """Checks 2-4 of :func:`verify_design` (and check 1's result), raised on a failure if asked."""
     spec = design.spec
     rep = an.verify(
         design.K,

@@ -44,6 +44,7 @@ __all__ = [
     "legendre_blocks",
     "legendre_feasible",
     "check_level",
+    "LegendreProblem",
     "LegendreSolution",
     "solve_legendre",
 ]
@@ -154,7 +155,7 @@ def _sym(lib: Any, M: Any) -> Any:
 
 
 def legendre_blocks(
-    V: dict, plants: Sequence[Plant], Ks: np.ndarray, h: float, delta: Any, sel: LegendreSelectors, lib: Any
+    V: dict, plants: Sequence[Plant], Ks: Any, h: float, delta: Any, sel: LegendreSelectors, lib: Any
 ) -> list[tuple[str, Any]]:
     """The blocks of order ``sel.N`` at every vertex; each must be negative definite.
 
@@ -165,8 +166,8 @@ def legendre_blocks(
         "S_k", "R_k" ((n, n)): numpy arrays (the rebuild) or ``Aff`` variables (the solve).
     plants : sequence of Plant
         The vertices, scaled (:class:`~.scaling.Scaling`).
-    Ks : numpy.ndarray
-        (1, n) the fixed gain in the scaled coordinates [-].
+    Ks : numpy.ndarray or Aff
+        (1, n) the gain in the scaled coordinates [-] (an ``Aff`` variable in the K step).
     h : float
         The delay in scaled time [-].
     delta : float or Aff
@@ -263,28 +264,65 @@ class LegendreSolution:
     seconds: float
 
 
-class _Problem:
+class LegendreProblem:
     """The feasibility problem of one order, built for Clarabel once: max t s.t. every block <= -t I, t <= 1.
 
-    gamma^2 is a variable fixed by one equality row, so a new level changes one entry of b.
+    Either the gain is fixed and the slack M is a variable (the certificate of a given K), or M
+    is fixed and the gain is one (the K step of :mod:`.legendre_design`): with M fixed the
+    blocks are affine in K too, since K enters only through M B K and D1 K. gamma^2 is a
+    variable fixed by one equality row, so a new level changes one entry of b.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+        The vertices (scaled).
+    h : float
+        The scaled delay [-].
+    sel : LegendreSelectors
+        The order's constant matrices.
+    Ks : numpy.ndarray, optional
+        (1, n) the fixed scaled gain [-]; None: a variable, bounded by ``k_bound`` entrywise.
+    M : numpy.ndarray, optional
+        (dim, n) the fixed slack; None (the default when ``Ks`` is given): a variable.
+    k_bound : float
+        Bound on each scaled gain entry when the gain is a variable [-].
     """
 
-    def __init__(self, plants: Sequence[Plant], Ks: np.ndarray, h: float, sel: LegendreSelectors) -> None:
+    def __init__(
+        self,
+        plants: Sequence[Plant],
+        h: float,
+        sel: LegendreSelectors,
+        Ks: np.ndarray | None = None,
+        M: np.ndarray | None = None,
+        k_bound: float = 1e3,
+    ) -> None:
         import clarabel
         import scipy.sparse as sps
 
-        self.clarabel, self.plants, self.Ks, self.h, self.sel = clarabel, plants, Ks, h, sel
+        if (Ks is None) == (M is None):
+            raise ValueError("give the gain Ks or the slack M, not both and not neither")
+        self.clarabel, self.plants, self.h, self.sel, self.fixed = clarabel, plants, h, sel, {"K": Ks, "M": M}
         n, m1 = sel.n, (sel.N + 1) * sel.n
-        specs: list[tuple[str, tuple[int, int], bool]] = [("M", (sel.dim, n), False)]
+        free = "M" if M is None else "K"
+        specs: list[tuple[str, tuple[int, int], bool]] = [(free, (sel.dim, n) if free == "M" else (1, n), False)]
         for k in range(len(plants)):
             specs += [(f"P_{k}", (m1, m1), True), (f"S_{k}", (n, n), True), (f"R_{k}", (n, n), True)]
         self.layout = L = VarLayout.of([*specs, ("t", (1, 1), False)])
-        V = {name: L.aff(name) for name, _shape, _sym in specs}
+        V: dict[str, Any] = {name: L.aff(name) for name, _shape, _sym in specs}
+        gain = V.pop("K") if free == "K" else Ks
+        if free == "K":
+            V["M"] = M
         it, idel = L.spec["t"][0], L.spec["delta"][0]
         unit = np.eye(L.m)
         rows, rhs = [unit[idel : idel + 1], unit[it : it + 1]], [np.zeros(1), np.ones(1)]
         cones = [clarabel.ZeroConeT(1), clarabel.NonnegativeConeT(1)]
-        for _name, B in legendre_blocks(V, plants, Ks, h, L.aff("delta"), sel, AffOps(L.N)):
+        if free == "K":
+            ik = L.spec["K"][0]
+            rows.append(np.vstack([unit[ik : ik + n], -unit[ik : ik + n]]))
+            rhs.append(np.full(2 * n, float(k_bound)))
+            cones.append(clarabel.NonnegativeConeT(2 * n))
+        for _name, B in legendre_blocks(V, plants, gain, h, L.aff("delta"), sel, AffOps(L.N)):
             A, b = svec_rows(B)
             ii, jj, _w = svec_index(B.shape[0])
             A[:, it] += (ii == jj).astype(float)  # svec(-B - t I): the margin on the diagonal
@@ -297,7 +335,22 @@ class _Problem:
         self.solves, self.statuses = 0, list[str]()
 
     def check(self, gamma: float) -> tuple[bool, dict, float]:
-        """Is ``gamma`` certified? (the solver, then the numpy rebuild with its variables)."""
+        """Is ``gamma`` certified? The solver, then the numpy rebuild with its variables.
+
+        Parameters
+        ----------
+        gamma : float
+            The level [1/s].
+
+        Returns
+        -------
+        ok : bool
+            True if the rebuilt blocks are negative definite.
+        values : dict
+            The variables (numpy; "K" the scaled gain when it is a variable), empty if not ok.
+        margin : float
+            The rebuild's worst relative eigenvalue [-] (nan without a point).
+        """
         b = self.b.copy()
         b[0] = gamma**2
         st = self.clarabel.DefaultSettings()
@@ -316,10 +369,12 @@ class _Problem:
         vals = {k: v for k, v in self.layout.values(x).items() if k not in ("t", "delta")}
         if status not in ("Solved", "AlmostSolved") or not float(x[self.layout.spec["t"][0]]) > 0:
             return False, {}, math.nan
+        gain = vals["K"] if self.fixed["K"] is None else self.fixed["K"]
+        rebuilt = {**vals, "M": vals["M"] if self.fixed["M"] is None else self.fixed["M"]}
         ok, margin, _ = legendre_feasible(
-            legendre_blocks(vals, self.plants, self.Ks, self.h, gamma**2, self.sel, NumpyOps)
+            legendre_blocks(rebuilt, self.plants, gain, self.h, gamma**2, self.sel, NumpyOps)
         )
-        return ok, vals, margin
+        return ok, (vals if ok else {}), margin
 
 
 def check_level(plants: Sequence[Plant], Ks: np.ndarray, h: float, order: int, gamma: float) -> tuple[bool, float]:
@@ -346,7 +401,7 @@ def check_level(plants: Sequence[Plant], Ks: np.ndarray, h: float, order: int, g
         Their worst relative eigenvalue [-] (nan if the solver found no point).
     """
     n, nw = plants[0].A.shape[0], plants[0].B1.shape[1]
-    ok, _vals, margin = _Problem(plants, Ks, h, LegendreSelectors.make(order, n, nw)).check(float(gamma))
+    ok, _vals, margin = LegendreProblem(plants, h, LegendreSelectors.make(order, n, nw), Ks=Ks).check(float(gamma))
     return ok, margin
 
 
@@ -385,7 +440,7 @@ def solve_legendre(
     """
     t0 = time.perf_counter()
     n, nw = plants[0].A.shape[0], plants[0].B1.shape[1]
-    prob = _Problem(plants, Ks, h, LegendreSelectors.make(order, n, nw))
+    prob = LegendreProblem(plants, h, LegendreSelectors.make(order, n, nw), Ks=Ks)
     best = None
     for g in sorted({min(f * lo, hi) for f in BRACKET} | {hi}):
         ok, vals, margin = prob.check(g)

@@ -158,8 +158,8 @@ def check_tune_args(
     for name, v in (("restore", restore), ("require_checks", require_checks), ("verbose", verbose)):
         if not isinstance(v, (bool, np.bool_)):
             raise ValueError(f"{name} must be True or False, got {v!r}")
-    if certify_method not in ("wirtinger", "seed"):
-        raise ValueError(f"certify_method must be 'wirtinger' or 'seed', got {certify_method!r}")
+    if certify_method not in ("wirtinger", "seed", "legendre"):
+        raise ValueError(f"certify_method must be 'wirtinger', 'seed' or 'legendre', got {certify_method!r}")
     need = memory_estimate(grid, panels, order)
     if need > MEMORY_BUDGET:
         raise ValueError(

@@ -332,8 +332,10 @@ def tune(  # long: one argument list, the steps are helpers
         with the reported (finer) rule [-]: the search's rule differs from it by about 1e-4.
     require_checks : bool
         Raise when no candidate passes the checks (else return the best, with its failures).
-    certify_method : {"wirtinger", "seed"}
-        The certificate's condition.
+    certify_method : {"wirtinger", "seed", "legendre"}
+        The certificate's condition ("legendre": the Bessel-Legendre order 1 with a full slack,
+        about 1.3 s, within 1 % of the swept norm for the comfort design and the trade-off
+        family, the peak bounds implied and reported, not imposed; docs/synthesis.md sec. 13).
     verify_grid : int
         Mass grid of ``analysis.verify`` [-].
     threads : int
