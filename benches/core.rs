@@ -9,12 +9,12 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::hint::black_box;
 use std::time::Duration;
+use suspension::cancel::Cancel;
 use suspension::delay::DelayLine;
 use suspension::lanes::{simulate_lanes_using, Kernel, LaneJob};
 use suspension::params::SlaveParams;
 use suspension::params::{Actuator, Car};
 use suspension::road::Road;
-use suspension::cancel::Cancel;
 use suspension::sim::{simulate, simulate_cancellable, Controller, SimConfig};
 use suspension::slave::{adapt, law};
 use suspension::step::{advance, dot5, start, Coef};
