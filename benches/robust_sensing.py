@@ -133,7 +133,11 @@ def main() -> int:
     p.add_argument("--t-end", type=float, default=60.0)
     p.add_argument("--hour", type=float, default=3600.0)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--bump-only", action="store_true", help="the bump table alone (about a minute)")
     a = p.parse_args()
+    if a.bump_only:
+        bump_table()
+        return 0
     design = s.synthesis.comfort_design()
     monte_carlo_table(design, mass_box(a.runs, seed=a.seed), a.t_end, a.seed)
     bump_table()
