@@ -57,6 +57,32 @@ def test_the_hierarchy_approaches_the_exact_delay_margin_from_below():
     assert h[0] >= (1 - 3e-3) * exact and h[1] >= (1 - 1e-4) * exact and h[2] >= (1 - 1e-5) * exact
 
 
+def test_a_second_order_example_with_a_closed_form_margin():
+    # x' = A x + A_d x(t - h), A = diag(-2, -0.9), A_d = [[-1, 0], [-1, -1]] (the example of
+    # Seuret and Gouaisbaut's hierarchy paper): both matrices are lower triangular, so the
+    # characteristic equation factors into s + a + e^{-s h} = 0 with a = 2 (no crossing: stable
+    # for every h) and a = 0.9, which crosses at w = sqrt(1 - a^2) for
+    # h = (pi - atan(w / a)) / w = 6.17258.
+    a = 0.9
+    w = math.sqrt(1 - a * a)
+    exact = (math.pi - math.atan(w / a)) / w
+    plant = Plant.make(np.diag([-2.0, -0.9]), np.eye(2), np.zeros((2, 1)), np.zeros((1, 2)), np.zeros((1, 2)))
+    Ad = np.array([[-1.0, 0.0], [-1.0, -1.0]])
+
+    def margin(order: int) -> float:
+        lo, hi = 5.0, 6.5
+        while hi - lo > 1e-4:
+            h = 0.5 * (lo + hi)
+            lo, hi = (h, hi) if check_level([plant], Ad, h, order, 1.0)[0] else (lo, h)
+        return lo
+
+    h = [margin(n) for n in (1, 2, 3)]
+    assert all(v < exact for v in h) and h[0] < h[1] < h[2]
+    # the paper's 6.059 at N = 1 and 6.169 at N = 2; here N = 3 is within 2e-5 of the exact value
+    assert h[0] == pytest.approx(6.059, abs=1e-3) and h[1] == pytest.approx(6.169, abs=1e-3)
+    assert h[2] >= (1 - 5e-5) * exact
+
+
 def test_the_certificate_is_above_the_swept_norm_over_the_box_and_within_5_percent(cert):
     car, act = s.QuarterCar(), s.HydraulicActuator()
     box = s.Uncertainty()
