@@ -46,6 +46,11 @@ def test_tune_returns_a_certified_verified_master_design(design):
     assert design.lmi_margin is not None and design.lmi_margin < 0
     assert design.verification is not None and design.verification.passed
     assert design.verification.max_hinf <= design.gamma
+    # the default certificate is the Bessel-Legendre H-inf level, within 5 % of the swept norm;
+    # the peak bounds are certified apart (docs/synthesis.md sec. 13)
+    assert cert.method == "legendre" and design.gamma <= 1.05 * design.verification.max_hinf
+    peak = design.spec["peak_certify"]
+    assert peak.method == "wirtinger" and peak.certified and peak.gamma >= design.gamma
     assert design.notes == "" and report.checks_passed and len(report.checks) == 2
     assert isinstance(design.spec["objective"], tu.Comfort) and any(
         isinstance(c, tu.RMSBound) for c in design.spec["constraints"]

@@ -191,9 +191,13 @@ def test_the_shipped_comfort_design_and_family_are_certified_and_verified_again(
     assert d.method == "tuned" and d.delay == COMFORT_DELAY and d.certificate
     assert fam.comfort.design.K.tolist() == d.K.tolist() and len(fam.members) == 8
     assert d.spec["records"]["certify"]["certified"] and d.spec["records"]["tuning"]["checks"]
-    c = s.certify(d.K, COMFORT_DELAY)
-    assert c.certified and c.gamma <= d.gamma * (1 + 2e-3)
-    assert d.verification.max_hinf <= c.gamma
+    rec = d.spec["records"]
+    c = s.certify(d.K, COMFORT_DELAY, method=rec["certify"]["method"])  # "legendre": the H-inf level
+    assert c.certified and c.gamma <= d.gamma * (1 + 3e-3)
+    assert d.verification.max_hinf <= c.gamma <= 1.05 * d.verification.max_hinf
+    # the peak bounds' own certificate, recorded apart, holds again with them imposed
+    p = s.certify(d.K, COMFORT_DELAY, method=rec["peak_certify"]["method"])
+    assert p.peak_holds and p.gamma <= rec["peak_certify"]["gamma"] * (1 + 2e-3)
     # the family runs from comfort-first to road-holding-first: its tire-load bound only tightens
     values = [m.value for m in fam.members]
     assert values == sorted(values, reverse=True) and all(m.design.certificate for m in fam.members)

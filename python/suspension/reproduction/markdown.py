@@ -198,11 +198,19 @@ def _ride(r: dict[str, Any]) -> list[str]:
     c = rd.get("comfort")
     if c:
         cert = c.get("certify") or {}
+        peak = c.get("peak_certify") or cert
         v = c.get("verification") or {}
+        how = f"`certify` ({cert.get('method', 'wirtinger')})"
+        bounds = (
+            f"peak bounds (28)-(29) hold, certified apart at γ {_fmt(peak.get('gamma'))} "
+            f"by the {peak.get('method')} LMIs"
+            if peak is not cert and peak.get("peak_holds")
+            else ("peak bounds (28)-(29) hold" if peak.get("peak_holds") else "without the peak bounds")
+        )
         L += [
             f"Comfort design (shipped, `suspension.tune` at {c['delay'] * 1e3:g} ms, verified again in this run): "
-            f"K = {_fmt(c['K'])}; certified γ {_fmt(c['gamma'])} over the mass box by `certify` "
-            f"({'peak bounds (28)-(29) hold' if cert.get('peak_holds') else 'without the peak bounds'}); "
+            f"K = {_fmt(c['K'])}; certified γ {_fmt(c['gamma'])} over the mass box by {how} "
+            f"({bounds}); "
             f"swept H∞ {_fmt(v.get('max_hinf'))}, rightmost root {_fmt(v.get('worst_root'))} 1/s, "
             f"delay margin {_fmt((v.get('delay_margin') or 0) * 1e3)} ms.",
             "",

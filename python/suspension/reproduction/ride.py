@@ -349,6 +349,7 @@ def ride_json(ride: dict[str, Any], designs: list, runs: dict, passive: str, n_v
             "delay": d.delay,
             "notes": d.notes,
             "certify": (d.spec.get("records") or {}).get("certify"),
+            "peak_certify": (d.spec.get("records") or {}).get("peak_certify"),
             "verification": None if d.verification is None else d.verification.as_dict(),
         }
     out["tradeoff"] = {

@@ -231,10 +231,11 @@ def design_records(spec: dict[str, Any]) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``"certify"`` and ``"tuning"`` as dicts, where the design has them.
+        ``"certify"``, ``"peak_certify"`` (the peak bounds' own certificate, when the first is
+        the H-infinity level alone) and ``"tuning"`` as dicts, where the design has them.
     """
     out = dict(spec.get("records") or {})
-    for key in ("certify", "tuning"):
+    for key in ("certify", "peak_certify", "tuning"):
         obj = spec.get(key)
         if obj is not None and hasattr(obj, "as_dict"):
             out[key] = obj.as_dict()

@@ -91,7 +91,7 @@ def check_tune_args(
     candidates: Any = 3,
     feasibility_tol: Any = 1e-3,
     require_checks: Any = True,
-    certify_method: Any = "wirtinger",
+    certify_method: Any = "legendre",
     verify_grid: Any = 3,
     threads: Any = 1,
     seed: Any = 0,

@@ -133,6 +133,7 @@ class FamilyMember:
                 objective=rec.get("tuning", {}).get("objective"),
                 seconds=rec.get("tuning", {}).get("seconds"),
                 certify=rec.get("certify"),
+                peak_certify=rec.get("peak_certify"),
                 verification=None if d.verification is None else d.verification.as_dict(),
                 checks=[c.as_dict() for c in self.checks],
             )

@@ -287,7 +287,7 @@ def tune(  # long: one argument list, the steps are helpers
     candidates: int = 3,
     feasibility_tol: float = 1e-3,
     require_checks: bool = True,
-    certify_method: str = "wirtinger",
+    certify_method: str = "legendre",
     verify_grid: int = 3,
     threads: int = 1,
     seed: int = 0,
@@ -332,10 +332,14 @@ def tune(  # long: one argument list, the steps are helpers
         with the reported (finer) rule [-]: the search's rule differs from it by about 1e-4.
     require_checks : bool
         Raise when no candidate passes the checks (else return the best, with its failures).
-    certify_method : {"wirtinger", "seed", "legendre"}
-        The certificate's condition ("legendre": the Bessel-Legendre order 1 with a full slack,
-        about 1.3 s, within 1 % of the swept norm for the comfort design and the trade-off
-        family, the peak bounds implied and reported, not imposed; docs/synthesis.md sec. 13).
+    certify_method : {"legendre", "wirtinger", "seed"}
+        The certificate's condition. "legendre" (default): the Bessel-Legendre order 1 with a
+        full slack, about 1.3 s, within 1 % of the swept norm for the comfort design and the
+        trade-off family; it is the H-infinity level alone, so the peak bounds (28)-(29) are
+        certified apart by the Wirtinger LMIs with them imposed and recorded as
+        ``records["peak_certify"]`` (docs/synthesis.md sec. 13). "wirtinger" and "seed":
+        one certificate of gamma and the peak bounds together (the loose gamma of earlier
+        releases: 8.357 for the comfort design).
     verify_grid : int
         Mass grid of ``analysis.verify`` [-].
     threads : int
@@ -422,6 +426,13 @@ def _tune(t0, objective, constraints, checks, starts, model, opts, kw) -> Master
         K, F, slack, J, feasible, res, n_tried = chosen
         t1 = time.perf_counter()
         cert = certify(K, delay, car, actuator, uncertainty, method=certify_method, zmax=zmax, umax=umax, eps=eps)
+        # the Bessel-Legendre level is the H-infinity level alone: the peak bounds (28)-(29) get
+        # their own certificate, the descriptor LMIs with them imposed (docs/synthesis.md sec. 13)
+        peak_cert = (
+            certify(K, delay, car, actuator, uncertainty, method="wirtinger", zmax=zmax, umax=umax, eps=eps)
+            if certify_method == "legendre"
+            else None
+        )
         t_cert = time.perf_counter() - t1
         rep = an.verify(
             K,
@@ -459,6 +470,7 @@ def _tune(t0, objective, constraints, checks, starts, model, opts, kw) -> Master
         checks=tuple(checks),
         grid=grid,
         certify=cert,
+        peak_certify=peak_cert,
         tuning=report,
     )
     return _design(K, cert, rep, report, spec, tuple(uncertainty.vertices(car)), float(delay))
