@@ -136,13 +136,36 @@ def _checked(
         return rig
     if slave is None or dt is None:
         return rig
-    worse = [r for r in bump_screen(rig, slave, car, actuator, dt, points) if r.refused]
+    worse = [r for r in _screened(rig, slave, car, actuator, dt, points) if r.refused]
     if worse:
         msg = f"sensors {list(rig.sensors.signals)}: on the seed's bump " + "; ".join(map(str, worse))
         if not allow:
             raise LoopCheckError(f"{msg}; pick other sensors or gains, or pass allow_unverified=True to run it anyway")
         warnings.warn(msg, LoopWarning, stacklevel=3)
     return rig
+
+
+#: The bump screen's verdicts by the loop's content, the oldest dropped beyond 128.
+_SCREENS: dict[tuple, tuple[Any, ...]] = {}
+
+
+def _screened(rig: RigController, slave: Any, car: QuarterCar, actuator: HydraulicActuator, dt: float, points: Any):
+    # The screen is some thirty milliseconds of compiled runs, a run of a few seconds on
+    # sensors is a few: a study that runs the same loop again reuses its verdict (the key is
+    # the loop's content, not the objects, which the callers build anew).
+    gains = (tuple(np.asarray(slave.K, float).tolist()), slave.h1, slave.gamma_tau, slave.tau_hat0)
+    mats = tuple(np.asarray(getattr(rig, a), float).tobytes() for a in ("K", "Ad", "Bd", "C", "D", "L"))
+    pts = tuple((float(a), float(b)) for a, b in points)
+    key = (mats, rig.sensors, rig.delay, gains, slave.tau_bounds, slave.authority, slave.xv_max, car, actuator, dt, pts)
+    try:
+        hit = _SCREENS.get(key)
+    except TypeError:  # an unhashable field somewhere: no cache
+        return bump_screen(rig, slave, car, actuator, dt, list(pts))
+    if hit is None:
+        hit = _SCREENS[key] = tuple(bump_screen(rig, slave, car, actuator, dt, list(pts)))
+        while len(_SCREENS) > 128:
+            _SCREENS.pop(next(iter(_SCREENS)))
+    return hit
 
 
 @dataclasses.dataclass(frozen=True)
