@@ -113,8 +113,23 @@ impl Kernel {
     }
 }
 
-/// Group widths compiled in.
+/// Group widths accepted. Each kernel runs them with the copies it has ([`compiled_width`]):
+/// the runs of a lane are bit-identical at every width, so only the speed depends on it.
 pub const SUPPORTED_LANES: [usize; 4] = [4, 8, 16, 32];
+
+/// The width of the kernel copy that runs a requested group width: the widest copy of the
+/// kernel not wider than `lanes` (its narrowest if none is). Portable has 4; AVX2 4 and 8;
+/// AVX-512 8 and 16. The other widths measured within 3 % of these (benches/README.md,
+/// "Build time") and each copy is a large monomorphised body: twelve copies were most of
+/// the wheel's compile time.
+pub fn compiled_width(kernel: Kernel, lanes: usize) -> usize {
+    let copies: &[usize] = match kernel {
+        Kernel::Portable => &[4],
+        Kernel::Avx2 => &[4, 8],
+        Kernel::Avx512 => &[8, 16],
+    };
+    copies.iter().copied().filter(|&w| w <= lanes).max().unwrap_or(copies[0])
+}
 
 /// Many runs through the lane kernel, with the widest kernel of this CPU.
 /// Results are in job order; an invalid job gets its validation error (as
@@ -176,9 +191,10 @@ pub fn simulate_lanes_cancellable(
     let max_delay = valid.iter().map(|&i| delay_of(&jobs[i])).max().unwrap_or(0);
     let mut ring = Ring { cap: max_delay + 1, buf: Vec::new(), road: Vec::new() };
     let mut metrics = vec![Metrics::empty(); 32];
-    for chunk in by_sensing(jobs, &valid).iter().flat_map(|b| b.chunks(lanes)) {
+    let width = compiled_width(kernel, lanes);
+    for chunk in by_sensing(jobs, &valid).iter().flat_map(|b| b.chunks(width)) {
         let g = Group { jobs, idx: chunk, cancel };
-        if !dispatch(kernel, lanes, &g, &mut ring, &mut metrics) {
+        if !dispatch(kernel, width, &g, &mut ring, &mut metrics) {
             return Err(CoreError::Interrupted);
         }
         for (slot, &i) in chunk.iter().enumerate() {
@@ -267,12 +283,8 @@ macro_rules! copies {
 copies! {
     avx2_4: "avx2,fma" => F4, false;
     avx2_8: "avx2,fma" => Pair<F4>, true;
-    avx2_16: "avx2,fma" => Pair<Pair<F4>>, true;
-    avx2_32: "avx2,fma" => Pair<Pair<Pair<F4>>>, true;
-    avx512_4: "avx512f,avx2,fma" => F4, false;
     avx512_8: "avx512f,avx2,fma" => F8, false;
     avx512_16: "avx512f,avx2,fma" => Pair<F8>, true;
-    avx512_32: "avx512f,avx2,fma" => Pair<Pair<F8>>, true;
 }
 
 type P2<S> = Pair<Pair<S>>;
@@ -284,26 +296,15 @@ fn dispatch(kernel: Kernel, lanes: usize, g: &Group<'_, '_>, ring: &mut Ring, ou
     unsafe {
         match (kernel, lanes) {
             (Kernel::Portable, 4) => run_simd::<P2<f64>, false>(g, ring, out),
-            (Kernel::Portable, 8) => run_simd::<Pair<P2<f64>>, false>(g, ring, out),
-            (Kernel::Portable, 16) => run_simd::<P2<P2<f64>>, false>(g, ring, out),
-            (Kernel::Portable, 32) => run_simd::<Pair<P2<P2<f64>>>, false>(g, ring, out),
             #[cfg(target_arch = "x86_64")]
             (Kernel::Avx2, 4) => avx2_4(g, ring, out),
             #[cfg(target_arch = "x86_64")]
             (Kernel::Avx2, 8) => avx2_8(g, ring, out),
             #[cfg(target_arch = "x86_64")]
-            (Kernel::Avx2, 16) => avx2_16(g, ring, out),
-            #[cfg(target_arch = "x86_64")]
-            (Kernel::Avx2, 32) => avx2_32(g, ring, out),
-            #[cfg(target_arch = "x86_64")]
-            (Kernel::Avx512, 4) => avx512_4(g, ring, out),
-            #[cfg(target_arch = "x86_64")]
             (Kernel::Avx512, 8) => avx512_8(g, ring, out),
             #[cfg(target_arch = "x86_64")]
             (Kernel::Avx512, 16) => avx512_16(g, ring, out),
-            #[cfg(target_arch = "x86_64")]
-            (Kernel::Avx512, 32) => avx512_32(g, ring, out),
-            _ => unreachable!("kernel and lanes checked by simulate_lanes_using"),
+            _ => unreachable!("the width is one of the kernel's copies (compiled_width)"),
         }
     }
 }
@@ -706,6 +707,20 @@ mod tests {
     use crate::params::SlaveParams;
     use crate::params::{Gain, State};
     use crate::sim::simulate;
+
+    #[test]
+    fn every_accepted_width_runs_on_a_copy_the_kernel_has() {
+        // the widest copy not wider than the request, else the narrowest (dispatch's arms)
+        let cases = [(Kernel::Portable, [4, 4, 4, 4]), (Kernel::Avx2, [4, 8, 8, 8]), (Kernel::Avx512, [8, 8, 16, 16])];
+        for (k, want) in cases {
+            let got: Vec<usize> = SUPPORTED_LANES.iter().map(|&l| compiled_width(k, l)).collect();
+            assert_eq!(got, want, "{k:?}");
+            assert!(got.iter().all(|&w| w <= MAXW));
+        }
+        assert_eq!(Kernel::Avx512.default_lanes(), compiled_width(Kernel::Avx512, 16));
+        assert_eq!(Kernel::Avx2.default_lanes(), compiled_width(Kernel::Avx2, 8));
+        assert_eq!(Kernel::Portable.default_lanes(), compiled_width(Kernel::Portable, 4));
+    }
 
     fn ms(k: [f64; 5], h1: f64, g: f64) -> Controller {
         Controller::MasterSlave(SlaveParams {
