@@ -211,3 +211,14 @@ def test_the_bump_screen_gives_the_figures_of_three_plain_simulations():
             r = s.simulate(car, controller=ctl, delay=DELAY, sensors=rig, allow_unverified=True, **kw)
         assert g.sensors == r.metrics.peak_acc
     assert not got[0].refused and got[1].refused  # (1168, 89): 1.03x passive against 0.685x
+
+
+def test_the_cli_refuses_the_two_sensor_comfort_loop_with_exit_2(tmp_path):
+    # the CLI's sensor set is checked as the API's: over the box, not only at the run's car
+    # (where the two-sensor loop is 0.92x passive and would have run)
+    cmd = [*CMD, "simulate", "--design", "comfort", "--sensors", "deflection,body_acc", "--t-end", "0.3", "--quiet"]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2 and "on the seed's bump at ms = 1168 kg, mu = 89 kg" in r.stderr
+    assert "Traceback" not in r.stderr
+    ok = subprocess.run([*cmd[:-1], "--allow-unverified", "--quiet"], capture_output=True, text=True, cwd=tmp_path)
+    assert ok.returncode == 0 and "seed's bump" in ok.stderr

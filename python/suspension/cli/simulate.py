@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import warnings
 from typing import Any
 
 from .. import defaults
+from ..errors import LoopWarning
 from . import exits
 from .common import (
     PROG,
@@ -211,13 +213,30 @@ def _sensors_line(rig: Any, dt: float) -> str:
 
 
 def _sensors(args: argparse.Namespace, ctl: Any, delay: float) -> Any:
-    """The RigController of --sensors/--rate (its filter on the nominal car), or None."""
+    """The RigController of --sensors/--rate (its filter on the nominal car), or None.
+
+    The sensor set is checked as the API checks one (``observer.loop_controller``): its loop
+    over the nominal car and the seed's mass box, the decay check and the bump screen, before
+    the run checks its own plant.
+    """
     sensors = sensors_of(args, hasattr(ctl, "K"))
     if sensors is None:
         return None
+    from ..observer import loop_controller
+    from ..params import HydraulicActuator, QuarterCar, Uncertainty
     from ..rig import RigController
 
-    return RigController.from_design(ctl.K, sensors, delay)
+    rig = RigController.from_design(ctl.K, sensors, delay)
+    car = QuarterCar()
+    box = [(car.ms, car.mu), *Uncertainty().vertices(car)]
+    checks: dict[str, Any] = dict(allow_unverified=args.allow_unverified, points=box, dt=args.dt, slave=ctl)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always", LoopWarning)
+        rig = loop_controller(rig, ctl.K, delay, car, HydraulicActuator(), **checks)
+    for w in seen:  # one line for the box; the run's own check of its plant then stays quiet
+        warnings.warn(str(w.message), LoopWarning, stacklevel=2)
+    args.loop_warned = bool(seen)
+    return rig
 
 
 def _faults(args: argparse.Namespace) -> tuple[list[Any], Any]:
@@ -288,21 +307,12 @@ def _simulate_run(args: argparse.Namespace) -> int:
         sensors = _sensors(args, ctl, delay)
         faults, monitor = _faults(args)
         say(f"simulating {args.controller} for {args.t_end:g} s at dt {args.dt:g} s, delay {delay * 1e3:g} ms")
-        r = simulate(
-            car,
-            act,
-            ctl,
-            road,
-            t_end=args.t_end,
-            dt=args.dt,
-            delay=delay,
-            decimate=args.decimate,
-            progress=show_progress(args),
-            sensors=sensors,
-            allow_unverified=args.allow_unverified,
-            faults=faults,
-            monitor=monitor,
-        )
+        with warnings.catch_warnings():
+            if getattr(args, "loop_warned", False):  # said once for the box by _sensors
+                warnings.simplefilter("ignore", LoopWarning)
+            run: dict[str, Any] = dict(t_end=args.t_end, dt=args.dt, delay=delay, decimate=args.decimate)
+            run.update(sensors=sensors, allow_unverified=args.allow_unverified, faults=faults, monitor=monitor)
+            r = simulate(car, act, ctl, road, progress=show_progress(args), **run)
     except ValueError as e:
         raise UsageError(f"{PROG} simulate: error: {e}") from None
     print(
