@@ -238,10 +238,10 @@ def bump_screen(
         m = out["metrics"]
         return math.inf if math.isfinite(m["diverged_at"]) else float(m["peak_acc"])
 
+    sensing = rig.core_sensing(dt, 0)  # read, not consumed, by each run
     out = []
     for ms, mu in points:
         c = dataclasses.replace(car, ms=float(ms), mu=float(mu))
-        sensing = rig.core_sensing(dt, 0)
         out.append(
             BumpScreen(
                 float(ms),

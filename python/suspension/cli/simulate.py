@@ -212,8 +212,8 @@ def _sensors_line(rig: Any, dt: float) -> str:
     )
 
 
-def _sensors(args: argparse.Namespace, ctl: Any, delay: float) -> Any:
-    """The RigController of --sensors/--rate (its filter on the nominal car), or None.
+def _sensors(args: argparse.Namespace, ctl: Any, delay: float) -> tuple[Any, bool]:
+    """The RigController of --sensors/--rate (its filter on the nominal car), or None; and whether it warned.
 
     The sensor set is checked as the API checks one (``observer.loop_controller``): its loop
     over the nominal car and the seed's mass box, the decay check and the bump screen, before
@@ -221,7 +221,7 @@ def _sensors(args: argparse.Namespace, ctl: Any, delay: float) -> Any:
     """
     sensors = sensors_of(args, hasattr(ctl, "K"))
     if sensors is None:
-        return None
+        return None, False
     from ..observer import loop_controller
     from ..params import HydraulicActuator, QuarterCar, Uncertainty
     from ..rig import RigController
@@ -235,8 +235,7 @@ def _sensors(args: argparse.Namespace, ctl: Any, delay: float) -> Any:
         rig = loop_controller(rig, ctl.K, delay, car, HydraulicActuator(), **checks)
     for w in seen:  # one line for the box; the run's own check of its plant then stays quiet
         warnings.warn(str(w.message), LoopWarning, stacklevel=2)
-    args.loop_warned = bool(seen)
-    return rig
+    return rig, bool(seen)
 
 
 def _faults(args: argparse.Namespace) -> tuple[list[Any], Any]:
@@ -304,11 +303,11 @@ def _simulate_run(args: argparse.Namespace) -> int:
         speed = speed_of(args)
         speed = defaults.BUMP_SPEED_KMH * defaults.KMH if speed is None else speed
         road = roads.bump(args.bump_height, args.bump_frequency, speed, length=args.bump_length)
-        sensors = _sensors(args, ctl, delay)
+        sensors, warned = _sensors(args, ctl, delay)
         faults, monitor = _faults(args)
         say(f"simulating {args.controller} for {args.t_end:g} s at dt {args.dt:g} s, delay {delay * 1e3:g} ms")
         with warnings.catch_warnings():
-            if getattr(args, "loop_warned", False):  # said once for the box by _sensors
+            if warned:  # said once for the box by _sensors
                 warnings.simplefilter("ignore", LoopWarning)
             run: dict[str, Any] = dict(t_end=args.t_end, dt=args.dt, delay=delay, decimate=args.decimate)
             run.update(sensors=sensors, allow_unverified=args.allow_unverified, faults=faults, monitor=monitor)

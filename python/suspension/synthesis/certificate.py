@@ -28,9 +28,10 @@ from .. import analysis as an
 from .. import defaults
 from ..errors import InfeasibleDesignError
 from ..params import HydraulicActuator, QuarterCar, Uncertainty
+from .blocks import NumpyOps
 from .design import check_spec
 from .fixedgain import ConicFixedGainProblem, FixedGainProblem
-from .legendre import MAX_ORDER, implied_gram, solve_legendre
+from .legendre import check_order, positivity, solve_legendre
 from .problem import bisect_gamma
 from .scaling import Plant, Scaling
 
@@ -180,31 +181,60 @@ def _conic_backend(solver: str, backend: str | None) -> bool:
 
 def _legendre(K, delay, models, plants, Ks, sc: Scaling, order: int, lim: dict, rtol: float, t0: float):
     """certify(method="legendre"): the bracket from the vertices' swept norms, the hierarchy, the implied bounds."""
-    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= MAX_ORDER:
-        raise ValueError(f"order must be an integer from 1 to {MAX_ORDER}, got {order!r}")
+    order = check_order(order)
     # A sweep samples the frequency axis, so its peak is below every vertex's norm and so below
     # any certificate: a level below it is uncertifiable and only brackets the bisection.
     swept = max(an.hinf_norm_dde(m.A, m.loop(K), m.B1, m.C1, delay, m.D1 @ K.reshape(1, -1))[0] for m in models)
     lo = (1 - 1e-4) * swept if lim["gamma"] is None else 0.999 * float(lim["gamma"])
     hi = lim["gamma_hi"] if lim["gamma"] is None else float(lim["gamma"])
-    sol = solve_legendre(plants, Ks, delay / sc.t0, int(order), lo, hi, rtol)
+    sol = solve_legendre(plants, Ks, delay / sc.t0, order, lo, hi, rtol)
     what = f"Bessel-Legendre order {order} with K fixed, over the mass box at delay {delay * 1e3:.4g} ms"
     if sol.gamma is None:
         why = f"the {what} are infeasible up to gamma = {hi:g} (the LMI is only sufficient)"
         return Certificate(K, delay, "legendre", None, why, solve_time=time.perf_counter() - t0, solves=sol.solves,
-                           statuses=sol.statuses, order=int(order))  # fmt: skip
+                           statuses=sol.statuses, order=order)  # fmt: skip
     n, energy = len(K), lim["eps"] / sol.gamma**2
-    Wi = [implied_gram(sol.variables, k, delay / sc.t0, int(order), n) for k in range(len(plants))]
+    Wi = [_implied_gram(sol.variables, k, delay / sc.t0, order, n) for k in range(len(plants))]
     rows = [max(math.sqrt(max(lim["eps"] * float(p.C2[j] @ W @ p.C2[j]), 0.0)) for p, W in zip(plants, Wi))
             for j in range(plants[0].C2.shape[0])]  # fmt: skip
     u = sc.su * max(math.sqrt(max(lim["eps"] * float((Ks @ W @ Ks.T)[0, 0]), 0.0)) for W in Wi)
     bounds = {"deflection": rows[0] * lim["zmax"], "tire_load_ratio": rows[1], "u": u, "energy": energy}
     if lim["fmax"] is not None and len(rows) > 2:
         bounds["force"] = rows[2] * lim["fmax"]
-    holds = rows[0] <= 1 and rows[1] <= 1 and (lim["umax"] is None or u <= lim["umax"]) and max(rows) <= 1
+    holds = max(rows) <= 1 and (lim["umax"] is None or u <= lim["umax"])  # the rows are normalised by their bounds
     why = f"{what}; the peak bounds are implied by its functional, not imposed" + ("" if holds else " (not all met)")
     return Certificate(K, delay, "legendre", sol.gamma, why, holds, bounds, sol.margin, time.perf_counter() - t0,
-                       sol.solves, sol.statuses, sol.variables, sc, int(order))  # fmt: skip
+                       sol.solves, sol.statuses, sol.variables, sc, order)  # fmt: skip
+
+
+def _implied_gram(vals: dict, k: int, h: float, order: int, n: int) -> np.ndarray:
+    """W_k^-1 of the bound V >= x' W_k x that the functional of vertex k gives (scaled).
+
+    V_N >= xi' Q xi with Q = P + (1/h) diag(0, S, 3 S, ..., (2N - 1) S) (Bessel's inequality on
+    the S integral), and xi' Q xi >= x' W x with W the Schur complement of Q on x. From rest,
+    V(t) <= gamma^2 ||w||^2, so |c' x(t)|^2 <= gamma^2 ||w||^2 c' W^-1 c; over the box the worst
+    vertex bounds it (W is concave in the vertex weights, its inverse convex).
+
+    Parameters
+    ----------
+    vals : dict
+        The numpy variables of a solution (P_k, S_k).
+    k : int
+        The vertex.
+    h : float
+        The scaled delay [-].
+    order, n : int
+        N and the number of states [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        (n, n) W_k^-1, scaled coordinates.
+    """
+    Q = positivity(vals[f"P_{k}"], vals[f"S_{k}"], h, order, n, NumpyOps)
+    Q = 0.5 * (Q + Q.T)
+    W = Q[:n, :n] - Q[:n, n:] @ np.linalg.solve(Q[n:, n:], Q[n:, :n])
+    return np.linalg.inv(0.5 * (W + W.T))
 
 
 def _check_args(K: np.ndarray, method: str, delay: float, gamma: float | None) -> None:

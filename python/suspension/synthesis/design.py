@@ -23,7 +23,7 @@ from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from ..validation import check_nonnegative, check_positive
 from .blocks import NumpyOps, gain_from_variables, lmi_margin
 from .direct import direct_search
-from .legendre import LegendreSelectors, legendre_blocks, legendre_feasible
+from .legendre import LegendreSelectors, check_order, legendre_blocks, legendre_feasible
 from .legendre_design import ROUNDS, legendre_branch
 from .problem import largest_certified_delay, lmi_design, make_problem, search_eps_d
 from .result import MasterDesign
@@ -32,14 +32,6 @@ from .scaling import Scaling
 __all__ = ["METHODS", "MasterDesign", "design_master", "verify_design", "check_spec"]
 
 METHODS = ("seed", "brl", "wirtinger", "direct", "legendre")
-
-
-def _order(order: Any) -> int:
-    from .legendre import MAX_ORDER
-
-    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= MAX_ORDER:
-        raise ValueError(f"order must be an integer from 1 to {MAX_ORDER}, got {order!r}")
-    return int(order)
 
 
 def check_spec(
@@ -335,7 +327,7 @@ def design_master(
     elif method == "legendre":
         rounds = check_nonnegative("rounds", opts.pop("rounds", ROUNDS))
         out = legendre_branch(
-            plants, sc, delay, umax_s, eps, solver, gamma_hi, _order(opts.pop("order", 1)), int(rounds)
+            plants, sc, delay, umax_s, eps, solver, gamma_hi, check_order(opts.pop("order", 1)), int(rounds)
         )
         spec["order"] = out.pop("order")
         if opts:

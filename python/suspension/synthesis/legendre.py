@@ -6,21 +6,15 @@ with the delayed master), order N >= 1 (Seuret and Gouaisbaut, Systems & Control
     V_N = xi' P xi + int_{t-h}^t x' S x ds + h int_{-h}^0 int_{t+s}^t x'' R x' du ds,
     xi  = [x; h Omega_0; ...; h Omega_{N-1}],  Omega_k = (1/h) int_{t-h}^t L_k(s) x(s) ds
 
-(L_k the Legendre polynomials shifted to [t - h, t]) and bounds the last integral by the
-Bessel-Legendre inequality of order N, whose terms chi_k = d(h Omega_k)/dt are
-
-    chi_k = x - (-1)^k x(t-h) - sum_{j<k} (2j+1) (1 - (-1)^(k+j)) Omega_j.
-
-N = 1 is the Wirtinger functional. The model enters only through the Finsler term
-2 zeta' M (A x - x' + A_d x(t-h) + B1 w) with one slack M for the whole box, so every block
-is affine in (A_k, P_k, S_k, R_k) and the conditions at the four vertices hold on the whole box
-(the box in 1/ms, 1/mu, where the model is affine). An order-N solution extends to order N + 1
-(P with a zero row and column), so the certified gamma can only fall as N grows.
-
-:func:`legendre_blocks` writes every block once, over numpy (the rebuild that decides) or
-:class:`~.affine.Aff` expressions (the data of the Clarabel solve, built once per order);
-:func:`solve_legendre` bisects gamma on the solver and accepts a level only if the numpy
-rebuild of every block with the solver's variables is negative definite.
+(L_k the Legendre polynomials on [t - h, t]) and bounds the last integral by the Bessel-Legendre
+inequality of order N, with chi_k = d(h Omega_k)/dt = x - (-1)^k x(t-h) - sum_{j<k} (2j+1)
+(1 - (-1)^(k+j)) Omega_j. N = 1 is the Wirtinger functional. The model enters only through the
+Finsler term 2 zeta' M (A x - x' + A_d x(t-h) + B1 w), one slack M for the whole box, so every
+block is affine in (A_k, P_k, S_k, R_k) and the vertex conditions hold on the whole box (a box
+in 1/ms, 1/mu, where the model is affine). An order-N solution extends to order N + 1, so the
+certified gamma can only fall as N grows. :func:`legendre_blocks` writes every block once, over
+numpy (the rebuild that decides) or :class:`~.affine.Aff` (Clarabel's data, built once per
+order); :func:`solve_legendre` accepts a level only if the numpy rebuild is negative definite.
 """
 
 from __future__ import annotations
@@ -35,15 +29,17 @@ import numpy as np
 
 from .affine import AffOps, VarLayout, svec_index, svec_rows
 from .blocks import NumpyOps
+from .problem import bisect_level
 from .scaling import Plant
 
 __all__ = [
-    "implied_gram",
     "MAX_ORDER",
     "LegendreSelectors",
     "legendre_blocks",
     "legendre_feasible",
     "check_level",
+    "check_order",
+    "positivity",
     "LegendreProblem",
     "LegendreSolution",
     "solve_legendre",
@@ -52,8 +48,7 @@ __all__ = [
 #: The upper ends tried first, times the lower bound (a tight certificate is within 1 %).
 BRACKET = (1.01, 1.05, 1.25, 2.0, 5.0)
 
-#: Clarabel's tolerances for a feasibility solve: only the sign of the margin t matters, and the
-#: numpy rebuild decides, so the default 1e-8 gaps buy iterations and nothing else.
+#: Clarabel's tolerances for a feasibility solve: the numpy rebuild decides, 1e-8 gaps buy nothing.
 SOLVER_OPTIONS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7, "max_iter": 100}
 
 #: The highest order accepted (the LMI grows as (N + 3) n; N = 6 is a 45 x 45 block per vertex).
@@ -150,8 +145,55 @@ class LegendreSelectors:
         return np.vstack([self.edx, *self.E[: self.N]])
 
 
-def _sym(lib: Any, M: Any) -> Any:
+def _sym(M: Any) -> Any:
     return 0.5 * (M + M.T)
+
+
+def check_order(order: Any) -> int:
+    """The order N as an int, or a ValueError that names it.
+
+    Parameters
+    ----------
+    order : int
+        1 <= N <= :data:`MAX_ORDER`.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        For anything else (a bool, a float, a string, out of range).
+    """
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= MAX_ORDER:
+        raise ValueError(f"order must be an integer from 1 to {MAX_ORDER}, got {order!r}")
+    return int(order)
+
+
+def positivity(P: Any, S: Any, h: float, N: int, n: int, lib: Any) -> Any:
+    """P + (1/h) diag(0, S, 3 S, ..., (2N - 1) S): V_N >= xi' (this) xi by Bessel on the S integral.
+
+    Parameters
+    ----------
+    P, S : matrix
+        ((N + 1) n)^2 and (n, n) (numpy or ``Aff``).
+    h : float
+        The scaled delay [-].
+    N, n : int
+        Order and states [-].
+    lib : NumpyOps or AffOps
+        The array operations.
+
+    Returns
+    -------
+    matrix
+        ((N + 1) n)^2, not symmetrised.
+    """
+    rows = [[lib.zeros(n, n) for _ in range(N + 1)] for _ in range(N + 1)]
+    for i in range(1, N + 1):
+        rows[i][i] = ((2 * i - 1) / h) * S
+    return P + lib.bmat(rows)
 
 
 def legendre_blocks(
@@ -197,13 +239,10 @@ def legendre_blocks(
             phi = phi - (2 * j + 1) * (e.T @ R @ e)
         cz = p.C1 @ sel.ex + (p.D1 @ Ks) @ sel.eh
         nz = cz.shape[0]
-        out.append((f"H-inf vertex {k}", _sym(lib, lib.bmat([[phi, cz.T], [cz, -np.eye(nz)]]))))
-        rows = [[lib.zeros(n, n) for _ in range(N + 1)] for _ in range(N + 1)]
-        for i in range(1, N + 1):
-            rows[i][i] = ((2 * i - 1) / h) * S
-        out.append((f"V > 0 vertex {k}", -_sym(lib, P + lib.bmat(rows))))
-        out.append((f"S_{k} > 0", -_sym(lib, S)))
-        out.append((f"R_{k} > 0", -_sym(lib, R)))
+        out.append((f"H-inf vertex {k}", _sym(lib.bmat([[phi, cz.T], [cz, -np.eye(nz)]]))))
+        out.append((f"V > 0 vertex {k}", -_sym(positivity(P, S, h, N, n, lib))))
+        out.append((f"S_{k} > 0", -_sym(S)))
+        out.append((f"R_{k} > 0", -_sym(R)))
     return out
 
 
@@ -405,6 +444,11 @@ def check_level(plants: Sequence[Plant], Ks: np.ndarray, h: float, order: int, g
     return ok, margin
 
 
+def _accepted(prob: LegendreProblem, g: float) -> tuple[float, dict, float] | None:
+    ok, vals, margin = prob.check(g)
+    return (g, vals, margin) if ok else None
+
+
 def solve_legendre(
     plants: Sequence[Plant],
     Ks: np.ndarray,
@@ -448,46 +492,9 @@ def solve_legendre(
             hi, best = g, (g, vals, margin)
             break
         lo = g
-    while best is not None and hi / lo > 1 + rtol:
-        g = math.sqrt(lo * hi)
-        ok, vals, margin = prob.check(g)
-        if ok:
-            hi, best = g, (g, vals, margin)
-        else:
-            lo = g
+    if best is not None:
+        best = bisect_level(lambda g: _accepted(prob, g), lo, hi, rtol, best)
     sec = time.perf_counter() - t0
     if best is None:
         return LegendreSolution(None, order, {}, math.nan, prob.solves, tuple(prob.statuses), sec)
     return LegendreSolution(best[0], order, best[1], best[2], prob.solves, tuple(prob.statuses), sec)
-
-
-def implied_gram(vals: dict, k: int, h: float, order: int, n: int) -> np.ndarray:
-    """W_k^-1 of the bound V >= x' W_k x that the functional of vertex k gives (scaled).
-
-    V_N >= xi' Q xi with Q = P + (1/h) diag(0, S, 3 S, ..., (2N - 1) S) (Bessel's inequality on
-    the S integral), and xi' Q xi >= x' W x with W the Schur complement of Q on x. From rest,
-    V(t) <= gamma^2 ||w||^2, so |c' x(t)|^2 <= gamma^2 ||w||^2 c' W^-1 c; over the box the worst
-    vertex bounds it (W is concave in the vertex weights, its inverse convex).
-
-    Parameters
-    ----------
-    vals : dict
-        The numpy variables of a solution (P_k, S_k).
-    k : int
-        The vertex.
-    h : float
-        The scaled delay [-].
-    order, n : int
-        N and the number of states [-].
-
-    Returns
-    -------
-    numpy.ndarray
-        (n, n) W_k^-1, scaled coordinates.
-    """
-    P, S = vals[f"P_{k}"], vals[f"S_{k}"]
-    Q = 0.5 * (P + P.T)
-    for i in range(1, order + 1):
-        Q[i * n : (i + 1) * n, i * n : (i + 1) * n] += ((2 * i - 1) / h) * 0.5 * (S + S.T)
-    W = Q[:n, :n] - Q[:n, n:] @ np.linalg.solve(Q[n:, n:], Q[n:, :n])
-    return np.linalg.inv(0.5 * (W + W.T))

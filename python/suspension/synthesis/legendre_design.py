@@ -30,7 +30,7 @@ from .. import analysis as an
 from ..controllers import SEED_K
 from ..errors import InfeasibleDesignError, SolverError
 from .legendre import LegendreProblem, LegendreSelectors, LegendreSolution, solve_legendre
-from .problem import lmi_design
+from .problem import bisect_level, lmi_design
 from .scaling import Plant, Scaling
 
 __all__ = ["ROUNDS", "TOL", "alternate", "legendre_branch"]
@@ -61,18 +61,13 @@ def _k_step(
 ) -> np.ndarray | None:
     """The K step: the lowest level in [0.8 gamma, gamma] some gain reaches with the slack M fixed."""
     prob = LegendreProblem(plants, h, sel, M=M)
-    lo, hi, best = 0.8 * gamma, gamma, None
-    ok, vals, _m = prob.check(lo)
-    if ok:
-        return np.asarray(vals["K"], float)
-    while hi / lo > 1 + 2.5e-3:
-        g = math.sqrt(lo * hi)
+
+    def gain(g: float) -> np.ndarray | None:
         ok, vals, _m = prob.check(g)
-        if ok:
-            hi, best = g, np.asarray(vals["K"], float)
-        else:
-            lo = g
-    return best
+        return np.asarray(vals["K"], float) if ok else None
+
+    first = gain(0.8 * gamma)
+    return first if first is not None else bisect_level(gain, 0.8 * gamma, gamma, 2.5e-3)
 
 
 def alternate(

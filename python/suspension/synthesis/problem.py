@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from typing import Any
 
 from ..errors import InfeasibleDesignError
 from .blocks import BUILDERS, gain_from_variables
@@ -18,6 +19,7 @@ from .cvxlmi import LMIProblem, check_solver, import_cvxpy
 from .scaling import Plant
 
 __all__ = [
+    "bisect_level",
     "import_cvxpy",
     "check_solver",
     "LMIProblem",
@@ -328,3 +330,32 @@ def largest_certified_delay(prob: Problem, delay: float, gamma_hi: float, steps:
         else:
             hi = mid
     return lo
+
+
+def bisect_level(check: Any, lo: float, hi: float, rtol: float, best: Any = None) -> Any:
+    """Geometric bisection of a level between ``lo`` (not accepted) and ``hi`` (accepted).
+
+    Parameters
+    ----------
+    check : callable
+        ``check(g)``: what level g gives when accepted, None when not.
+    lo, hi : float
+        The bracket [1/s].
+    rtol : float
+        Relative width at which to stop [-].
+    best : object, optional
+        What ``hi`` gave (returned if no level inside the bracket is accepted).
+
+    Returns
+    -------
+    object
+        What the lowest accepted level gave.
+    """
+    while hi / lo > 1 + rtol:
+        g = math.sqrt(lo * hi)
+        got = check(g)
+        if got is not None:
+            hi, best = g, got
+        else:
+            lo = g
+    return best
