@@ -1,6 +1,7 @@
 # The habits of the project in one place. Every target runs from the root of the checkout.
 #   make test    install the package with its test extras, then the Python and Rust suites
-#   make lint    the checks CI runs after the tests: ruff, ruff format, mypy, stubtest, cargo fmt, clippy
+#   make lint    the checks CI runs after the tests: ruff, ruff format, mypy, stubtest, cargo fmt, clippy,
+#                the C header's drift (cbindgen --verify)
 #   make fmt     rewrite the sources in the house format (ruff format, cargo fmt)
 #   make bench   the criterion benches and the peer comparison (benches/README.md)
 #   make fingerprint   one hash over a fixed set of runs: unchanged by a refactor that must not change numbers
@@ -21,6 +22,10 @@ lint:
 	cargo fmt --check
 	cargo clippy -q --all-targets -- -D warnings
 	cargo clippy -q --all-targets --features python -- -D warnings
+	cargo clippy -q --lib --no-default-features -- -D warnings
+	@# the C header must be what cbindgen makes of rust/capi.rs (installed on first use)
+	command -v cbindgen >/dev/null || cargo install cbindgen --locked --version 0.29.4
+	cbindgen -q --config cbindgen.toml --crate suspension --output python/suspension/fmi/suspension.h --verify
 
 fmt:
 	ruff format $(PYSRC)

@@ -9,9 +9,13 @@
 //! plant closing the loop the controller's own recursion is not stable, so it is reset
 //! every 1024 samples (one `reset` per 1024 steps is inside the figure).
 //! `rig/noise`: one sample vector of `sensors::SensorNoise` (4 signals).
+//! `rig/capi_step`: the same sample through the C library's `susp_rig_step` (rust/capi.rs:
+//! the pointer checks, the panic guard and the error slot around `rig/step`), for the
+//! target of docs/fmi.md sec. 7 (within 1.2x of `rig/step`).
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
 use std::time::Duration;
+use suspension::capi;
 use suspension::estimator::{ObserverMaster, ObserverSpec};
 use suspension::sensors::SensorNoise;
 
@@ -111,6 +115,42 @@ fn rig(c: &mut Criterion) {
             black_box(ctrl.step(black_box(y)).unwrap())
         })
     });
+    let mut h: *mut capi::SuspRig = std::ptr::null_mut();
+    let x0 = [0.0; 5];
+    // SAFETY: the arrays have the lengths susp_rig_new reads (m = 4).
+    let rc = unsafe {
+        capi::susp_rig_new(
+            AD.as_ptr(),
+            BD.as_ptr(),
+            C.as_ptr(),
+            [0.0; 4].as_ptr(),
+            L.as_ptr(),
+            K.as_ptr(),
+            x0.as_ptr(),
+            4,
+            5,
+            &mut h,
+        )
+    };
+    assert_eq!(rc, 0);
+    let mut j = 0usize;
+    let mut u = 0.0;
+    g.bench_function("capi_step", |b| {
+        b.iter(|| {
+            let y = &ys[4 * j..4 * j + 4];
+            j = (j + 1) & 1023;
+            // SAFETY: h is the controller made above; y has 4 values.
+            unsafe {
+                if j == 0 {
+                    capi::susp_rig_reset(h);
+                }
+                capi::susp_rig_step(h, black_box(y.as_ptr()), 4, std::ptr::null(), std::ptr::null(), &mut u);
+            }
+            black_box(u)
+        })
+    });
+    // SAFETY: made above, freed once.
+    unsafe { capi::susp_rig_free(h) };
     let mut noise = SensorNoise::new(&RMS, &[0.0; 4], 0, 0).unwrap();
     let mut out = [0.0; 4];
     g.bench_function("noise", |b| {

@@ -78,7 +78,7 @@ impl Cancel {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "batch"))]
 mod tests {
     use super::*;
     use crate::batch::{simulate_batch_cancellable, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};

@@ -277,6 +277,19 @@ impl ObserverMaster {
         self.mats.m
     }
 
+    /// Take `other`'s state (a controller of the same definition), allocating nothing:
+    /// the snapshot a host returns to when it re-evaluates a sample (rust/fmu.rs).
+    pub fn restore(&mut self, other: &ObserverMaster) {
+        debug_assert_eq!(self.ring.len(), other.ring.len());
+        self.x_pred = other.x_pred;
+        self.x_hat = other.x_hat;
+        self.held = other.held;
+        self.ring.copy_from_slice(&other.ring);
+        self.head = other.head;
+        self.samples = other.samples;
+        self.innov = other.innov;
+    }
+
     /// The delay d in controller samples.
     pub fn delay_samples(&self) -> usize {
         self.ring.len() - 1

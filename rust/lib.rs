@@ -20,19 +20,27 @@
 //!   `cancel` — the flag that stops a long call (Ctrl-C).
 
 pub mod arith;
+#[cfg(feature = "batch")]
 pub mod batch;
 pub mod cancel;
+pub mod capi;
 pub mod delay;
+pub mod envelope;
 pub mod error;
 pub mod estimator;
 pub mod faults;
+pub mod fmi2;
+pub mod fmu;
 pub mod iso2631;
 pub mod iso8608;
+#[cfg(feature = "batch")]
 pub mod lanes;
 pub mod limits;
 pub mod metrics;
 pub mod monitor;
 pub mod params;
+pub mod plant;
+pub mod rig;
 pub mod road;
 pub mod sensing;
 pub mod sensors;

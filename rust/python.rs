@@ -573,6 +573,29 @@ fn iso8608_profile<'py>(
     Ok(PyArray1::from_vec(py, v))
 }
 
+/// One model variable of an FMU (rust/fmu.rs `Var`): name, value reference, type
+/// ("Real" or "Boolean"), causality, variability, start (None for outputs), unit, description.
+type FmuVar = (String, u32, &'static str, &'static str, &'static str, Option<f64>, &'static str, String);
+
+/// The GUID and the variables of the FMU of these `fmu.json` and model-file texts,
+/// both checked as the FMU's binary checks them (rust/fmu.rs).
+#[pyfunction]
+fn fmu_description(py: Python<'_>, fmu_json: &str, model_text: &str) -> PyResult<(String, Vec<FmuVar>)> {
+    let (fmu_json, model_text) = (fmu_json.to_owned(), model_text.to_owned());
+    detached(py, move || {
+        let (cfg, guid) = crate::fmu::Config::from_texts(&fmu_json, &model_text)?;
+        let vars = cfg
+            .variables()
+            .into_iter()
+            .map(|v| {
+                let ty = if v.ty == crate::fmu::VarType::Real { "Real" } else { "Boolean" };
+                (v.name, v.vr, ty, v.causality, v.variability, v.start, v.unit, v.description)
+            })
+            .collect();
+        Ok((guid, vars))
+    })
+}
+
 /// ISO 2631-1 Wk-weighted acceleration, sample by sample (rust/iso2631.rs).
 #[pyfunction]
 fn wk_filter<'py>(py: Python<'py>, acc: PyReadonlyArray1<'py, f64>, dt: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
@@ -811,6 +834,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(iso8608_profile, m)?)?;
     m.add_function(wrap_pyfunction!(wk_filter, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_probe, m)?)?;
+    m.add_function(wrap_pyfunction!(fmu_description, m)?)?;
     m.add_class::<ControllerKind>()?;
     m.add_class::<RoadKind>()?;
     m.add("MAX_STEPS", limits::MAX_STEPS)?;

@@ -494,17 +494,20 @@ mod tests {
     /// The sampled master in the lane kernel (every kernel and width, groups
     /// mixed with full-state lanes) and in batches is the single run, bit for bit,
     /// and a recorded run has the metrics of an unrecorded one.
+    #[cfg(feature = "batch")]
     #[test]
     fn lanes_and_batches_equal_the_single_run() {
         lanes_and_batches(false);
     }
 
     /// The same with the filter predicting with the delivered flow (M36).
+    #[cfg(feature = "batch")]
     #[test]
     fn lanes_and_batches_equal_the_single_run_with_valve_flow() {
         lanes_and_batches(true);
     }
 
+    #[cfg(feature = "batch")]
     fn lanes_and_batches(valve_flow: bool) {
         use crate::batch::{simulate_batch_with, BatchConfig, BatchRow, CtrlKind, Lanes, RoadSpec};
         use crate::iso8608::{Iso8608, RoadClass};

@@ -20,6 +20,7 @@ LAYERS = [
     {"stepping"},
     {"analysis"},
     {"rig"},
+    {"fmi"},
     {"faults"},
     {"observer"},
     {"simulation"},

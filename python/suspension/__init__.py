@@ -64,6 +64,7 @@ _MODULES = (
     "sensors",
     "rig",
     "faults",
+    "fmi",
 )
 
 __all__ = [

@@ -16,6 +16,7 @@ __all__ = [
     "iso8608_profile",
     "wk_filter",
     "_panic_probe",
+    "fmu_description",
     "ControllerKind",
     "RoadKind",
     "RigController",
@@ -239,6 +240,9 @@ def iso8608_profile(
 ) -> npt.NDArray[np.float64]: ...
 def wk_filter(acc: npt.NDArray[np.float64], dt: float) -> npt.NDArray[np.float64]: ...
 def _panic_probe() -> None: ...
+def fmu_description(
+    fmu_json: str, model_text: str
+) -> tuple[str, list[tuple[str, int, str, str, str, float | None, str, str]]]: ...
 
 @final
 class FaultMonitor:

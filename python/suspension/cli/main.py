@@ -1,4 +1,4 @@
-"""The ``suspension`` console script: ``reproduce``, ``design``, ``simulate``, ``montecarlo``, ``tradeoff``.
+"""The ``suspension`` console script: ``reproduce``, ``design``, ``simulate``, ``montecarlo``, ``tradeoff``, ``export``.
 
 Every subcommand takes ``--config FILE``: a TOML file whose keys are the
 subcommand's long option names with underscores (``t_end = 0.5``), either at
@@ -30,13 +30,20 @@ from typing import Any
 
 from ..errors import DesignVerificationError, InfeasibleDesignError, SuspensionError
 from ..serialize import read_capped
-from . import design, exits, montecarlo, reproduce, simulate, tradeoff
+from . import design, exits, export, montecarlo, reproduce, simulate, tradeoff
 from .common import PROG, Command, Parser, UsageError
 
 __all__ = ["main", "COMMANDS", "build_parser"]
 
 #: The subcommands, in the order of ``--help``.
-COMMANDS: list[Command] = [reproduce.COMMAND, design.COMMAND, simulate.COMMAND, montecarlo.COMMAND, tradeoff.COMMAND]
+COMMANDS: list[Command] = [
+    reproduce.COMMAND,
+    design.COMMAND,
+    simulate.COMMAND,
+    montecarlo.COMMAND,
+    tradeoff.COMMAND,
+    export.COMMAND,
+]
 
 
 def build_parser(commands: list[Command] | None = None) -> tuple[argparse.ArgumentParser, dict[str, Any]]:
