@@ -8,7 +8,13 @@
 * the Rust figure to compare with is ``cargo bench --bench rig`` (``rig/step``, and
   ``rig/capi_step`` for the C entry point called from Rust).
 
-Usage: ``python benches/fmi.py [--n 2000000]`` (needs ``cc``).
+* ``--accuracy``: the two FMUs in closed loop with the plant stepped at the controller's period
+  h (the road velocity held at its mean over each period) against ``simulate`` on 10 s of ISO C
+  at 20 m/s (comfort design, default sensors and noise): the figures of docs/fmi.md sec. 4
+  (stepped at dt the loop is ``simulate`` bit for bit, tests/test_fmi.py).
+
+Usage: ``python benches/fmi.py [--n 2000000] [--accuracy]`` (needs ``cc`` and, for
+``--accuracy``, FMPy).
 """
 
 from __future__ import annotations
@@ -28,16 +34,78 @@ from suspension.sensors import Sensors
 from suspension.synthesis import comfort_design
 
 
-def _timed(f, *a, **kw):  # noqa: ANN001, ANN002, ANN003
+def _timed(f, *a, **kw):
     t0 = time.perf_counter()
     out = f(*a, **kw)
     return out, time.perf_counter() - t0
 
 
+def _open(path: Path, tmp: Path):
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+
+    md = fmpy.read_model_description(str(path))
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=fmpy.extract(str(path), unzipdir=str(tmp / path.stem)),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName=path.stem,
+    )
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    return fmu, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def accuracy(t_end: float = 10.0) -> None:
+    """The co-simulation at the controller's period against ``simulate`` (docs/fmi.md sec. 4)."""
+    import numpy as np
+
+    from suspension import MasterSlave, _core, roads, simulate
+    from suspension.rig import sensor_noise
+
+    dt, every = 1e-4, 10
+    n = round(t_end / dt)
+    tmp = Path(tempfile.mkdtemp(prefix="suspension-fmi-accuracy-"))
+    design = comfort_design()
+    rig = RigController.from_design(design, Sensors())
+    slave = MasterSlave(design)
+    road = _core.iso8608_profile("C", 20.0, dt, n + 1, 7)
+    ref = simulate(controller=slave, road=roads.profile(road, dt), t_end=n * dt, dt=dt, delay=design.delay, sensors=rig)
+    plant, pv = _open(export_plant(tmp / "plant.fmu", slave=slave), tmp)
+    ctrl, cv = _open(export_controller(rig, tmp / "controller.fmu"), tmp)
+    noise, sig = sensor_noise(rig.sensors, 0, 0), list(rig.sensors.signals)
+    h = every * dt
+    got = []
+    for j in range(n // every):
+        k = j * every
+        plant.setReal([pv["road_height"], pv["road_velocity"]], [road[k], (road[k + every] - road[k]) / h])
+        out = plant.getReal([pv[s] for s in [*sig, "flow_lo", "flow_hi", "delivered_flow"]])
+        y = [out[i] + v for i, v in enumerate(noise.next())]
+        ctrl.setReal([cv[s] for s in [*sig, "flow_lo", "flow_hi", "delivered_flow"]], y + out[len(sig) :])
+        plant.setReal([pv["demand"], pv["demand_next"]], ctrl.getReal([cv["demand"], cv["demand_next"]]))
+        got.append(plant.getReal([pv["x1"], pv["body_acc"]]))
+        ctrl.doStep(k * dt, h)
+        plant.doStep(k * dt, h)
+    g = np.array(got)
+    x1, acc = ref.states[:n:every, 0], ref.body_acc[:n:every]
+    rms = lambda a: float(np.sqrt(np.mean(a**2)))  # noqa: E731
+    print(f"plant at h = {h * 1e3:g} ms, {t_end:g} s of ISO C at 20 m/s, against simulate:")
+    print(f"  RMS body acceleration  {rms(g[:, 1]) / rms(acc):.4f}x")
+    print(f"  RMS deflection         {rms(g[:, 0]) / rms(x1):.4f}x")
+    print(f"  max |deflection difference| / max |deflection|  {np.abs(g[:, 0] - x1).max() / np.abs(x1).max():.3f}")
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2_000_000, help="communication steps of the C host")
+    ap.add_argument("--accuracy", action="store_true", help="only the co-simulation at h against simulate")
     args = ap.parse_args()
+    if args.accuracy:
+        accuracy()
+        return
     tmp = Path(tempfile.mkdtemp(prefix="suspension-fmi-bench-"))
     design = comfort_design()
     _, t_design = _timed(export_controller, design, tmp / "from_design.fmu")

@@ -137,7 +137,7 @@ const PLANT_OUTPUTS: [(&str, &str, &str); 20] = [
     ("deflection", "m", "suspension deflection x1"),
     ("body_acc", "m/s2", "body acceleration"),
     ("wheel_acc", "m/s2", "wheel acceleration"),
-    ("tire_load_ratio", "1", "dynamic tire load over the static load |kt x2| / ((ms + mu) g)"),
+    ("tire_load_ratio", "1", "dynamic tire load over the static load, abs(kt x2) / ((ms + mu) g)"),
     ("pressure", "Pa", "load pressure P_L = x5 / eta"),
     ("force", "N", "actuator force S x5 / eta"),
     ("spool", "m", "valve spool position x6"),
@@ -292,15 +292,10 @@ fn controller_vars(rig: &RigFile, clip: bool) -> Vec<Var> {
         "m.sqrt(Pa)",
         "the master's output u_k = K x_hat_k, before the delay (M28)",
     ));
-    for i in 0..N_STATES {
-        v.push(var(
-            &format!("x_hat{}", i + 1),
-            C_X_HAT + i as u32,
-            "output",
-            "discrete",
-            "1",
-            &format!("filter estimate of x{} (M25)", i + 1),
-        ));
+    let units: [&'static str; N_STATES] = ["m", "m", "m/s", "m/s", "Pa"];
+    for (i, unit) in units.into_iter().enumerate() {
+        let desc = format!("filter estimate of x{} (M25)", i + 1);
+        v.push(var(&format!("x_hat{}", i + 1), C_X_HAT + i as u32, "output", "discrete", unit, &desc));
     }
     let mut c =
         var("clip_to_flow_range", C_CLIP, "parameter", "fixed", "", "clip the held demand to [flow_lo, flow_hi] (M35)");

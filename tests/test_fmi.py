@@ -319,3 +319,53 @@ def test_cli_exports_and_refuses_bad_input(tmp_path, capsys):
     assert main(["export", "plant", "--period", "0.00015", "--out", str(tmp_path / "q.fmu")]) == 2
     assert "period" in capsys.readouterr().err
     assert not (tmp_path / "q.fmu").exists()
+
+
+class _Inputs(ctypes.Structure):
+    _fields_ = [
+        (n, ctypes.c_double) for n in ("road_height", "road_velocity", "valve_command", "demand", "demand_next")
+    ]
+
+
+class _Outputs(ctypes.Structure):
+    _fields_ = [("x", ctypes.c_double * 6)] + [
+        (n, ctypes.c_double)
+        for n in (
+            "body_acc",
+            "wheel_acc",
+            "tire_load_ratio",
+            "load_pressure",
+            "force",
+            "valve_input",
+            "tau_hat",
+            "flow_lo",
+            "flow_hi",
+            "delivered_flow",
+        )
+    ]
+
+
+def test_the_c_library_plant_is_simulate_bit_for_bit(tmp_path, road):
+    """susp_plant_* on the plant file of plant.fmu, stepped at dt: simulate(ValveCommand) bit for bit."""
+    with zipfile.ZipFile(export_plant(tmp_path / "valve.fmu", drive="valve")) as z:
+        text = z.read("resources/plant.json")
+    n = 2000
+    cmd = 1e-4 * np.cos(np.arange(n) * DT * 25.0)
+    ref = simulate(controller=ValveCommand(cmd), road=roads.profile(road[: n + 1], DT), t_end=n * DT, dt=DT)
+    lib = _clib()
+    lib.susp_plant_dt.restype = ctypes.c_double
+    p = ctypes.c_void_p()
+    assert lib.susp_plant_from_json(text, len(text), ctypes.byref(p)) == 0, lib.susp_last_error()
+    assert lib.susp_plant_dt(p) == DT
+    out = _Outputs()
+    for k in range(n):
+        inp = _Inputs(road[k], (road[k + 1] - road[k]) / DT, cmd[k], 0.0, 0.0)
+        assert lib.susp_plant_set_inputs(p, ctypes.byref(inp)) == 0
+        assert lib.susp_plant_advance(p, ctypes.c_uint64(1)) == 0
+    assert lib.susp_plant_outputs(p, ctypes.byref(out)) == 0
+    assert list(out.x) == list(ref.states[n])
+    bad = _Inputs(0.0, float("inf"), 0.0, 0.0, 0.0)
+    assert lib.susp_plant_set_inputs(p, ctypes.byref(bad)) == -1
+    assert "road_velocity" in lib.susp_last_error().decode()
+    assert lib.susp_plant_set_inputs(p, None) == -1
+    lib.susp_plant_free(p)
