@@ -474,7 +474,7 @@ impl Controller {
             master: rig.master.clone(),
             before: rig.master.clone(),
             evaluated: false,
-            y: vec![0.0; rig.signals.len()],
+            y: vec![0.0; rig.names.len()],
             lo: -1e300,
             hi: 1e300,
             delivered: rig.valve_flow.then_some(0.0),

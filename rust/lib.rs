@@ -22,38 +22,50 @@
 pub mod arith;
 #[cfg(feature = "batch")]
 pub mod batch;
+#[cfg(feature = "sim")]
 pub mod cancel;
 pub mod capi;
+#[cfg(feature = "sim")]
 pub mod delay;
 pub mod envelope;
 pub mod error;
 pub mod estimator;
+#[cfg(feature = "sim")]
 pub mod faults;
 pub mod fmi2;
 pub mod fmu;
+#[cfg(feature = "sim")]
 pub mod iso2631;
+#[cfg(feature = "sim")]
 pub mod iso8608;
 #[cfg(feature = "batch")]
 pub mod lanes;
 pub mod limits;
+#[cfg(feature = "sim")]
 pub mod metrics;
+#[cfg(feature = "sim")]
 pub mod monitor;
 pub mod params;
 pub mod plant;
 pub mod rig;
+#[cfg(feature = "sim")]
 pub mod road;
+#[cfg(feature = "sim")]
 pub mod sensing;
+#[cfg(feature = "sim")]
 pub mod sensors;
+#[cfg(feature = "sim")]
 pub mod sim;
 pub mod slave;
 pub mod step;
 
-#[cfg(test)]
+#[cfg(all(test, feature = "sim"))]
 mod reference;
 
 #[cfg(feature = "python")]
 mod python;
 
+#[cfg(feature = "sim")]
 pub use cancel::Cancel;
 pub use error::CoreError;
 pub use params::{Actuator, Car, Gain, SlaveParams, State};

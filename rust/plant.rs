@@ -384,7 +384,7 @@ impl PlantSpec {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "sim"))]
 mod tests {
     use super::*;
     use crate::estimator::{ObserverMaster, ObserverSpec};

@@ -6,13 +6,12 @@
 use crate::envelope::{open, Fields};
 use crate::error::{CoreError, CoreResult};
 use crate::estimator::{ObserverMaster, ObserverSpec};
-use crate::sensing::Signal;
 
 /// The format name and the newest version read (`rig.FORMAT`, `rig.FORMAT_VERSION`).
 pub const FORMAT: &str = "suspension-rig";
 pub const FORMAT_VERSION: u64 = 1;
 
-/// The signal names of `suspension.sensors.SIGNALS`, in the order of `Signal::from_code`.
+/// The signal names of `suspension.sensors.SIGNALS` (the codes of `sensing::Signal::from_code`).
 pub const SIGNAL_NAMES: [&str; 5] = ["deflection", "body_acc", "wheel_acc", "pressure", "spool"];
 
 /// A rig controller read from its file.
@@ -20,9 +19,7 @@ pub const SIGNAL_NAMES: [&str; 5] = ["deflection", "body_acc", "wheel_acc", "pre
 pub struct RigFile {
     /// The controller at its initial state.
     pub master: ObserverMaster,
-    /// The measured signals, in the order of y.
-    pub signals: Vec<Signal>,
-    /// The names of the signals (as in `SIGNAL_NAMES`).
+    /// The names of the measured signals (as in `SIGNAL_NAMES`), in the order of y.
     pub names: Vec<String>,
     /// The controller rate [Hz] and the delay [s].
     pub rate: f64,
@@ -42,18 +39,11 @@ impl RigFile {
         let f = Fields::new(&env.content, "rig");
         let s = f.object("sensors")?;
         let names = s.strs("signals")?;
-        let signals = names
-            .iter()
-            .map(|n| {
-                SIGNAL_NAMES
-                    .iter()
-                    .position(|m| m == n)
-                    .map(|i| Signal::from_code(i as i64).expect("code of a known signal"))
-                    .ok_or_else(|| {
-                        CoreError::invalid("rig.sensors.signals", n, format!("must be one of {SIGNAL_NAMES:?}"))
-                    })
-            })
-            .collect::<CoreResult<Vec<_>>>()?;
+        for n in &names {
+            if !SIGNAL_NAMES.contains(n) {
+                return Err(CoreError::invalid("rig.sensors.signals", n, format!("must be one of {SIGNAL_NAMES:?}")));
+            }
+        }
         let est = f.object("estimator")?;
         let (ad, bd, c, d, l) =
             (est.floats("Ad")?, est.floats("Bd")?, est.floats("C")?, est.floats("D")?, est.floats("L")?);
@@ -69,11 +59,11 @@ impl RigFile {
             x_pred0: &x_pred0,
         };
         let master = ObserverMaster::new(&spec)?;
-        if master.sensors() != signals.len() {
+        if master.sensors() != names.len() {
             return Err(CoreError::invalid(
                 "rig.estimator.D",
                 master.sensors(),
-                format!("must have one row per signal ({})", signals.len()),
+                format!("must have one row per signal ({})", names.len()),
             ));
         }
         let rate = f.f64("rate")?;
@@ -82,7 +72,6 @@ impl RigFile {
         }
         Ok(RigFile {
             master,
-            signals,
             names: names.iter().map(|n| n.to_string()).collect(),
             rate,
             delay: f.f64("delay")?,
