@@ -24,7 +24,9 @@ the delayed closed loop is dx/dt = A x + B K x(t - tau) + B1 w, w = dxr/dt.
   steady-state Kalman filter on a :class:`~suspension.sensors.Sensors` set (PBH detectability);
 * :mod:`.sampled` (a subpackage: ``loop``, ``rms``, ``verify``, ``boxfilter``) -- the sampled-data
   loop of plant, filter and delayed held master: :func:`verify_sampled` (spectral radius, swept
-  gain, Wk RMS with sensor noise over the mass box), :func:`loop_decay`, :func:`box_filter`.
+  gain, Wk RMS with sensor noise over the mass box), :func:`loop_decay`, :func:`box_filter`;
+* :mod:`.preview` -- :func:`preview_bound`: the LQ optimum with a road preview of tp at given 3 sigma
+  bounds (Tomizuka's preview gains; docs/preview.md).
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from .frequency import (
 from .iso_spectra import RoadSpectrum, gd_n0, road_velocity_psd, wk_magnitude
 from .margins import delay_margin, delay_margin_dde
 from .model import LinearModel, linear_model, vertex_models
+from .preview import PreviewBound, preview_bound
 from .response import (
     OUTPUTS,
     UNITS,
@@ -83,6 +86,8 @@ from .transient import BumpFigures, BumpInput, bump_response
 from .verify import VerificationReport, verify
 
 __all__ = [
+    "PreviewBound",
+    "preview_bound",
     "LinearModel",
     "linear_model",
     "vertex_models",

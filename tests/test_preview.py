@@ -1,0 +1,86 @@
+"""The LQ preview bound (suspension.analysis.preview) against independent references.
+
+* the preview gains of Tomizuka's closed form against the Riccati equation of the whole
+  augmented system (plant, delay ring and preview register; scipy.linalg.solve_discrete_are);
+* the closed-loop cost of the Lyapunov equation against the Riccati optimum
+  sigma^2 (G^T P G - S sum_j F_j^2), the value of the LQ problem with white preview;
+* the passive car's Wk RMS of the sampled model against the continuous one (analysis.rms).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from suspension.analysis.preview import closed_loop_rms, preview_bound, preview_lq, preview_model
+
+W = np.array([1.0, 3e2, 2e-5, 1e-6])
+
+
+def _augmented(m, N):
+    """The plant with the preview register p = (xi_k .. xi_{k+N-1}) as states."""
+    n = m.A.shape[0]
+    A = np.zeros((n + N, n + N))
+    A[:n, :n] = m.A
+    A[:n, n] = m.G.ravel()
+    for j in range(N - 1):
+        A[n + j, n + j + 1] = 1.0
+    B = np.vstack([m.B, np.zeros((N, 1))])
+    C = np.hstack([m.C, np.zeros((4, N))])
+    return A, B, C
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.003])
+def test_preview_gains_are_the_riccati_solution_of_the_augmented_system(delay):
+    m = preview_model(delay=delay)
+    N, rho = 6, 1e-8
+    lq = preview_lq(m, W, N, rho)
+    A, B, C = _augmented(m, N)
+    P = sla.solve_discrete_are(A, B, C.T @ np.diag(W) @ C, np.array([[rho]]))
+    Kfull = np.linalg.solve(rho + B.T @ P @ B, B.T @ P @ A).ravel()
+    n = m.A.shape[0]
+    np.testing.assert_allclose(lq.K, Kfull[:n], rtol=1e-7, atol=1e-9 * np.abs(Kfull).max())
+    np.testing.assert_allclose(lq.F, Kfull[n:], rtol=1e-7, atol=1e-9 * np.abs(Kfull).max())
+
+
+@pytest.mark.parametrize("N", [0, 1, 20])
+def test_closed_loop_cost_is_the_riccati_optimum(N):
+    m = preview_model()
+    rho = 1e-8
+    lq = preview_lq(m, W, N, rho)
+    P = sla.solve_discrete_are(m.A, m.B, m.C.T @ np.diag(W) @ m.C, np.array([[rho]]))
+    S = rho + (m.B.T @ P @ m.B).item()
+    optimum = m.sigma2 * ((m.G.T @ P @ m.G).item() - S * float(lq.F @ lq.F))
+    assert lq.cost == pytest.approx(optimum, rel=1e-7)
+
+
+def test_passive_car_of_the_sampled_model_is_the_continuous_one():
+    from suspension.analysis import RoadSpectrum, linear_model
+    from suspension.analysis.sampled.rms import augmented_plant
+
+    m = preview_model(passive=True)
+    rms, _ = closed_loop_rms(m, np.zeros(m.A.shape[0]), [])
+    Ac, Bc, Gc, Co, q = augmented_plant(linear_model(), RoadSpectrum("C", 20.0))
+    keep = [i for i in range(Ac.shape[0]) if i != 4]  # the passive car has no actuator state x5
+    Ac, Gc, Co = Ac[np.ix_(keep, keep)], Gc[keep], Co[:, keep]
+    Sig = sla.solve_continuous_lyapunov(Ac, -q * np.outer(Gc, Gc))
+    continuous = np.sqrt(Co[0] @ Sig @ Co[0])
+    # the discrete model holds the white sample over 1 ms: within 1 % of the continuous RMS
+    assert rms[0] == pytest.approx(continuous, rel=1e-2)
+
+
+def test_the_bound_meets_its_constraints_and_falls_with_the_preview():
+    b0, b1 = preview_bound(0.0), preview_bound(0.05)
+    for b in (b0, b1):
+        assert np.all(b.constraint_ratios <= 1.0 + 1e-3), b.constraint_ratios
+        assert abs(b.dual_gap) < 1e-4
+        assert 0.0 < b.ratio < 1.0
+    assert b1.ratio < b0.ratio - 0.01
+
+
+@pytest.mark.parametrize("kw", [{"tp": -0.1}, {"tp": 0.0015}, {"tp": float("nan")}, {"tp": 0.0, "zmax": 0.0}])
+def test_bad_arguments_name_the_parameter(kw):
+    name = next(k for k in kw if k != "tp") if len(kw) > 1 else "tp"
+    with pytest.raises(ValueError, match=name):
+        preview_bound(**kw)
