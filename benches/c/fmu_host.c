@@ -1,7 +1,9 @@
 /* A minimal C host for the benchmark of benches/fmi.py (docs/fmi.md sec. 7): it loads the
  * controller FMU's binary with dlopen, runs N communication steps (set the four measurements,
  * read the demand, doStep) and prints the CPU time per step; then times susp_rig_step of the
- * C library on the same rig file.
+ * C library on the same rig file. The controller alone (no plant closing the loop) is not a
+ * stable system: both are reset every 1024 steps (fmi2Reset and a new initialization for the
+ * FMU), inside the figure, as in `cargo bench --bench rig`.
  *   fmu_host BINARY.so RESOURCES_URI GUID RIG.json N */
 #include <dlfcn.h>
 #include <stdio.h>
@@ -42,6 +44,7 @@ int main(int argc, char **argv) {
     inst_t inst = (inst_t)dlsym(h, "fmi2Instantiate");
     setup_t setup = (setup_t)dlsym(h, "fmi2SetupExperiment");
     c0_t enter = (c0_t)dlsym(h, "fmi2EnterInitializationMode"), leave = (c0_t)dlsym(h, "fmi2ExitInitializationMode");
+    c0_t reset = (c0_t)dlsym(h, "fmi2Reset");
     real_t set = (real_t)dlsym(h, "fmi2SetReal"), get = (real_t)dlsym(h, "fmi2GetReal");
     step_t step = (step_t)dlsym(h, "fmi2DoStep");
     void *c = inst("bench", 1, argv[3], argv[2], NULL, 0, 0);
@@ -53,8 +56,12 @@ int main(int argc, char **argv) {
     double y[4], d[2], acc = 0.0;
     double t0 = cpu();
     for (long k = 0; k < n; k++) {
+        if (k % 1024 == 0 && k) {
+            if (reset(c) || setup(c, 0, 0.0, 0.0, 0, 0.0) || enter(c) || leave(c)) { fprintf(stderr, "reset failed\n"); return 1; }
+        }
         y[0] = 1e-3 * (k % 7); y[1] = 0.1 * (k % 5); y[2] = 0.3 * (k % 3); y[3] = 1e4 * (k % 11);
-        if (set(c, in, 4, y) || get(c, out, 2, d) || step(c, k * 1e-3, 1e-3, 1)) { fprintf(stderr, "step %ld failed\n", k); return 1; }
+        double t = (k % 1024) * 1e-3;
+        if (set(c, in, 4, y) || get(c, out, 2, d) || step(c, t, 1e-3, 1)) { fprintf(stderr, "step %ld failed\n", k); return 1; }
         acc += d[0];
     }
     double fmu = (cpu() - t0) / n;
@@ -65,8 +72,9 @@ int main(int argc, char **argv) {
     double u;
     t0 = cpu();
     for (long k = 0; k < n; k++) {
+        if (k % 1024 == 0) susp_rig_reset(rig);
         y[0] = 1e-3 * (k % 7); y[1] = 0.1 * (k % 5); y[2] = 0.3 * (k % 3); y[3] = 1e4 * (k % 11);
-        if (susp_rig_step(rig, y, 4, NULL, NULL, &u)) return 1;
+        if (susp_rig_step(rig, y, 4, NULL, NULL, &u)) { fprintf(stderr, "%s\n", susp_last_error()); return 1; }
         acc += u;
     }
     double capi = (cpu() - t0) / n;
