@@ -20,6 +20,7 @@ use crate::error::{CoreError, CoreResult};
 use crate::estimator::{ObserverMaster, N_STATES};
 use crate::plant::{Drive, Plant, PlantInputs, PlantSpec};
 use crate::rig::RigFile;
+use crate::valve_loop::{SlaveLoop, SlaveMeasure};
 
 /// The file in `resources/` that says which model an FMU holds.
 pub const FMU_FILE: &str = "fmu.json";
@@ -64,7 +65,7 @@ fn var(name: &str, vr: u32, causality: &'static str, variability: &'static str, 
 #[derive(Clone, Debug)]
 #[allow(clippy::large_enum_variant)] // one per FMU instance: its size does not matter
 pub enum Config {
-    Controller { rig: RigFile, clip: bool },
+    Controller { rig: RigFile, clip: bool, slave: Option<PlantSpec> },
     Plant { spec: PlantSpec },
 }
 
@@ -88,6 +89,11 @@ const C_DEMAND_NEXT: u32 = 201;
 const C_U_MASTER: u32 = 202;
 const C_X_HAT: u32 = 203;
 const C_CLIP: u32 = 300;
+const C_SLAVE_SPOOL: u32 = 110;
+const C_SLAVE_PRESSURE: u32 = 111;
+const C_SLAVE_PV: u32 = 112;
+const C_VALVE: u32 = 210;
+const C_TAU_HAT: u32 = 211;
 
 // Plant parameters: (name, unit, description), value references 0.. in this order.
 const CAR: [(&str, &str, &str); 7] = [
@@ -151,72 +157,89 @@ const PLANT_OUTPUTS: [(&str, &str, &str); 20] = [
 ];
 
 impl Config {
-    /// Read `resources/fmu.json` and the model file it names, both checked; with the GUID.
+    /// Read `resources/fmu.json` and the files it names, all checked; with the GUID.
     pub fn load(resources: &Path) -> CoreResult<(Config, String)> {
         let read = |name: &str| {
             let p = resources.join(name);
             std::fs::read_to_string(&p)
                 .map_err(|e| CoreError::invalid("resources", p.display(), format!("cannot be read ({e})")))
         };
-        let fmu_text = read(FMU_FILE)?;
-        let model = Config::model_name(&fmu_text)?;
-        Config::from_texts(&fmu_text, &read(&model)?)
+        Config::from_files(&read(FMU_FILE)?, &read)
     }
 
-    /// The model file that an `fmu.json` names (a plain file name in `resources/`).
-    pub fn model_name(fmu_text: &str) -> CoreResult<String> {
+    /// A file name of `fmu.json` (a plain name in `resources/`).
+    fn file_name(f: &crate::envelope::Fields<'_>, key: &str) -> CoreResult<String> {
+        let name = f.str(key)?;
+        if name.is_empty() || name.contains('/') || name.contains('\\') || name.starts_with('.') {
+            return Err(CoreError::invalid(format!("fmu.{key}"), name, "must be a file name in resources/"));
+        }
+        Ok(name.to_string())
+    }
+
+    /// The model of the text of `fmu.json`, reading the files it names with `read`; with the GUID.
+    pub fn from_files(fmu_text: &str, read: &dyn Fn(&str) -> CoreResult<String>) -> CoreResult<(Config, String)> {
         let v: serde_json::Value = serde_json::from_str(fmu_text)
             .map_err(|e| CoreError::invalid(FMU_FILE, "the file", format!("is not JSON ({e})")))?;
         let m = v.as_object().ok_or_else(|| CoreError::invalid(FMU_FILE, "the file", "is not an object"))?;
-        let model = crate::envelope::Fields::new(m, "fmu").str("model")?;
-        if model.is_empty() || model.contains('/') || model.contains('\\') || model.starts_with('.') {
-            return Err(CoreError::invalid("fmu.model", model, "must be a file name in resources/"));
-        }
-        Ok(model.to_string())
-    }
-
-    /// The model of the texts of `fmu.json` and of the model file it names, with the GUID.
-    pub fn from_texts(fmu_text: &str, model_text: &str) -> CoreResult<(Config, String)> {
-        let model = Config::model_name(fmu_text)?;
-        let v: serde_json::Value = serde_json::from_str(fmu_text).expect("parsed by model_name");
-        let m = v.as_object().expect("an object (model_name)");
         let f = crate::envelope::Fields::new(m, "fmu");
         for k in m.keys() {
-            if !["kind", "model", "clip_to_flow_range"].contains(&k.as_str()) {
+            if !["kind", "model", "clip_to_flow_range", "slave"].contains(&k.as_str()) {
                 return Err(CoreError::invalid("fmu", k, "is not a known entry"));
             }
         }
+        let model = Config::file_name(&f, "model")?;
+        let text = read(&model)?;
         let cfg = match f.str("kind")? {
             "controller" => {
-                let rig = RigFile::parse(model_text, &model)?;
+                let rig = RigFile::parse(&text, &model)?;
                 if !rig.piston_velocity {
                     return Err(CoreError::invalid(
                         "rig.sensors.piston_velocity",
                         false,
-                        "must be true: the plant's slave measures the piston velocity (docs/fmi.md)",
+                        "must be true: the slave measures the piston velocity (docs/fmi.md)",
                     ));
                 }
-                Config::Controller { rig, clip: f.bool("clip_to_flow_range")? }
+                let slave = if f.has("slave") {
+                    let name = Config::file_name(&f, "slave")?;
+                    let spec = PlantSpec::parse(&read(&name)?, &name)?;
+                    let period = 1.0 / rig.rate;
+                    match spec.drive {
+                        Drive::Slave { period_steps, .. }
+                            if (period_steps as f64 * spec.dt - period).abs() <= 1e-9 * period => {}
+                        _ => {
+                            return Err(CoreError::invalid(
+                                "slave.period",
+                                format!("{:?}", spec.drive),
+                                format!("must be the slave at the controller's period {period} s"),
+                            ))
+                        }
+                    }
+                    Some(spec)
+                } else {
+                    None
+                };
+                Config::Controller { rig, clip: f.bool("clip_to_flow_range")?, slave }
             }
-            "plant" => Config::Plant { spec: PlantSpec::parse(model_text, &model)? },
+            "plant" => Config::Plant { spec: PlantSpec::parse(&text, &model)? },
             other => return Err(CoreError::invalid("fmu.kind", other, "must be \"controller\" or \"plant\"")),
         };
-        let guid = guid(cfg.sha256(), fmu_text.as_bytes());
+        let guid = guid(&cfg.sha256(), fmu_text.as_bytes());
         Ok((cfg, guid))
     }
 
-    /// The model file's checksum.
-    pub fn sha256(&self) -> &str {
+    /// The checksums of the model files, one per line.
+    pub fn sha256(&self) -> String {
         match self {
-            Config::Controller { rig, .. } => &rig.sha256,
-            Config::Plant { spec } => &spec.sha256,
+            Config::Controller { rig, slave: None, .. } => rig.sha256.clone(),
+            Config::Controller { rig, slave: Some(s), .. } => format!("{}\n{}", rig.sha256, s.sha256),
+            Config::Plant { spec } => spec.sha256.clone(),
         }
     }
 
     /// The model's variables, in the order of `modelDescription.xml`.
     pub fn variables(&self) -> Vec<Var> {
         match self {
-            Config::Controller { rig, clip } => controller_vars(rig, *clip),
+            Config::Controller { rig, clip, slave } => controller_vars(rig, *clip, slave.is_some()),
             Config::Plant { spec } => plant_vars(spec),
         }
     }
@@ -224,7 +247,7 @@ impl Config {
     /// The model at its start, with the variables' start values.
     pub fn instantiate(&self) -> CoreResult<Model> {
         Ok(match self {
-            Config::Controller { rig, clip } => Model::Controller(Controller::new(rig, *clip)),
+            Config::Controller { rig, clip, slave } => Model::Controller(Controller::new(rig, *clip, slave.as_ref())?),
             Config::Plant { spec } => Model::Plant(PlantModel::new(spec)?),
         })
     }
@@ -240,33 +263,49 @@ pub fn guid(model_sha256: &str, fmu_json: &[u8]) -> String {
     format!("{{{}-{}-{}-{}-{}}}", &h[..8], &h[8..12], &h[12..16], &h[16..20], &h[20..32])
 }
 
-fn controller_vars(rig: &RigFile, clip: bool) -> Vec<Var> {
+fn controller_vars(rig: &RigFile, clip: bool, slave: bool) -> Vec<Var> {
     let mut v = Vec::new();
+    let mut input = |name: &str, vr: u32, unit: &'static str, desc: &str, start: f64| {
+        let mut x = var(name, vr, "input", "continuous", unit, desc);
+        x.start = Some(start);
+        v.push(x);
+    };
     for (i, name) in rig.names.iter().enumerate() {
         let (unit, desc) = signal_meta(name);
-        let mut x = var(name, i as u32, "input", "continuous", unit, &format!("measured {desc}"));
-        x.start = Some(0.0);
-        v.push(x);
+        input(name, i as u32, unit, &format!("measured {desc}"), 0.0);
     }
-    for (vr, name, desc) in [
-        (C_FLOW_LO, "flow_lo", "lowest flow the valve can deliver now (M14a; read with clip_to_flow_range)"),
-        (C_FLOW_HI, "flow_hi", "highest flow the valve can deliver now (M14a; read with clip_to_flow_range)"),
-    ] {
-        let mut x = var(name, vr, "input", "continuous", "m.sqrt(Pa)", desc);
-        x.start = Some(if vr == C_FLOW_LO { -1e300 } else { 1e300 });
-        v.push(x);
+    if slave {
+        // the slave's own signals at the actuator (noise-free, every step); flow range and
+        // delivered flow are the slave's (M14a, M36)
+        input("slave_spool", C_SLAVE_SPOOL, "m", "spool position x6 at the valve (the slave's)", 0.0);
+        input("slave_pressure", C_SLAVE_PRESSURE, "Pa", "load pressure P_L at the actuator (the slave's)", 0.0);
+        input("slave_piston_velocity", C_SLAVE_PV, "m/s", "piston velocity x3 - x4 (the slave's)", 0.0);
+    } else {
+        let lo = "lowest flow the valve can deliver now (M14a; read with clip_to_flow_range)";
+        input("flow_lo", C_FLOW_LO, "m.sqrt(Pa)", lo, -1e300);
+        let hi = "highest flow the valve can deliver now (M14a; read with clip_to_flow_range)";
+        input("flow_hi", C_FLOW_HI, "m.sqrt(Pa)", hi, 1e300);
+        if rig.valve_flow {
+            input("delivered_flow", C_DELIVERED, "m.sqrt(Pa)", "mean flow x6 w0 of the last period (M36)", 0.0);
+        }
     }
-    if rig.valve_flow {
-        let mut x = var(
-            "delivered_flow",
-            C_DELIVERED,
-            "input",
-            "continuous",
-            "m.sqrt(Pa)",
-            "mean flow x6 w0 of the last period (M36)",
-        );
-        x.start = Some(0.0);
-        v.push(x);
+    if slave {
+        v.push(var(
+            "valve_command",
+            C_VALVE,
+            "output",
+            "discrete",
+            "m",
+            "the slave's valve input u (M13), held over the step",
+        ));
+        v.push(var(
+            "tau_hat",
+            C_TAU_HAT,
+            "output",
+            "discrete",
+            "s",
+            "the slave's estimate of the valve time constant (M14)",
+        ));
     }
     v.push(var(
         "demand",
@@ -457,39 +496,56 @@ pub struct Controller {
     /// The state before the sample of the current point (taken again on a new input).
     before: ObserverMaster,
     evaluated: bool,
+    /// Whether the evaluation of the current point took a master sample.
+    sampled: bool,
     y: Vec<f64>,
     lo: f64,
     hi: f64,
     delivered: Option<f64>,
+    valve_flow: bool,
     clip: bool,
     rate: f64,
     demand: f64,
     demand_next: f64,
     u: f64,
+    /// With the slave inside (rust/valve_loop.rs): its state, measurements, the state after
+    /// the evaluated step and the valve input of it.
+    slave: Option<SlaveLoop>,
+    meas: SlaveMeasure,
+    next: Option<SlaveLoop>,
+    valve: f64,
 }
 
 impl Controller {
-    fn new(rig: &RigFile, clip: bool) -> Self {
-        Controller {
+    fn new(rig: &RigFile, clip: bool, slave: Option<&PlantSpec>) -> CoreResult<Self> {
+        Ok(Controller {
             master: rig.master.clone(),
             before: rig.master.clone(),
             evaluated: false,
+            sampled: false,
             y: vec![0.0; rig.names.len()],
             lo: -1e300,
             hi: 1e300,
-            delivered: rig.valve_flow.then_some(0.0),
+            delivered: (rig.valve_flow && slave.is_none()).then_some(0.0),
+            valve_flow: rig.valve_flow,
             clip,
             rate: rig.rate,
             demand: 0.0,
             demand_next: 0.0,
             u: 0.0,
-        }
+            slave: slave.map(SlaveLoop::new).transpose()?,
+            meas: SlaveMeasure::default(),
+            next: None,
+            valve: 0.0,
+        })
     }
 
-    /// Forget the sample of the current point (an input changed): back to the state before it.
+    /// Forget the evaluation of the current point (an input changed): back to the state before it.
     fn invalidate(&mut self) {
         if self.evaluated {
-            self.master.restore(&self.before);
+            if self.sampled {
+                self.master.restore(&self.before);
+            }
             self.evaluated = false;
         }
     }
@@ -499,11 +555,15 @@ impl Controller {
             return Err(format!("input {} must be finite, got {v}", self.name(vr)));
         }
         let m = self.y.len() as u32;
+        let slave = self.slave.is_some();
         match vr {
             _ if vr < m => self.y[vr as usize] = v,
-            C_FLOW_LO => self.lo = v,
-            C_FLOW_HI => self.hi = v,
+            C_FLOW_LO if !slave => self.lo = v,
+            C_FLOW_HI if !slave => self.hi = v,
             C_DELIVERED if self.delivered.is_some() => self.delivered = Some(v),
+            C_SLAVE_SPOOL if slave => self.meas.spool = v,
+            C_SLAVE_PRESSURE if slave => self.meas.pressure = v,
+            C_SLAVE_PV if slave => self.meas.piston_velocity = v,
             _ => return Err(format!("no Real input with value reference {vr}")),
         }
         self.invalidate();
@@ -515,22 +575,23 @@ impl Controller {
             C_FLOW_LO => "flow_lo".into(),
             C_FLOW_HI => "flow_hi".into(),
             C_DELIVERED => "delivered_flow".into(),
+            C_SLAVE_SPOOL => "slave_spool".into(),
+            C_SLAVE_PRESSURE => "slave_pressure".into(),
+            C_SLAVE_PV => "slave_piston_velocity".into(),
             _ => format!("with value reference {vr}"),
         }
     }
 
-    /// The sample of the current point, on the current inputs (once).
-    fn evaluate(&mut self) -> StepResult<()> {
-        if self.evaluated {
-            return Ok(());
-        }
-        if self.clip && self.lo > self.hi {
-            return Err(format!("flow_lo = {} is above flow_hi = {}", self.lo, self.hi));
+    /// The master's sample on the current inputs, with the flow range and delivered flow.
+    fn sample(&mut self, range: Option<(f64, f64)>, delivered: Option<f64>) -> StepResult<()> {
+        if let Some((lo, hi)) = range {
+            if lo > hi {
+                return Err(format!("flow_lo = {lo} is above flow_hi = {hi}"));
+            }
         }
         self.before.restore(&self.master);
         let prev = self.master.held();
-        let range = self.clip.then_some((self.lo, self.hi));
-        let u = self.master.step_in(&self.y, range, self.delivered).map_err(|e| e.to_string())?;
+        let u = self.master.step_in(&self.y, range, delivered).map_err(|e| e.to_string())?;
         // (M33) the ends of the slave's line: v_k to v_{k+1} (d >= 1), v_{k-1} to v_k (d = 0).
         (self.demand, self.demand_next) = if self.master.delay_samples() == 0 {
             (prev, self.master.held())
@@ -538,25 +599,61 @@ impl Controller {
             (self.master.held(), self.master.held_next())
         };
         self.u = u;
+        self.sampled = true;
+        Ok(())
+    }
+
+    /// What the current point computes, on the current inputs (once): the master's sample
+    /// (at every point without the slave; every N-th step with it) and the slave's step.
+    fn evaluate(&mut self) -> StepResult<()> {
+        if self.evaluated {
+            return Ok(());
+        }
+        self.sampled = false;
+        match self.slave {
+            None => self.sample(self.clip.then_some((self.lo, self.hi)), self.delivered)?,
+            Some(sl) => {
+                let mut ends = None;
+                if sl.due() {
+                    let range = self.clip.then(|| sl.flow_range(&self.meas));
+                    self.sample(range, self.valve_flow.then(|| sl.delivered()))?;
+                    ends = Some((self.demand, self.demand_next));
+                }
+                let (next, u) = sl.step(&self.meas, ends).map_err(|e| {
+                    if self.sampled {
+                        self.master.restore(&self.before);
+                    }
+                    e.to_string()
+                })?;
+                (self.next, self.valve) = (Some(next), u);
+            }
+        }
         self.evaluated = true;
         Ok(())
     }
 
     fn get_real(&mut self, vr: u32) -> StepResult<f64> {
         let m = self.y.len() as u32;
+        let slave = self.slave.is_some();
         Ok(match vr {
             _ if vr < m => self.y[vr as usize],
-            C_FLOW_LO => self.lo,
-            C_FLOW_HI => self.hi,
+            C_FLOW_LO if !slave => self.lo,
+            C_FLOW_HI if !slave => self.hi,
             C_DELIVERED if self.delivered.is_some() => self.delivered.unwrap_or(0.0),
-            C_DEMAND | C_DEMAND_NEXT | C_U_MASTER => {
+            C_SLAVE_SPOOL if slave => self.meas.spool,
+            C_SLAVE_PRESSURE if slave => self.meas.pressure,
+            C_SLAVE_PV if slave => self.meas.piston_velocity,
+            C_DEMAND | C_DEMAND_NEXT | C_U_MASTER | C_VALVE => {
                 self.evaluate()?;
                 match vr {
                     C_DEMAND => self.demand,
                     C_DEMAND_NEXT => self.demand_next,
-                    _ => self.u,
+                    C_U_MASTER => self.u,
+                    _ if slave => self.valve,
+                    _ => return Err(format!("no Real variable with value reference {vr}")),
                 }
             }
+            C_TAU_HAT if slave => self.slave.map_or(f64::NAN, |s| s.tau_hat()),
             _ if (C_X_HAT..C_X_HAT + N_STATES as u32).contains(&vr) => {
                 self.evaluate()?;
                 self.master.x_hat()[(vr - C_X_HAT) as usize]
@@ -566,16 +663,19 @@ impl Controller {
     }
 
     fn do_step(&mut self, h: f64) -> StepResult<()> {
-        let period = 1.0 / self.rate;
+        let (period, what) = match &self.slave {
+            Some(s) => (s.dt(), "the slave's step dt"),
+            None => (1.0 / self.rate, "the controller's sample period"),
+        };
         let m = (h / period).round();
         if !(m >= 1.0 && (h - m * period).abs() <= 1e-9 * h.max(period)) {
-            return Err(format!(
-                "the communication step {h} s is not a whole multiple of the controller's sample period {period} s (rate {} Hz)",
-                self.rate
-            ));
+            return Err(format!("the communication step {h} s is not a whole multiple of {what} {period} s"));
         }
         for _ in 0..m as u64 {
             self.evaluate()?;
+            if self.slave.is_some() {
+                self.slave = self.next.take();
+            }
             self.evaluated = false;
         }
         Ok(())

@@ -58,6 +58,7 @@ pub mod sensors;
 pub mod sim;
 pub mod slave;
 pub mod step;
+pub mod valve_loop;
 
 #[cfg(all(test, feature = "sim"))]
 mod reference;

@@ -300,8 +300,8 @@ impl Plant {
 }
 
 /// The format name and newest version of a plant file (python/suspension/fmi/files.py).
-pub const FORMAT: &str = "suspension-plant";
-pub const FORMAT_VERSION: u64 = 1;
+pub const PLANT_FORMAT: &str = "suspension-plant";
+pub const PLANT_FORMAT_VERSION: u64 = 1;
 
 /// A plant read from its file: the car, the actuator, what drives the valve and dt.
 #[derive(Clone, Debug, PartialEq)]
@@ -327,7 +327,7 @@ pub fn whole_steps(name: &str, period: f64, dt: f64) -> CoreResult<usize> {
 impl PlantSpec {
     /// Read and check the JSON text of a plant file; `source` names it in errors.
     pub fn parse(text: &str, source: &str) -> CoreResult<PlantSpec> {
-        let env = open(text, FORMAT, FORMAT_VERSION, "plant", source)?;
+        let env = open(text, PLANT_FORMAT, PLANT_FORMAT_VERSION, "plant", source)?;
         let f = Fields::new(&env.content, "plant");
         let (c, a) = (f.object("car")?, f.object("actuator")?);
         let car = Car {

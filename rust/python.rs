@@ -577,13 +577,20 @@ fn iso8608_profile<'py>(
 /// ("Real" or "Boolean"), causality, variability, start (None for outputs), unit, description.
 type FmuVar = (String, u32, &'static str, &'static str, &'static str, Option<f64>, &'static str, String);
 
-/// The GUID and the variables of the FMU of these `fmu.json` and model-file texts,
-/// both checked as the FMU's binary checks them (rust/fmu.rs).
+/// The GUID and the variables of the FMU of this `fmu.json` text and the texts of the files
+/// it names (`files`: name to text), all checked as the FMU's binary checks them (rust/fmu.rs).
 #[pyfunction]
-fn fmu_description(py: Python<'_>, fmu_json: &str, model_text: &str) -> PyResult<(String, Vec<FmuVar>)> {
-    let (fmu_json, model_text) = (fmu_json.to_owned(), model_text.to_owned());
+fn fmu_description(
+    py: Python<'_>,
+    fmu_json: &str,
+    files: std::collections::HashMap<String, String>,
+) -> PyResult<(String, Vec<FmuVar>)> {
+    let fmu_json = fmu_json.to_owned();
     detached(py, move || {
-        let (cfg, guid) = crate::fmu::Config::from_texts(&fmu_json, &model_text)?;
+        let read = |name: &str| {
+            files.get(name).cloned().ok_or_else(|| CoreError::invalid("files", name, "is not among the FMU's files"))
+        };
+        let (cfg, guid) = crate::fmu::Config::from_files(&fmu_json, &read)?;
         let vars = cfg
             .variables()
             .into_iter()

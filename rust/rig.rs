@@ -7,9 +7,9 @@ use crate::envelope::{open, Fields};
 use crate::error::{CoreError, CoreResult};
 use crate::estimator::{ObserverMaster, ObserverSpec};
 
-/// The format name and the newest version read (`rig.FORMAT`, `rig.FORMAT_VERSION`).
-pub const FORMAT: &str = "suspension-rig";
-pub const FORMAT_VERSION: u64 = 1;
+/// The format name and the newest version read (Python's `rig.FORMAT`, `rig.FORMAT_VERSION`).
+pub const RIG_FORMAT: &str = "suspension-rig";
+pub const RIG_FORMAT_VERSION: u64 = 1;
 
 /// The signal names of `suspension.sensors.SIGNALS` (the codes of `sensing::Signal::from_code`).
 pub const SIGNAL_NAMES: [&str; 5] = ["deflection", "body_acc", "wheel_acc", "pressure", "spool"];
@@ -35,7 +35,7 @@ pub struct RigFile {
 impl RigFile {
     /// Read and check the JSON text of a rig controller file; `source` names it in errors.
     pub fn parse(text: &str, source: &str) -> CoreResult<RigFile> {
-        let env = open(text, FORMAT, FORMAT_VERSION, "rig", source)?;
+        let env = open(text, RIG_FORMAT, RIG_FORMAT_VERSION, "rig", source)?;
         let f = Fields::new(&env.content, "rig");
         let s = f.object("sensors")?;
         let names = s.strs("signals")?;

@@ -296,6 +296,8 @@ def test_cli_exports_and_refuses_bad_input(tmp_path, capsys):
     rig.save(tmp_path / "rig.json")
     assert main(["export", "controller", "--rig", str(tmp_path / "rig.json"), "--out", str(tmp_path / "c.fmu")]) == 0
     assert main(["export", "library", "--out", str(tmp_path / "lib")]) == 0
+    assert main(["export", "controller", "--slave", "--out", str(tmp_path / "cs.fmu"), "--quiet"]) == 0
+    assert validate_fmu(str(tmp_path / "cs.fmu")) == []
     assert (tmp_path / "lib" / "libsuspension.so").is_file() and (tmp_path / "lib" / "suspension.h").is_file()
     capsys.readouterr()
     assert (
@@ -369,3 +371,39 @@ def test_the_c_library_plant_is_simulate_bit_for_bit(tmp_path, road):
     assert "road_velocity" in lib.susp_last_error().decode()
     assert lib.susp_plant_set_inputs(p, None) == -1
     lib.susp_plant_free(p)
+
+
+def test_controller_fmu_with_the_slave_inside_drives_a_valve_plant_like_simulate(tmp_path, road):
+    """controller.fmu with the slave inside (at dt) and plant.fmu driven by its valve command reproduce
+    simulate(sensors=...) to rounding: the slave reads P_L (x5 = eta P_L is formed again) and the plant
+    forms u - x6 from the command, each one rounding away from the core's loop (docs/fmi.md sec. 4)."""
+    n, every = 20000, 10
+    rig = _rig(False)
+    slave = MasterSlave(DESIGN)
+    ref = simulate(
+        controller=slave, road=roads.profile(road[: n + 1], DT), t_end=n * DT, dt=DT, delay=DESIGN.delay, sensors=rig
+    )
+    plant = Opened(export_plant(tmp_path / "valve.fmu", drive="valve"), tmp_path).start()
+    ctrl = Opened(export_controller(rig, tmp_path / "controller.fmu", slave=slave), tmp_path).start()
+    assert ctrl.md.defaultExperiment.stepSize == str(DT) or float(ctrl.md.defaultExperiment.stepSize) == DT
+    noise = sensor_noise(rig.sensors, 0, 0)
+    signals = list(rig.sensors.signals)
+    x1 = np.empty(n + 1)
+    for k in range(n):
+        plant.set(road_height=road[k], road_velocity=(road[k + 1] - road[k]) / DT)
+        y = plant.get(*signals, "spool", "pressure", "piston_velocity")
+        if k % every == 0:
+            nz = noise.next()
+            ctrl.set(**{s: y[j] + nz[j] for j, s in enumerate(signals)})
+        ctrl.set(slave_spool=y[-3], slave_pressure=y[-2], slave_piston_velocity=y[-1])
+        (u,) = ctrl.get("valve_command")
+        plant.set(valve_command=u)
+        x1[k] = y[0]
+        ctrl.fmu.doStep(k * DT, DT)
+        plant.fmu.doStep(k * DT, DT)
+    x1[n] = plant.get("x1")[0]
+    scale = np.abs(ref.states[:, 0]).max()
+    assert np.abs(x1 - ref.states[:, 0]).max() <= 1e-10 * scale  # 7e-15 seen (2026-12-25)
+    with pytest.raises(FMICallException):
+        ctrl.fmu.doStep(n * DT, 1.5 * DT)  # not a whole number of the slave's dt
+    assert any("slave's step dt" in m for _, m in ctrl.log)

@@ -48,12 +48,20 @@ def _export_args(p: argparse.ArgumentParser) -> None:
         help="controller: start with clip_to_flow_range off (the held demand is not clipped to the valve's range)",
     )
     p.add_argument(
+        "--slave",
+        action="store_true",
+        help="controller: the adaptive slave inside (steps at --dt, reads the valve's spool, pressure and piston "
+        "velocity, gives the valve command; for a plant driven by the valve input)",
+    )
+    p.add_argument(
         "--drive",
         choices=("slave", "valve", "passive"),
         default="slave",
         help="plant: what drives the valve (default slave: the adaptive slave tracks the demand)",
     )
-    p.add_argument("--dt", type=pos_float, default=defaults.DT, metavar="S", help="plant: internal RK4 step [s]")
+    p.add_argument(
+        "--dt", type=pos_float, default=defaults.DT, metavar="S", help="plant: internal RK4 step; --slave: its step [s]"
+    )
     p.add_argument(
         "--period",
         type=pos_float,
@@ -68,8 +76,10 @@ def _export_run(args: argparse.Namespace) -> int:
     from ..fmi import export_controller, export_library, export_plant
 
     say = stage(args)
-    if args.what != "controller" and (args.rig or args.sensors or args.rate):
-        raise UsageError(f"{PROG} export {args.what}: error: --rig, --sensors and --rate apply to the controller")
+    if args.what != "controller" and (args.rig or args.sensors or args.rate or args.slave):
+        raise UsageError(
+            f"{PROG} export {args.what}: error: --rig, --sensors, --rate and --slave apply to the controller"
+        )
     if args.what == "library":
         lib, hdr = export_library(args.out)
         print(f"wrote {lib} and {hdr}")
@@ -94,7 +104,15 @@ def _export_run(args: argparse.Namespace) -> int:
         names = DEFAULT_SIGNALS if args.sensors is None else tuple(s for s in args.sensors.split(",") if s)
         sensors = Sensors(names, rate=args.rate or defaults.SENSOR_RATE)
         say(f"designing the filter of {', '.join(names)} over the mass box")
-    path = export_controller(controller, args.out, sensors=sensors, clip_to_flow_range=args.clip)
+    slave = None
+    if args.slave:
+        from ..controllers import MasterSlave
+
+        # a design's own slave law (authority-aware for a tuned one); a rig file's: the authority-aware law
+        slave = MasterSlave(controller) if sensors is not None else MasterSlave(controller.K, authority=True)
+    path = export_controller(
+        controller, args.out, sensors=sensors, clip_to_flow_range=args.clip, slave=slave, dt=args.dt
+    )
     print(f"wrote {path}")
     return exits.OK
 

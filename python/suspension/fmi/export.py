@@ -73,8 +73,7 @@ def _write_fmu(
     model_id: str,
     model_name: str,
     fmu_text: str,
-    model_file: str,
-    model_text: str,
+    files: dict[str, str],
     description: str,
     step: float,
     stop: float,
@@ -84,7 +83,7 @@ def _write_fmu(
     if not str(path).endswith(".fmu"):
         raise ValueError(f"out must name a .fmu file, got {out!r}")
     binary = library_path()
-    guid, variables = _core.fmu_description(fmu_text, model_text)
+    guid, variables = _core.fmu_description(fmu_text, files)
     xml = model_description(
         model_name=model_name,
         model_identifier=model_id,
@@ -101,10 +100,38 @@ def _write_fmu(
             z.writestr("modelDescription.xml", xml)
             z.write(binary, f"binaries/linux64/{model_id}.so")
             z.writestr("resources/fmu.json", fmu_text)
-            z.writestr(f"resources/{model_file}", model_text)
+            for name, text in files.items():
+                z.writestr(f"resources/{name}", text)
 
     write_atomic(path, write, "FMU")
     return Path(path)
+
+
+def _certificate(design: Any, rig: RigController) -> tuple[str, dict[str, str]]:
+    """What the description says of the certificate, and the annotations' facts."""
+    notes = {
+        "signals": ",".join(rig.sensors.signals),
+        "rate_hz": repr(rig.sensors.rate),
+        "delay_s": repr(rig.delay),
+        "gain_K": ",".join(repr(float(k)) for k in rig.K),
+    }
+    if design is None:
+        return "no certificate recorded (a RigController built from a gain)", notes
+    notes.update(
+        gamma=repr(float(design.gamma)),
+        certificate=str(bool(design.certificate)),
+        mass_box=repr(tuple(design.vertices)),
+        method=str(design.method),
+    )
+    if design.verification is not None:
+        notes["verification"] = design.verification.summary()
+    if not design.certificate:
+        return "design NOT certified (tuned or unverified)", notes
+    return (
+        f"H-inf level gamma = {float(design.gamma):.6g} certified for delays up to {design.delay * 1e3:g} ms "
+        f"over the mass box {tuple(design.vertices)}",
+        notes,
+    )
 
 
 def export_controller(
@@ -113,10 +140,12 @@ def export_controller(
     *,
     sensors: Sensors | None = None,
     clip_to_flow_range: bool = True,
+    slave: MasterSlave | None = None,
+    dt: float = defaults.DT,
     car: QuarterCar = QuarterCar(),
     actuator: HydraulicActuator = HydraulicActuator(),
 ) -> Path:
-    """Write the observer-based master as ``controller.fmu`` (FMI 2.0 co-simulation).
+    """Write the observer-based master (and, optionally, the slave) as ``controller.fmu`` (FMI 2.0).
 
     Parameters
     ----------
@@ -127,12 +156,19 @@ def export_controller(
         The ``.fmu`` file (written atomically).
     sensors : Sensors, optional
         With a design: the sensor set (default ``Sensors()``). Its ``piston_velocity`` must be
-        True: the plant's slave measures the piston velocity (docs/fmi.md sec. 4).
+        True: the slave measures the piston velocity (docs/fmi.md sec. 2).
     clip_to_flow_range : bool
         Start value of the FMU's parameter of that name: the held demand is clipped to the
-        inputs ``flow_lo``, ``flow_hi`` (M35), as the loop with the authority-aware slave does.
+        valve's flow range (M35), as the loop with the authority-aware slave does.
+    slave : MasterSlave, optional
+        The adaptive slave inside the controller (rust/valve_loop.rs): the FMU then steps at dt,
+        takes the slave's spool, pressure and piston velocity and gives the valve command, for a
+        host whose plant takes the valve input. None: the master alone, whose demand the plant's
+        slave tracks (``export_plant(drive="slave")``).
+    dt : float
+        With the slave: its step [s]; the controller period must be a whole number of it.
     car, actuator : QuarterCar, HydraulicActuator
-        With a design: the nominal plant of the filter.
+        With a design: the nominal plant of the filter; with the slave: its actuator.
 
     Returns
     -------
@@ -143,7 +179,8 @@ def export_controller(
     ------
     ValueError
         For a controller that is neither, sensors given with a RigController, sensors without
-        the piston velocity, or an output path that cannot be written.
+        the piston velocity, a period that is not a whole number of dt, or an output path that
+        cannot be written.
     FileNotFoundError
         If the installation has no binary (:func:`library_path`).
     """
@@ -159,52 +196,27 @@ def export_controller(
         raise ValueError(f"controller must be a RigController or a MasterDesign, got {type(controller).__name__}")
     if not rig.sensors.piston_velocity:
         raise ValueError(
-            "sensors.piston_velocity must be True for an FMU: the plant's slave measures the piston velocity "
-            "(docs/fmi.md sec. 4)"
+            "sensors.piston_velocity must be True for an FMU: the slave measures the piston velocity "
+            "(docs/fmi.md sec. 2)"
         )
     if not isinstance(clip_to_flow_range, bool):
         raise ValueError(f"clip_to_flow_range must be True or False, got {clip_to_flow_range!r}")
-    model_text = rig.to_json() + "\n"
-    fmu_text = fmu_json("controller", "rig.json", clip_to_flow_range)
+    if slave is not None and not isinstance(slave, MasterSlave):
+        raise ValueError(f"slave must be a MasterSlave, got {type(slave).__name__}")
+    files = {"rig.json": rig.to_json() + "\n"}
+    if slave is not None:
+        check_positive("dt", dt)
+        files["slave.json"] = plant_json(car, actuator, "slave", slave, dt, rig.sensors.period)
+    fmu_text = fmu_json("controller", "rig.json", clip_to_flow_range, "slave.json" if slave is not None else None)
     design = controller if not isinstance(controller, RigController) else None
-    notes = {
-        "signals": ",".join(rig.sensors.signals),
-        "rate_hz": repr(rig.sensors.rate),
-        "delay_s": repr(rig.delay),
-        "gain_K": ",".join(repr(float(k)) for k in rig.K),
-    }
-    cert = "no certificate recorded (a RigController built from a gain)"
-    if design is not None:
-        notes.update(
-            gamma=repr(float(design.gamma)),
-            certificate=str(bool(design.certificate)),
-            mass_box=repr(tuple(design.vertices)),
-            method=str(design.method),
-        )
-        if design.verification is not None:
-            notes["verification"] = design.verification.summary()
-        cert = (
-            f"H-inf level gamma = {float(design.gamma):.6g} certified for delays up to {design.delay * 1e3:g} ms "
-            f"over the mass box {tuple(design.vertices)}"
-            if design.certificate
-            else "design NOT certified (tuned or unverified)"
-        )
+    cert, notes = _certificate(design, rig)
+    inside = "; with the adaptive slave (M10-M14) inside at dt = %g s" % dt if slave is not None else ""
     desc = (
         f"suspension observer-based master (Kalman filter M25, u = K x_hat M28, delay {rig.delay * 1e3:g} ms) "
-        f"on {', '.join(rig.sensors.signals)} at {rig.sensors.rate:g} Hz; {cert}."
+        f"on {', '.join(rig.sensors.signals)} at {rig.sensors.rate:g} Hz{inside}; {cert}."
     )
-    return _write_fmu(
-        out,
-        CONTROLLER_ID,
-        "suspension controller",
-        fmu_text,
-        "rig.json",
-        model_text,
-        desc,
-        rig.sensors.period,
-        10.0,
-        notes,
-    )
+    step = dt if slave is not None else rig.sensors.period
+    return _write_fmu(out, CONTROLLER_ID, "suspension controller", fmu_text, files, desc, step, 10.0, notes)
 
 
 def export_plant(
@@ -265,17 +277,9 @@ def export_plant(
         f"suspension quarter car with the electro-hydraulic actuator (docs/model.md M1-M6), RK4 at dt = {dt:g} s; "
         f"valve driven by {'the adaptive slave (M10-M14)' if drive == 'slave' else drive}."
     )
+    step = period if drive == "slave" else dt
     return _write_fmu(
-        out,
-        PLANT_ID,
-        "suspension plant",
-        fmu_text,
-        "plant.json",
-        text,
-        desc,
-        period if drive == "slave" else dt,
-        10.0,
-        {"drive": drive},
+        out, PLANT_ID, "suspension plant", fmu_text, {"plant.json": text}, desc, step, 10.0, {"drive": drive}
     )
 
 

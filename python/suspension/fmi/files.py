@@ -83,7 +83,7 @@ def plant_json(
     return json.dumps(env, indent=1, allow_nan=False) + "\n"
 
 
-def fmu_json(kind: str, model: str, clip_to_flow_range: bool | None = None) -> str:
+def fmu_json(kind: str, model: str, clip_to_flow_range: bool | None = None, slave: str | None = None) -> str:
     """The text of ``resources/fmu.json``.
 
     Parameters
@@ -94,6 +94,8 @@ def fmu_json(kind: str, model: str, clip_to_flow_range: bool | None = None) -> s
         The model file's name in ``resources/``.
     clip_to_flow_range : bool, optional
         Controller only: the start value of its parameter of that name (M35).
+    slave : str, optional
+        Controller only: the plant file (drive ``slave``) of the slave inside the controller.
 
     Returns
     -------
@@ -102,4 +104,6 @@ def fmu_json(kind: str, model: str, clip_to_flow_range: bool | None = None) -> s
     d: dict[str, Any] = {"kind": kind, "model": model}
     if clip_to_flow_range is not None:
         d["clip_to_flow_range"] = bool(clip_to_flow_range)
+    if slave is not None:
+        d["slave"] = slave
     return json.dumps(d, indent=1, sort_keys=True) + "\n"
