@@ -21,8 +21,9 @@ use crate::envelope::{open, Fields};
 use crate::error::{positive, CoreError, CoreResult};
 use crate::limits::DIVERGENCE_BOUND;
 use crate::params::{Actuator, Car, SlaveParams};
-use crate::slave::{adapt, flow_range, law};
+use crate::slave::flow_range;
 use crate::step::{advance, start, Coef, Start};
+use crate::valve_loop::SlaveLoop;
 
 /// What drives the valve of a [`Plant`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -88,18 +89,13 @@ pub struct Plant {
     c: Coef<f64>,
     x: [f64; 6],
     x0: [f64; 6],
-    tau_hat: f64,
     /// Internal steps since the start, and the time t = steps·dt [s].
     steps: u64,
     inputs: PlantInputs,
     u_last: f64,
-    /// The slave's reference line of the current period (M33) and its step count.
-    base: f64,
-    slope: f64,
-    since: usize,
-    /// Σ x6·w0 over the current period, and the mean of the last full one (M36).
-    vsum: f64,
-    delivered: f64,
+    /// The slave (rust/valve_loop.rs: its line, τ̂ and delivered flow), at its start for reset.
+    slave: Option<SlaveLoop>,
+    slave0: Option<SlaveLoop>,
 }
 
 impl Plant {
@@ -116,7 +112,7 @@ impl Plant {
                 if period_steps == 0 {
                     return Err(CoreError::invalid("period_steps", 0, "must be >= 1"));
                 }
-                Some(params.validated()?)
+                Some((params.validated()?, period_steps))
             }
             _ => None,
         };
@@ -126,8 +122,8 @@ impl Plant {
             x0[4] = 0.0;
             x0[5] = 0.0;
         }
-        let c = Coef::new(&car, &act, slave.as_ref(), passive, dt);
-        let tau_hat = slave.map_or(f64::NAN, |p| p.tau_hat0);
+        let c = Coef::new(&car, &act, slave.as_ref().map(|s| &s.0), passive, dt);
+        let slave0 = slave.map(|(params, n)| SlaveLoop::of(c, params, &act, dt, n));
         let mut p = Plant {
             car,
             act,
@@ -136,15 +132,11 @@ impl Plant {
             c,
             x: x0,
             x0,
-            tau_hat,
             steps: 0,
             inputs: PlantInputs::default(),
             u_last: 0.0,
-            base: 0.0,
-            slope: 0.0,
-            since: 0,
-            vsum: 0.0,
-            delivered: 0.0,
+            slave: slave0,
+            slave0,
         };
         p.reset();
         Ok(p)
@@ -153,13 +145,9 @@ impl Plant {
     /// Back to the initial state at t = 0 (the inputs are kept).
     pub fn reset(&mut self) {
         self.x = self.x0;
-        self.tau_hat = match self.drive {
-            Drive::Slave { params, .. } => params.tau_hat0,
-            _ => f64::NAN,
-        };
+        self.slave = self.slave0;
         self.steps = 0;
         self.u_last = 0.0;
-        (self.base, self.slope, self.since, self.vsum, self.delivered) = (0.0, 0.0, 0, 0.0, 0.0);
     }
 
     /// The internal step dt [s].
@@ -216,10 +204,10 @@ impl Plant {
             load_pressure: x[4] / self.act.eta,
             force: self.act.force(x[4]),
             valve_input: self.u_last,
-            tau_hat: self.tau_hat,
+            tau_hat: self.slave.map_or(f64::NAN, |s| s.tau_hat()),
             flow_lo: lo,
             flow_hi: hi,
-            delivered_flow: self.delivered,
+            delivered_flow: self.slave.map_or(0.0, |s| s.delivered()),
         }
     }
 
@@ -246,33 +234,18 @@ impl Plant {
     /// One internal step: the sequence of `sim.rs` `steps` for one k.
     fn step(&mut self) -> CoreResult<()> {
         let (c, x, xrd) = (&self.c, self.x, self.inputs.road_velocity);
-        // SAFETY (every `unsafe` below): f64 arithmetic.
+        // SAFETY (both): f64 arithmetic.
         let st = unsafe { start::<f64, false>(c, &x, xrd) };
-        let (u, du, tau_hat_dot) = match self.drive {
-            Drive::Passive => (0.0, 0.0 - x[5], 0.0),
-            Drive::Valve => {
-                let u = self.inputs.valve_command;
-                (u, u - x[5], 0.0)
+        let mut next = None;
+        let (u, du) = match (self.drive, &self.slave) {
+            (Drive::Slave { .. }, Some(sl)) => {
+                let ends = sl.due().then_some((self.inputs.demand, self.inputs.demand_next));
+                let (s, o) = sl.step_state(&x, &st, ends);
+                next = Some(s);
+                (o.u, o.du)
             }
-            Drive::Slave { params, period_steps } => {
-                if self.steps.is_multiple_of(period_steps as u64) {
-                    // (M33) a sample: the line from v_k to v_{k+1} over the period,
-                    // 1/h formed as the core forms it (rust/sensing.rs).
-                    let inv_h = 1.0 / (period_steps as f64 * self.dt);
-                    self.base = self.inputs.demand;
-                    self.slope = (self.inputs.demand_next - self.base) * inv_h;
-                    self.since = 0;
-                }
-                self.vsum = x[5].mul_add(st.stage.w0, self.vsum);
-                let ud = self.base + self.slope * (self.since as f64 * self.dt);
-                self.since += 1;
-                let o = if params.authority {
-                    unsafe { law::<f64, true>(c, &x, &st, ud, self.slope, self.tau_hat) }
-                } else {
-                    unsafe { law::<f64, false>(c, &x, &st, ud, self.slope, self.tau_hat) }
-                };
-                (o.u, o.du, o.tau_hat_dot)
-            }
+            (Drive::Valve, _) => (self.inputs.valve_command, self.inputs.valve_command - x[5]),
+            _ => (0.0, 0.0 - x[5]),
         };
         let (xn, _) = unsafe { advance::<f64, false>(c, &x, &st, du, xrd, xrd) };
         if !xn.iter().all(|v| v.abs() < DIVERGENCE_BOUND) {
@@ -283,18 +256,11 @@ impl Plant {
             ));
         }
         self.x = xn;
-        if matches!(self.drive, Drive::Slave { .. }) {
-            self.tau_hat = unsafe { adapt(c, self.tau_hat, tau_hat_dot) };
+        if next.is_some() {
+            self.slave = next;
         }
         self.u_last = u;
         self.steps += 1;
-        if let Drive::Slave { period_steps, .. } = self.drive {
-            if self.steps.is_multiple_of(period_steps as u64) {
-                // (M36) the mean flow of the period that ends now, read at its sample.
-                self.delivered = self.vsum * (1.0 / period_steps as f64);
-                self.vsum = 0.0;
-            }
-        }
         Ok(())
     }
 }
