@@ -3,7 +3,9 @@
 For each tp: the least Wk RMS over the passive car's that any full-state controller with a road
 preview of tp can reach on ISO C at 20 m/s at the comfort design's 3 sigma bounds (deflection
 <= zmax, tire load <= 0.24 static, force <= 2400 N), at the nominal car, without and with the
-5 ms input delay (``analysis.preview_bound``).
+5 ms input delay (``analysis.preview_bound``); and the comfort design's K (5 ms delay) with the
+best preview feedforward at the same bounds (``analysis.preview_feedforward``), a linear figure of
+the sampled loop.
 
 Usage: ``python benches/preview_bound.py [--plot results/preview_bound.png]``.
 """
@@ -15,7 +17,8 @@ import time
 
 import numpy as np
 
-from suspension.analysis import preview_bound
+from suspension.analysis import preview_bound, preview_feedforward
+from suspension.synthesis import comfort_design
 
 TPS = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
 
@@ -25,15 +28,16 @@ def main() -> None:
     ap.add_argument("--plot", default=None, metavar="PNG", help="write the curve as a figure")
     args = ap.parse_args()
     rows = []
-    print(
-        f"{'tp [s]':>7} {'bound, no delay':>16} {'bound, 5 ms delay':>18} {'3 sigma x1, tire, F / bounds':>30} {'s':>6}"
-    )
+    design = comfort_design()
+    head = f"{'tp [s]':>7} {'bound, no delay':>16} {'bound, 5 ms':>12} {'comfort K + F':>14}"
+    print(head + f" {'3 sigma x1, tire, F / bounds (bound)':>38} {'s':>6}")
     for tp in TPS:
         t0 = time.perf_counter()
         b0, b5 = preview_bound(tp), preview_bound(tp, delay=0.005)
+        ff = preview_feedforward(design, tp).ratio if tp > 0 else preview_feedforward(design, 0.001).feedback_ratio
         c = " ".join(f"{r:.3f}" for r in b0.constraint_ratios)
-        print(f"{tp:7.3f} {b0.ratio:16.4f} {b5.ratio:18.4f} {c:>30} {time.perf_counter() - t0:6.2f}")
-        rows.append((tp, b0.ratio, b5.ratio))
+        print(f"{tp:7.3f} {b0.ratio:16.4f} {b5.ratio:12.4f} {ff:14.4f} {c:>38} {time.perf_counter() - t0:6.2f}")
+        rows.append((tp, b0.ratio, b5.ratio, ff))
     if args.plot:
         import matplotlib
 
@@ -44,7 +48,7 @@ def main() -> None:
         fig, ax = plt.subplots(figsize=(6, 4))
         ax.plot(r[:, 0], r[:, 1], "o-", label="LQ preview bound, no delay")
         ax.plot(r[:, 0], r[:, 2], "s--", label="LQ preview bound, 5 ms delay")
-        ax.axhline(0.53, color="grey", lw=0.8, ls=":", label="comfort design (feedback, 5 ms), 0.53")
+        ax.plot(r[:, 0], r[:, 3], "^-", label="comfort design's K + best preview gains (5 ms)")
         ax.set_xlabel("preview time tp [s]")
         ax.set_ylabel("Wk RMS / passive car [-]")
         ax.set_title("ISO C at 20 m/s, nominal car, comfort design's 3 sigma bounds")

@@ -84,3 +84,36 @@ def test_bad_arguments_name_the_parameter(kw):
     name = next(k for k in kw if k != "tp") if len(kw) > 1 else "tp"
     with pytest.raises(ValueError, match=name):
         preview_bound(**kw)
+
+
+def test_feedforward_rows_give_the_lyapunov_figures_and_tomizukas_gains():
+    """For the LQ's own K, the F that minimises the same weighted cost through feedforward_rows
+    (a least-squares problem) is Tomizuka's F, and sigma^2 |a + H F|^2 is the Lyapunov figure."""
+    from suspension.analysis.feedforward import feedforward_rows
+
+    m = preview_model(delay=0.002)
+    N, rho = 8, 1e-8
+    lq = preview_lq(m, W, N, rho)
+    a, H = feedforward_rows(m, lq.K, N)
+    wts = np.concatenate([W, [rho]])
+    A = np.vstack([np.sqrt(w) * Hi for w, Hi in zip(wts, H)])
+    b = -np.concatenate([np.sqrt(w) * ai for w, ai in zip(wts, a)])
+    F = np.linalg.lstsq(A, b, rcond=None)[0]
+    np.testing.assert_allclose(F, lq.F, rtol=1e-6, atol=1e-9 * np.abs(lq.F).max())
+    rms, v_rms = closed_loop_rms(m, lq.K, F)
+    got = np.sqrt(m.sigma2 * np.array([np.sum((ai + Hi @ F) ** 2) for ai, Hi in zip(a, H)]))
+    np.testing.assert_allclose(got, np.concatenate([rms, [v_rms]]), rtol=1e-8)
+
+
+def test_preview_feedforward_of_the_comfort_design_meets_the_bounds_and_helps():
+    from suspension.analysis.feedforward import preview_feedforward
+    from suspension.synthesis import comfort_design
+
+    r = preview_feedforward(comfort_design(), 0.1)
+    assert np.all(r.constraint_ratios <= 1.0 + 1e-4), r.constraint_ratios
+    assert r.ratio < r.feedback_ratio - 0.01
+    assert r.ratio >= preview_bound(0.1, delay=0.005).ratio - 1e-6  # a fixed K cannot beat the bound
+    with pytest.raises(ValueError, match="tp"):
+        preview_feedforward(comfort_design(), 0.0)
+    with pytest.raises(ValueError, match="K"):
+        preview_feedforward([1.0, 2.0], 0.05)

@@ -26,7 +26,9 @@ the delayed closed loop is dx/dt = A x + B K x(t - tau) + B1 w, w = dxr/dt.
   loop of plant, filter and delayed held master: :func:`verify_sampled` (spectral radius, swept
   gain, Wk RMS with sensor noise over the mass box), :func:`loop_decay`, :func:`box_filter`;
 * :mod:`.preview` -- :func:`preview_bound`: the LQ optimum with a road preview of tp at given 3 sigma
-  bounds (Tomizuka's preview gains; docs/preview.md).
+  bounds (Tomizuka's preview gains; docs/preview.md);
+* :mod:`.feedforward` -- :func:`preview_feedforward`: the best preview gains for a fixed feedback K at
+  those bounds (a convex problem in the gains).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ from .frequency import (
 from .iso_spectra import RoadSpectrum, gd_n0, road_velocity_psd, wk_magnitude
 from .margins import delay_margin, delay_margin_dde
 from .model import LinearModel, linear_model, vertex_models
+from .feedforward import PreviewFeedforward, preview_feedforward
 from .preview import PreviewBound, preview_bound
 from .response import (
     OUTPUTS,
@@ -88,6 +91,8 @@ from .verify import VerificationReport, verify
 __all__ = [
     "PreviewBound",
     "preview_bound",
+    "PreviewFeedforward",
+    "preview_feedforward",
     "LinearModel",
     "linear_model",
     "vertex_models",

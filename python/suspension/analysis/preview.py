@@ -45,6 +45,7 @@ __all__ = [
     "preview_model",
     "preview_lq",
     "closed_loop_rms",
+    "steady_covariance",
     "preview_bound",
 ]
 
@@ -213,8 +214,25 @@ def preview_lq(model: PreviewModel, weights: np.ndarray, n_preview: int, rho: fl
     return PreviewLQ(K, F, rms, v_rms, cost)
 
 
-def _dlyap(M: np.ndarray, Q: np.ndarray) -> np.ndarray:
+def steady_covariance(M: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """The steady covariance sum_k M^k Q M^kT of a stable M, by doubling (Smith's method).
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        (n, n) a stable (Schur) matrix.
+    Q : numpy.ndarray
+        (n, n) symmetric positive semidefinite.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n, n) the solution S of S = M S M^T + Q.
+
+    Raises
+    ------
+    ArithmeticError
+        If the series does not converge (M not stable) or the residual is not small.
 
     scipy's solver goes through the bilinear map to continuous time, which loses accuracy on
     the slow modes near z = 1 (the road's shaping state); doubling squares M instead, about
@@ -273,7 +291,7 @@ def closed_loop_rms(model: PreviewModel, K: np.ndarray, F: np.ndarray) -> tuple[
         Ex[n + N - 1] = 1.0  # the new sample enters the end of the register
     else:
         Ex[:n] = G
-    Sig = _dlyap(M, model.sigma2 * np.outer(Ex, Ex))
+    Sig = steady_covariance(M, model.sigma2 * np.outer(Ex, Ex))
     Cz = np.hstack([C, np.zeros((C.shape[0], N))])
     Kv = np.concatenate([K, F])
     rms = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Cz, Sig, Cz), 0.0))
