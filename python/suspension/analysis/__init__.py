@@ -36,6 +36,7 @@ from __future__ import annotations
 from .comfort import LoopFigures, evaluate, plant_rules, rms
 from .curves import GammaDelayCurve, gamma_vs_delay
 from .estimator import Estimator, check_detectable, discretize, kalman_estimator
+from .feedforward import PreviewFeedforward, preview_feedforward
 from .frequency import (
     ModalForm,
     closed_loop_response,
@@ -48,7 +49,6 @@ from .frequency import (
 from .iso_spectra import RoadSpectrum, gd_n0, road_velocity_psd, wk_magnitude
 from .margins import delay_margin, delay_margin_dde
 from .model import LinearModel, linear_model, vertex_models
-from .feedforward import PreviewFeedforward, preview_feedforward
 from .preview import PreviewBound, preview_bound
 from .response import (
     OUTPUTS,

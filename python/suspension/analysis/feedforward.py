@@ -27,7 +27,7 @@ import numpy as np
 from .. import defaults
 from ..params import HydraulicActuator, QuarterCar
 from .iso_spectra import RoadSpectrum
-from .preview import PreviewModel, closed_loop_rms, preview_model, steady_covariance
+from .preview import PreviewModel, closed_loop_rms, preview_model, preview_samples, sigma_bounds, steady_covariance
 
 __all__ = ["PreviewFeedforward", "feedforward_rows", "preview_feedforward"]
 
@@ -166,17 +166,12 @@ def preview_feedforward(
     import cvxpy as cp
 
     K = getattr(K, "K", K)
-    n = round(tp / h) if math.isfinite(tp) and tp > 0 else 0
-    if n < 1 or abs(n * h - tp) > 1e-9 * max(h, tp):
-        raise ValueError(f"tp must be a whole number >= 1 of h = {h:g} s, got {tp!r}")
-    for name, b in (("zmax", zmax), ("tire_ratio", tire_ratio), ("fmax", fmax)):
-        if not (math.isfinite(b) and b > 0):
-            raise ValueError(f"{name} must be finite and > 0, got {b!r}")
+    n = preview_samples(tp, h, 1)
+    bounds = sigma_bounds(car, zmax, tire_ratio, fmax)
     model = preview_model(car, actuator, road, h, delay)
     Kz = _gain_on_model(model, K)
     base, _ = closed_loop_rms(model, Kz, np.zeros(0))
     a, H = feedforward_rows(model, Kz, n)
-    bounds = np.array([zmax, tire_ratio * car.static_tire_load, fmax]) / 3.0
     # each row scaled so that the objective and the constraints are O(1) for Clarabel
     sig = math.sqrt(model.sigma2)
     F = cp.Variable(n)

@@ -33,6 +33,7 @@ import scipy.optimize as so
 
 from .. import defaults
 from ..params import HydraulicActuator, QuarterCar
+from ..validation import check_positive
 from .estimator import discretize
 from .iso_spectra import RoadSpectrum
 from .model import linear_model
@@ -46,6 +47,8 @@ __all__ = [
     "preview_lq",
     "closed_loop_rms",
     "steady_covariance",
+    "preview_samples",
+    "sigma_bounds",
     "preview_bound",
 ]
 
@@ -298,6 +301,55 @@ def closed_loop_rms(model: PreviewModel, K: np.ndarray, F: np.ndarray) -> tuple[
     return rms, math.sqrt(max(float(Kv @ Sig @ Kv), 0.0))
 
 
+def preview_samples(tp: float, h: float, least: int) -> int:
+    """The previewed samples N = tp / h.
+
+    Parameters
+    ----------
+    tp, h : float
+        Preview time and sample period [s].
+    least : int
+        The smallest N allowed.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        If tp is not a whole number >= ``least`` of h.
+    """
+    n = round(tp / h) if math.isfinite(tp) and tp >= 0 else -1
+    if n < least or abs(n * h - tp) > 1e-9 * max(h, tp):
+        raise ValueError(f"tp must be a whole number >= {least} of h = {h:g} s, got {tp!r}")
+    return n
+
+
+def sigma_bounds(car: QuarterCar, zmax: float, tire_ratio: float, fmax: float) -> np.ndarray:
+    """The 1 sigma bounds of x1 [m], kt x2 [N] and S x5/eta [N] of the 3 sigma bounds given.
+
+    Parameters
+    ----------
+    car : QuarterCar
+        For the static tire load.
+    zmax, tire_ratio, fmax : float
+        3 sigma bounds of the deflection [m], the tire load over the static load [-], the force [N].
+
+    Returns
+    -------
+    numpy.ndarray
+        (3,).
+
+    Raises
+    ------
+    ValueError
+        Naming a bound that is not finite and > 0.
+    """
+    b = [check_positive(name, v) for name, v in (("zmax", zmax), ("tire_ratio", tire_ratio), ("fmax", fmax))]
+    return np.array([b[0], b[1] * car.static_tire_load, b[2]]) / 3.0
+
+
 @dataclass(frozen=True, eq=False)
 class PreviewBound:
     """The LQ preview optimum at given 3 sigma bounds, against the passive car.
@@ -379,14 +431,9 @@ def preview_bound(
     ValueError
         For a tp that is not a whole number >= 0 of h, or bounds that are not > 0.
     """
-    n = round(tp / h) if math.isfinite(tp) and tp >= 0 else -1
-    if n < 0 or abs(n * h - tp) > 1e-9 * max(h, tp):
-        raise ValueError(f"tp must be a whole number >= 0 of h = {h:g} s, got {tp!r}")
-    for name, b in (("zmax", zmax), ("tire_ratio", tire_ratio), ("fmax", fmax)):
-        if not (math.isfinite(b) and b > 0):
-            raise ValueError(f"{name} must be finite and > 0, got {b!r}")
+    n = preview_samples(tp, h, 0)
+    bounds = sigma_bounds(car, zmax, tire_ratio, fmax)
     model = preview_model(car, actuator, road, h, delay)
-    bounds = np.array([zmax, tire_ratio * car.static_tire_load, fmax]) / 3.0
 
     def dual(s: np.ndarray) -> tuple[float, np.ndarray]:
         lam = np.exp(s)
