@@ -53,6 +53,13 @@ pub extern "C" fn susp_last_error() -> *const c_char {
     LAST_ERROR.with(|e| e.borrow().as_ptr())
 }
 
+/// A test of the panic guard: panics inside it and returns −1 with the "internal error"
+/// message, as any entry point would (tests/test_fmi.py); the process goes on.
+#[no_mangle]
+pub extern "C" fn susp_panic_probe() -> c_int {
+    guard(|| panic!("suspension: the panic probe of the C library"))
+}
+
 /// The library's version, "MAJOR.MINOR.PATCH".
 #[no_mangle]
 pub extern "C" fn susp_version() -> *const c_char {

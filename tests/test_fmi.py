@@ -221,6 +221,8 @@ def test_bad_input_through_the_c_abi_is_an_error_with_a_message(tmp_path):
     assert lib.susp_rig_step(h, None, 4, None, None, ctypes.byref(u)) == -1
     lib.susp_rig_free(h)
     lib.susp_rig_free(None)
+    assert lib.susp_panic_probe() == -1  # a panic inside an entry point is caught, not unwound into C
+    assert "internal error" in lib.susp_last_error().decode()
     tampered = text.replace(b'"rate": 1000.0', b'"rate": 999.0', 1)
     assert tampered != text
     assert lib.susp_rig_from_json(tampered, len(tampered), ctypes.byref(h)) == -1

@@ -94,6 +94,12 @@ extern "C" {
 const char *susp_last_error(void);
 
 /*
+ A test of the panic guard: panics inside it and returns −1 with the "internal error"
+ message, as any entry point would (tests/test_fmi.py); the process goes on.
+ */
+int susp_panic_probe(void);
+
+/*
  The library's version, "MAJOR.MINOR.PATCH".
  */
 const char *susp_version(void);
