@@ -63,12 +63,7 @@ pub extern "C" fn susp_panic_probe() -> c_int {
 /// The library's version, "MAJOR.MINOR.PATCH".
 #[no_mangle]
 pub extern "C" fn susp_version() -> *const c_char {
-    static V: &std::ffi::CStr =
-        match std::ffi::CStr::from_bytes_with_nul(concat!(env!("CARGO_PKG_VERSION"), "\0").as_bytes()) {
-            Ok(v) => v,
-            Err(_) => c"unknown",
-        };
-    V.as_ptr()
+    concat!(env!("CARGO_PKG_VERSION"), "\0").as_ptr() as *const c_char
 }
 
 unsafe fn text<'a>(p: *const c_char, len: usize, what: &str) -> Result<&'a str, String> {

@@ -53,7 +53,6 @@ struct Instance {
     config: Config,
     model: Model,
     time: f64,
-    start_time: f64,
 }
 
 impl Instance {
@@ -210,7 +209,6 @@ pub unsafe extern "C" fn fmi2Instantiate(
             config,
             model,
             time: 0.0,
-            start_time: 0.0,
         };
         Box::into_raw(Box::new(inst)) as *mut c_void
     }));
@@ -257,7 +255,6 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
             if !start.is_finite() {
                 return i.fail(ERROR, &format!("startTime must be finite, got {start}"));
             }
-            i.start_time = start;
             i.time = start;
             OK
         })
@@ -314,7 +311,6 @@ pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Fmi2Status {
                 i.model = m;
                 i.mode = Mode::Instantiated;
                 i.time = 0.0;
-                i.start_time = 0.0;
                 OK
             }
             Err(e) => i.fail(ERROR, &format!("cannot reset: {e}")),

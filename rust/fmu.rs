@@ -18,7 +18,7 @@ use std::path::Path;
 use crate::envelope::sha256_hex;
 use crate::error::{CoreError, CoreResult};
 use crate::estimator::{ObserverMaster, N_STATES};
-use crate::plant::{Drive, Plant, PlantInputs, PlantSpec};
+use crate::plant::{whole_multiple, Drive, Plant, PlantInputs, PlantSpec};
 use crate::rig::RigFile;
 use crate::valve_loop::{SlaveLoop, SlaveMeasure};
 
@@ -479,14 +479,6 @@ impl Model {
             Model::Plant(p) => p.do_step(h),
         }
     }
-
-    /// The time of the model [s].
-    pub fn time(&self) -> f64 {
-        match self {
-            Model::Controller(c) => c.master.samples() as f64 / c.rate,
-            Model::Plant(p) => p.plant.as_ref().map_or(0.0, Plant::time),
-        }
-    }
 }
 
 /// The controller FMU's state.
@@ -667,11 +659,10 @@ impl Controller {
             Some(s) => (s.dt(), "the slave's step dt"),
             None => (1.0 / self.rate, "the controller's sample period"),
         };
-        let m = (h / period).round();
-        if !(m >= 1.0 && (h - m * period).abs() <= 1e-9 * h.max(period)) {
+        let Some(m) = whole_multiple(h, period) else {
             return Err(format!("the communication step {h} s is not a whole multiple of {what} {period} s"));
-        }
-        for _ in 0..m as u64 {
+        };
+        for _ in 0..m {
             self.evaluate()?;
             if self.slave.is_some() {
                 self.slave = self.next.take();
@@ -829,7 +820,7 @@ impl PlantModel {
 
     fn do_step(&mut self, h: f64) -> StepResult<()> {
         let plant = self.plant_mut()?;
-        let n = plant.steps_in(h).filter(|n| *n >= 1).ok_or_else(|| {
+        let n = plant.steps_in(h).ok_or_else(|| {
             format!(
                 "the communication step {h} s is not a whole multiple (>= 1) of the internal step dt = {} s",
                 plant.dt()

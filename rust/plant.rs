@@ -17,6 +17,8 @@
 //! mean flow x6·w0 of the last full period (M36) and gives the valve's flow range
 //! (M14a), which the observer-based master reads (rust/estimator.rs).
 
+use std::cell::Cell;
+
 use crate::envelope::{open, Fields};
 use crate::error::{positive, CoreError, CoreResult};
 use crate::limits::DIVERGENCE_BOUND;
@@ -96,6 +98,9 @@ pub struct Plant {
     /// The slave (rust/valve_loop.rs: its line, τ̂ and delivered flow), at its start for reset.
     slave: Option<SlaveLoop>,
     slave0: Option<SlaveLoop>,
+    /// The outputs of the current state and inputs, once computed: an FMU host reads them one
+    /// value reference at a time (rust/fmu.rs), each a read of this.
+    outputs: Cell<Option<PlantOutputs>>,
 }
 
 impl Plant {
@@ -137,6 +142,7 @@ impl Plant {
             u_last: 0.0,
             slave: slave0,
             slave0,
+            outputs: Cell::new(None),
         };
         p.reset();
         Ok(p)
@@ -146,6 +152,7 @@ impl Plant {
     pub fn reset(&mut self) {
         self.x = self.x0;
         self.slave = self.slave0;
+        self.outputs.set(None);
         self.steps = 0;
         self.u_last = 0.0;
     }
@@ -186,17 +193,21 @@ impl Plant {
             }
         }
         self.inputs = inputs;
+        self.outputs.set(None);
         Ok(())
     }
 
     /// The outputs at the current state and inputs.
     pub fn outputs(&self) -> PlantOutputs {
+        if let Some(o) = self.outputs.get() {
+            return o;
+        }
         let x = self.x;
         // SAFETY: f64 arithmetic.
         let st: Start<f64> = unsafe { start::<f64, false>(&self.c, &x, self.inputs.road_velocity) };
         // SAFETY: f64 arithmetic.
         let (lo, hi) = unsafe { flow_range(&self.c, x[4]) };
-        PlantOutputs {
+        let o = PlantOutputs {
             x,
             body_acc: st.k1[2],
             wheel_acc: st.k1[3],
@@ -208,7 +219,9 @@ impl Plant {
             flow_lo: lo,
             flow_hi: hi,
             delivered_flow: self.slave.map_or(0.0, |s| s.delivered()),
-        }
+        };
+        self.outputs.set(Some(o));
+        o
     }
 
     /// Advance `n` internal steps with the inputs held. On a divergence (a state beyond
@@ -221,14 +234,10 @@ impl Plant {
         Ok(())
     }
 
-    /// The number of internal steps in `h` seconds, if `h` is a whole number of them
-    /// (within 1e-9 of a step).
+    /// The number of internal steps in `h` seconds, if `h` is a whole number >= 1 of them
+    /// ([`whole_multiple`]).
     pub fn steps_in(&self, h: f64) -> Option<u64> {
-        if !(h.is_finite() && h >= 0.0) {
-            return None;
-        }
-        let n = (h / self.dt).round();
-        ((h - n * self.dt).abs() <= 1e-9 * self.dt.max(h) && n < 1e15).then_some(n as u64)
+        whole_multiple(h, self.dt)
     }
 
     /// One internal step: the sequence of `sim.rs` `steps` for one k.
@@ -261,6 +270,7 @@ impl Plant {
         }
         self.u_last = u;
         self.steps += 1;
+        self.outputs.set(None);
         Ok(())
     }
 }
@@ -280,14 +290,24 @@ pub struct PlantSpec {
     pub sha256: String,
 }
 
+/// The number n >= 1 of `period`s in `h`, if h is one (|h − n·period| within 1e-9 of the
+/// larger of the two): the one test of a communication step, a controller period or a
+/// delay against the step it must be a multiple of.
+pub fn whole_multiple(h: f64, period: f64) -> Option<u64> {
+    if !(h.is_finite() && period.is_finite() && h > 0.0 && period > 0.0) {
+        return None;
+    }
+    let n = (h / period).round();
+    ((1.0..1e15).contains(&n) && (h - n * period).abs() <= 1e-9 * h.max(period)).then_some(n as u64)
+}
+
 /// The number of steps of `dt` in `period`, if it is a whole number >= 1 of them.
 pub fn whole_steps(name: &str, period: f64, dt: f64) -> CoreResult<usize> {
     positive(name, period)?;
-    let n = (period / dt).round();
-    if n < 1.0 || (period - n * dt).abs() > 1e-9 * period || n > 1e9 {
-        return Err(CoreError::invalid(name, period, format!("must be a whole number >= 1 of dt = {dt} s")));
+    match whole_multiple(period, dt) {
+        Some(n) if n <= 1_000_000_000 => Ok(n as usize),
+        _ => Err(CoreError::invalid(name, period, format!("must be a whole number >= 1 of dt = {dt} s"))),
     }
-    Ok(n as usize)
 }
 
 impl PlantSpec {
@@ -501,6 +521,7 @@ mod tests {
         let e = Plant::new(&Car::default(), &Actuator::default(), drive, 1e-4, [0.0; 6]).unwrap_err();
         assert!(e.to_string().contains("period_steps"), "{e}");
         assert_eq!(p.steps_in(1e-3), Some(10));
+        assert_eq!(p.steps_in(0.0), None);
         assert_eq!(p.steps_in(1.5e-4), None);
         assert_eq!(p.steps_in(f64::NAN), None);
     }

@@ -27,7 +27,7 @@ import numpy as np
 from .. import defaults
 from ..params import HydraulicActuator, QuarterCar
 from .iso_spectra import RoadSpectrum
-from .preview import PreviewModel, closed_loop_rms, preview_model, preview_samples, sigma_bounds, steady_covariance
+from .preview import PreviewModel, closed_loop_rms, preview_model, sigma_bounds, steady_covariance, whole_samples
 
 __all__ = ["PreviewFeedforward", "feedforward_rows", "preview_feedforward"]
 
@@ -166,7 +166,7 @@ def preview_feedforward(
     import cvxpy as cp
 
     K = getattr(K, "K", K)
-    n = preview_samples(tp, h, 1)
+    n = whole_samples("tp", tp, h, 1)
     bounds = sigma_bounds(car, zmax, tire_ratio, fmax)
     model = preview_model(car, actuator, road, h, delay)
     Kz = _gain_on_model(model, K)

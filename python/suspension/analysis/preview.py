@@ -47,7 +47,7 @@ __all__ = [
     "preview_lq",
     "closed_loop_rms",
     "steady_covariance",
-    "preview_samples",
+    "whole_samples",
     "sigma_bounds",
     "preview_bound",
 ]
@@ -119,9 +119,7 @@ def preview_model(
     """
     if not (math.isfinite(h) and h > 0):
         raise ValueError(f"h must be finite and > 0 s, got {h!r}")
-    d = round(delay / h) if math.isfinite(delay) and delay >= 0 else -1
-    if d < 0 or abs(d * h - delay) > 1e-9 * max(h, delay):
-        raise ValueError(f"delay must be a whole number >= 0 of h = {h:g} s, got {delay!r}")
+    d = whole_samples("delay", delay, h, 0)
     Ac, Bc, Gc, Co, q = augmented_plant(linear_model(car, actuator), road)
     if passive:
         Ac = Ac.copy()
@@ -301,15 +299,17 @@ def closed_loop_rms(model: PreviewModel, K: np.ndarray, F: np.ndarray) -> tuple[
     return rms, math.sqrt(max(float(Kv @ Sig @ Kv), 0.0))
 
 
-def preview_samples(tp: float, h: float, least: int) -> int:
-    """The previewed samples N = tp / h.
+def whole_samples(name: str, t: float, h: float, least: int) -> int:
+    """The samples of h in a time t (a preview time, a delay).
 
     Parameters
     ----------
-    tp, h : float
-        Preview time and sample period [s].
+    name : str
+        What to call t in the error.
+    t, h : float
+        The time and the sample period [s].
     least : int
-        The smallest N allowed.
+        The smallest number allowed.
 
     Returns
     -------
@@ -318,11 +318,11 @@ def preview_samples(tp: float, h: float, least: int) -> int:
     Raises
     ------
     ValueError
-        If tp is not a whole number >= ``least`` of h.
+        If t is not a whole number >= ``least`` of h.
     """
-    n = round(tp / h) if math.isfinite(tp) and tp >= 0 else -1
-    if n < least or abs(n * h - tp) > 1e-9 * max(h, tp):
-        raise ValueError(f"tp must be a whole number >= {least} of h = {h:g} s, got {tp!r}")
+    n = round(t / h) if math.isfinite(t) and t >= 0 else -1
+    if n < least or abs(n * h - t) > 1e-9 * max(h, t):
+        raise ValueError(f"{name} must be a whole number >= {least} of h = {h:g} s, got {t!r}")
     return n
 
 
@@ -431,7 +431,7 @@ def preview_bound(
     ValueError
         For a tp that is not a whole number >= 0 of h, or bounds that are not > 0.
     """
-    n = preview_samples(tp, h, 0)
+    n = whole_samples("tp", tp, h, 0)
     bounds = sigma_bounds(car, zmax, tire_ratio, fmax)
     model = preview_model(car, actuator, road, h, delay)
 
