@@ -13,7 +13,10 @@
   at 20 m/s (comfort design, default sensors and noise): the figures of docs/fmi.md sec. 4
   (stepped at dt the loop is ``simulate`` bit for bit, tests/test_fmi.py).
 
-Usage: ``python benches/fmi.py [--n 2000000] [--accuracy]`` (needs ``cc`` and, for
+* ``--long``: the two FMUs for 60 s at the vertex (1168, 89) on ISO D at 20 m/s with the filter of
+  the nominal car: bit for bit with ``simulate``, and against the passive car.
+
+Usage: ``python benches/fmi.py [--n 2000000] [--accuracy] [--long]`` (needs ``cc`` and, for
 ``--accuracy``, FMPy).
 """
 
@@ -98,13 +101,70 @@ def accuracy(t_end: float = 10.0) -> None:
     shutil.rmtree(tmp, ignore_errors=True)
 
 
+def long_run(t_end: float = 60.0) -> None:
+    """The two FMUs for ``t_end`` at the mass box's heavy-body, light-wheel vertex (1168, 89) on ISO D at
+    20 m/s, the filter designed at the nominal car (off the plant's model), both stepped at dt: the
+    final state against ``simulate`` bit for bit, and the run against the passive car."""
+    from suspension import MasterSlave, QuarterCar, _core, roads, simulate
+    from suspension.controllers import Passive
+    from suspension.rig import sensor_noise
+
+    dt, every = 1e-4, 10
+    n = round(t_end / dt)
+    tmp = Path(tempfile.mkdtemp(prefix="suspension-fmi-long-"))
+    car, design = QuarterCar(ms=1168.0, mu=89.0), comfort_design()
+    rig = RigController.from_design(design, Sensors())  # the filter of the nominal car
+    slave = MasterSlave(design)
+    road = _core.iso8608_profile("D", 20.0, dt, n + 1, 11)
+    prof = roads.profile(road, dt)
+    kw = {"t_end": n * dt, "dt": dt, "decimate": 100}
+    ref = simulate(car, controller=slave, road=prof, delay=design.delay, sensors=rig, allow_unverified=True, **kw)
+    pas = simulate(car, controller=Passive(), road=prof, **kw)
+    t0 = time.perf_counter()
+    plant, pv = _open(export_plant(tmp / "plant.fmu", car=car, slave=slave), tmp)
+    ctrl, cv = _open(export_controller(rig, tmp / "controller.fmu"), tmp)
+    noise, sig = sensor_noise(rig.sensors, 0, 0), list(rig.sensors.signals)
+    names = [*sig, "flow_lo", "flow_hi", "delivered_flow"]
+    p_in, p_out, p_dem = (
+        [pv["road_height"], pv["road_velocity"]],
+        [pv[s] for s in names],
+        [pv["demand"], pv["demand_next"]],
+    )
+    c_in, c_dem = [cv[s] for s in names], [cv["demand"], cv["demand_next"]]
+    for k in range(n):
+        plant.setReal(p_in, [road[k], (road[k + 1] - road[k]) / dt])
+        if k % every == 0:
+            o = plant.getReal(p_out)
+            c_vals = [o[j] + v for j, v in enumerate(noise.next())] + o[len(sig) :]
+            ctrl.setReal(c_in, c_vals)
+            plant.setReal(p_dem, ctrl.getReal(c_dem))
+            ctrl.doStep(k * dt, every * dt)
+        plant.doStep(k * dt, dt)
+    x = plant.getReal([pv[f"x{i}"] for i in range(1, 7)])
+    m, mp = ref.metrics, pas.metrics
+    print(
+        f"{t_end:g} s at (1168, 89) on ISO D at 20 m/s, filter at the nominal car ({time.perf_counter() - t0:.1f} s):"
+    )
+    print(f"  final state of the FMUs equal to simulate's bit for bit: {x == list(ref.states[-1])}")
+    print(
+        f"  diverged: {ref.diverged}; Wk RMS {m.wk_rms / mp.wk_rms:.3f}x passive; max deflection "
+        f"{m.max_deflection * 1e3:.1f} mm (passive {mp.max_deflection * 1e3:.1f}); max tire-load ratio "
+        f"{m.max_tire_ratio:.3f} (passive {mp.max_tire_ratio:.3f})"
+    )
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2_000_000, help="communication steps of the C host")
     ap.add_argument("--accuracy", action="store_true", help="only the co-simulation at h against simulate")
+    ap.add_argument("--long", action="store_true", help="only the 60 s co-simulation at a vertex, off-model")
     args = ap.parse_args()
     if args.accuracy:
         accuracy()
+        return
+    if args.long:
+        long_run()
         return
     tmp = Path(tempfile.mkdtemp(prefix="suspension-fmi-bench-"))
     design = comfort_design()
