@@ -10,7 +10,7 @@ wheel-hop floor sqrt(kt mu) / ms at the light vertex is printed once.
 
 Run from the root of the checkout (about 2 minutes on 2 cores):
     PYTHONPATH=python python benches/certificate_hierarchy.py [--orders 1,2,3] [--quick] [--plot FILE.png]
-    PYTHONPATH=python python benches/certificate_hierarchy.py --synthesis    # about 4 minutes
+    PYTHONPATH=python python benches/certificate_hierarchy.py --synthesis [--repeat 3] [--rounds N]   # about 1 minute
 
 ``--plot`` draws the certified gamma over the swept norm against the order (the descriptor
 Wirtinger certificate of the gain alone at N = 0), one line per design.
@@ -71,10 +71,16 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="the comfort design and one synthesis delay only")
     ap.add_argument("--plot", default=None, metavar="FILE.png")
     ap.add_argument("--synthesis", action="store_true", help="design_master(method='legendre') at 1-8 ms instead")
+    ap.add_argument(
+        "--rounds", type=int, default=None, help="with --synthesis: K steps at most (default the package's)"
+    )
+    ap.add_argument(
+        "--repeat", type=int, default=1, help="with --synthesis: runs per delay; the median time is printed"
+    )
     a = ap.parse_args()
     orders = [int(v) for v in a.orders.split(",")]
     if a.synthesis:
-        synthesis()
+        synthesis(a.rounds, a.repeat)
         return
     car = s.QuarterCar()
     light_ms, light_mu = car.ms - s.Uncertainty().ms, car.mu - s.Uncertainty().mu
@@ -98,21 +104,28 @@ def main() -> None:
         plot(a.plot, orders)
 
 
-def synthesis() -> None:
+def synthesis(rounds: int | None, repeat: int) -> None:
     """design_master(method="legendre") at the shipped delays: its level, the swept norm, the time."""
     from suspension.synthesis import design_master
 
-    print("| delay [ms] | certified gamma | swept norm (ratio) | Wirtinger synthesis recorded | K steps | time |")
+    kw = {} if rounds is None else {"rounds": rounds}
+    print(
+        "| delay [ms] | certified gamma | swept norm (ratio) | Wirtinger synthesis recorded | K steps "
+        f"| time, median of {repeat} |"
+    )
     print("|---|---|---|---|---|---|")
     for delay in [v for v in shipped_delays() if v > 0]:
-        t0 = time.perf_counter()
-        d = design_master(method="legendre", delay=delay)
-        dt = time.perf_counter() - t0
+        times = []
+        for _ in range(max(1, repeat)):
+            t0 = time.perf_counter()
+            d = design_master(method="legendre", delay=delay, **kw)
+            times.append(time.perf_counter() - t0)
         sw = swept(d.K, delay)
         steps = d.status.split("(")[1].rstrip(")")
         rec = default_design(delay).gamma
         print(
-            f"| {delay * 1e3:g} | {d.gamma:.4f} | {sw:.4f} ({d.gamma / sw:.3f}) | {rec:.4f} | {steps} | {dt:.1f} s |",
+            f"| {delay * 1e3:g} | {d.gamma:.4f} | {sw:.4f} ({d.gamma / sw:.3f}) | {rec:.4f} | {steps} "
+            f"| {float(np.median(times)):.2f} s |",
             flush=True,
         )
 

@@ -5,7 +5,9 @@
 Cases: the default path (Clarabel's data built directly, one min-gamma solve and a numpy
 re-check) with and without the verification, the cvxpy path it replaced (``backend="cvxpy"``),
 ``analysis.verify`` alone, and ``certify`` (the fixed-K certificate) of the Wirtinger gain, of
-the shipped comfort gain and of the seed method's gain at 2 ms, on the direct Clarabel path.
+the shipped comfort gain and of the seed method's gain at 2 ms, on the direct Clarabel path;
+``design_master(method="legendre")`` and the Bessel-Legendre ``certify`` of the comfort gain
+(issue 22's 3 s and 1.5 s targets).
 BLAS is limited to one thread (after scipy is imported: scipy carries its own OpenBLAS).
 Prints best and median per case, the load average before and after, and a fixed calibration
 workload (a 125 x 125 eigenproblem) so that runs on a shared machine can be compared.
@@ -37,6 +39,7 @@ CASES = {
     "seed 2 ms, verified": dict(delay=0.002, method="seed"),
     "seed 2 ms, no verification": dict(delay=0.002, method="seed", verify=False),
     "seed 2 ms, cvxpy path, verified": dict(delay=0.002, method="seed", backend="cvxpy"),
+    "legendre 5 ms (3 K steps), verified": dict(delay=0.005, method="legendre"),
 }
 
 
@@ -53,12 +56,13 @@ def main(reps: int) -> int:
     for kw in CASES.values():
         design_master(**kw)
     certs = {
-        "certify wirtinger K, 5 ms": (K, 0.005),
-        "certify comfort K, 5 ms": (comfort_design().K, 0.005),
-        "certify seed-method K, 2 ms": (design_master(delay=0.002, method="seed", verify=False).K, 0.002),
+        "certify wirtinger K, 5 ms": (K, 0.005, {}),
+        "certify comfort K, 5 ms": (comfort_design().K, 0.005, {}),
+        "certify seed-method K, 2 ms": (design_master(delay=0.002, method="seed", verify=False).K, 0.002, {}),
+        "certify comfort K, 5 ms, legendre N = 1": (comfort_design().K, 0.005, {"method": "legendre"}),
     }
-    for k, (Kc, tau) in certs.items():
-        c = certify(Kc, tau)
+    for k, (Kc, tau, ckw) in certs.items():
+        c = certify(Kc, tau, **ckw)
         print(f"{k}: gamma {c.gamma:.5g}, {c.solves} solve(s), peak bounds hold {c.peak_holds}")
     names = [*CASES, "analysis.verify (wirtinger K, 5 ms)", *certs]
     times: dict[str, list[float]] = {k: [] for k in names}
@@ -71,9 +75,9 @@ def main(reps: int) -> int:
         t = time.perf_counter()
         an.verify(K, car, act, unc, 0.005)
         times["analysis.verify (wirtinger K, 5 ms)"].append(time.perf_counter() - t)
-        for k, (Kc, tau) in certs.items():
+        for k, (Kc, tau, ckw) in certs.items():
             t = time.perf_counter()
-            certify(Kc, tau)
+            certify(Kc, tau, **ckw)
             times[k].append(time.perf_counter() - t)
     print(f"load after {os.getloadavg()}, calibration {1e3 * calibration():.2f} ms")
     print(f"{'case':42s} {'best [s]':>9s} {'median [s]':>11s}")

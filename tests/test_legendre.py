@@ -203,3 +203,27 @@ def test_the_cli_refuses_a_bad_order_with_exit_2(args, match):
 
     r = subprocess.run([sys.executable, "-m", "suspension", "design", *args], capture_output=True, text=True)
     assert r.returncode == 2 and match in r.stderr and "Traceback" not in r.stderr
+
+
+def test_order_auto_stops_at_order_one_when_it_is_within_two_percent_of_the_sweep(cert):
+    auto = certify(K, DELAY, method="legendre", order="auto")
+    assert auto.order == 1 and "order 1 chosen automatically (N = 1:" in auto.reason
+    assert auto.gamma == pytest.approx(cert.gamma, rel=1e-12)  # the same search, the same level
+
+
+def test_order_auto_raises_the_order_while_it_pays(monkeypatch, cert):
+    # with the stopping rule forced to ask for more than the sweep allows, auto goes to N = 2 and
+    # stops there because N = 2 gains less than the (enlarged) AUTO_GAIN; the lower level is kept
+    import suspension.synthesis.certificate as certificate
+
+    monkeypatch.setattr(certificate, "AUTO_RATIO", 1.0)
+    monkeypatch.setattr(certificate, "AUTO_GAIN", 0.5)
+    auto = certify(K, DELAY, method="legendre", order="auto")
+    levels = auto.reason.split("automatically (")[1]
+    assert "N = 1:" in levels and "N = 2:" in levels and "N = 3" not in levels
+    assert auto.order in (1, 2) and auto.gamma <= cert.gamma * (1 + 2.5e-3)
+
+
+def test_a_bad_order_names_auto_as_the_alternative():
+    with pytest.raises(ValueError, match=r"from 1 to 8 or 'auto', got 'two'"):
+        certify(K, DELAY, method="legendre", order="two")

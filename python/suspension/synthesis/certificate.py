@@ -15,6 +15,7 @@ A gain that is unstable at a vertex of the box at the delay is refused before an
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -31,14 +32,28 @@ from ..params import HydraulicActuator, QuarterCar, Uncertainty
 from .blocks import NumpyOps
 from .design import check_spec
 from .fixedgain import ConicFixedGainProblem, FixedGainProblem
-from .legendre import check_order, positivity, solve_legendre
+from .legendre import MAX_ORDER, check_order, positivity, solve_legendre
 from .problem import bisect_gamma
 from .scaling import Plant, Scaling
 
-__all__ = ["CERTIFY_METHODS", "Certificate", "FixedGainProblem", "ConicFixedGainProblem", "certify"]
+__all__ = [
+    "AUTO_GAIN",
+    "AUTO_RATIO",
+    "CERTIFY_METHODS",
+    "Certificate",
+    "FixedGainProblem",
+    "ConicFixedGainProblem",
+    "certify",
+]
 
 #: The Lyapunov-Krasovskii conditions :func:`certify` can use with K fixed.
 CERTIFY_METHODS = ("wirtinger", "seed", "legendre")
+
+#: ``order="auto"`` stops at the first order within this factor of the vertices' swept norm [-]...
+AUTO_RATIO = 1.02
+
+#: ... or at the first order that lowers the level by less than this fraction [-].
+AUTO_GAIN = 5e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,12 +194,38 @@ def _conic_backend(solver: str, backend: str | None) -> bool:
     return backend == "conic"
 
 
-def _legendre(K, delay, models, plants, Ks, sc: Scaling, order: int, lim: dict, rtol: float, t0: float):
+def _legendre(K, delay, models, plants, Ks, sc: Scaling, order, lim: dict, rtol: float, t0: float):
     """certify(method="legendre"): the bracket from the vertices' swept norms, the hierarchy, the implied bounds."""
-    order = check_order(order)
+    auto = isinstance(order, str) and order == "auto"
+    if not auto:
+        try:
+            order = check_order(order)
+        except ValueError:
+            raise ValueError(f"order must be an integer from 1 to {MAX_ORDER} or 'auto', got {order!r}") from None
     # A sweep samples the frequency axis, so its peak is below every vertex's norm and so below
     # any certificate: a level below it is uncertifiable and only brackets the bisection.
     swept = max(an.hinf_norm_dde(m.A, m.loop(K), m.B1, m.C1, delay, m.D1 @ K.reshape(1, -1))[0] for m in models)
+    if not auto:
+        return _legendre_order(K, delay, plants, Ks, sc, order, lim, rtol, t0, swept)
+    # order="auto": raise N while the level is loose against the sweep and the last order paid
+    best, levels = None, list[str]()
+    for n in range(1, MAX_ORDER + 1):
+        c = _legendre_order(K, delay, plants, Ks, sc, n, lim, rtol, t0, swept)
+        levels.append(f"N = {n}: " + ("none" if c.gamma is None else f"{c.gamma:.5g}"))
+        prev = None if best is None else best.gamma
+        if c.gamma is not None and (prev is None or c.gamma < prev):
+            best = c
+        if best is not None and best.gamma <= AUTO_RATIO * swept:
+            break
+        if prev is not None and c.gamma is not None and c.gamma > (1 - AUTO_GAIN) * prev:
+            break
+    chosen = best if best is not None else c
+    why = f"{chosen.reason}; order {chosen.order} chosen automatically ({', '.join(levels)}; swept norm {swept:.5g})"
+    return dataclasses.replace(chosen, reason=why, solve_time=time.perf_counter() - t0)
+
+
+def _legendre_order(K, delay, plants, Ks, sc: Scaling, order: int, lim: dict, rtol: float, t0: float, swept: float):
+    """One order of certify(method="legendre")."""
     lo = (1 - 1e-4) * swept if lim["gamma"] is None else 0.999 * float(lim["gamma"])
     hi = lim["gamma_hi"] if lim["gamma"] is None else float(lim["gamma"])
     sol = solve_legendre(plants, Ks, delay / sc.t0, order, lo, hi, rtol)
@@ -267,7 +308,7 @@ def certify(
     eps_d: float | None = None,
     solver: str = "CLARABEL",
     backend: str | None = None,
-    order: int = 1,
+    order: int | str = 1,
 ) -> Certificate:
     """The smallest certified H-infinity level of the fixed gain v = K x over the whole mass box.
 
@@ -313,8 +354,11 @@ def certify(
         "conic" builds Clarabel's data directly (one solve per bisection step, no cvxpy
         canonicalisation); "cvxpy" builds a cvxpy problem. Default: "conic" for Clarabel,
         "cvxpy" otherwise.
-    order : int
-        The Bessel-Legendre order N of ``method="legendre"``, 1 to ``legendre.MAX_ORDER``.
+    order : int or "auto"
+        The Bessel-Legendre order N of ``method="legendre"``, 1 to ``legendre.MAX_ORDER``; "auto"
+        raises N from 1 until the level is within ``AUTO_RATIO`` of the vertices' swept norm or
+        an order lowers it by less than ``AUTO_GAIN`` (each order's level is a valid certificate;
+        the lowest is returned, its ``order`` the chosen N, its ``reason`` the levels seen).
 
     Returns
     -------

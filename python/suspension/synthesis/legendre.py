@@ -29,7 +29,7 @@ import numpy as np
 
 from .affine import AffOps, VarLayout, svec_index, svec_rows
 from .blocks import NumpyOps
-from .problem import bisect_level
+from .level_search import Probe, lowest_level
 from .scaling import Plant
 
 __all__ = [
@@ -48,8 +48,11 @@ __all__ = [
 #: The upper ends tried first, times the lower bound (a tight certificate is within 1 %).
 BRACKET = (1.01, 1.05, 1.25, 2.0, 5.0)
 
-#: Clarabel's tolerances for a feasibility solve: the numpy rebuild decides, 1e-8 gaps buy nothing.
-SOLVER_OPTIONS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7, "max_iter": 100}
+#: Clarabel's settings for a feasibility solve. The numpy rebuild decides, so 1e-8 gaps and the
+#: iterative refinement of each step buy nothing (a third of the time); one thread, because two
+#: probes run at once (:mod:`.level_search`); no chordal decomposition (four blocks, all dense).
+SOLVER_OPTIONS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7, "max_iter": 100, "max_threads": 1,
+                  "chordal_decomposition_enable": False, "iterative_refinement_enable": False}  # fmt: skip
 
 #: The highest order accepted (the LMI grows as (N + 3) n; N = 6 is a 45 x 45 block per vertex).
 MAX_ORDER = 8
@@ -371,10 +374,9 @@ class LegendreProblem:
         self.A, self.b, self.cones = sps.csc_matrix(np.vstack(rows)), np.concatenate(rhs), cones
         self.q = -unit[it]
         self.P = sps.csc_matrix((L.m, L.m))
-        self.solves, self.statuses = 0, list[str]()
 
-    def check(self, gamma: float) -> tuple[bool, dict, float]:
-        """Is ``gamma`` certified? The solver, then the numpy rebuild with its variables.
+    def probe(self, gamma: float) -> Probe:
+        """One solve at ``gamma``, its numpy rebuild, and the margin's slope for :func:`~.level_search.lowest_level`.
 
         Parameters
         ----------
@@ -383,12 +385,10 @@ class LegendreProblem:
 
         Returns
         -------
-        ok : bool
-            True if the rebuilt blocks are negative definite.
-        values : dict
-            The variables (numpy; "K" the scaled gain when it is a variable), empty if not ok.
-        margin : float
-            The rebuild's worst relative eigenvalue [-] (nan without a point).
+        Probe
+            ``ok`` if the rebuilt blocks are negative definite; ``payload`` (values, margin): the
+            variables (numpy; "K" the scaled gain when it is a variable) and the rebuild's worst
+            relative eigenvalue; ``t`` the solver's margin and ``slope`` its dual on gamma^2.
         """
         b = self.b.copy()
         b[0] = gamma**2
@@ -396,24 +396,23 @@ class LegendreProblem:
         st.verbose = False
         for k, v in SOLVER_OPTIONS.items():
             setattr(st, k, v)
-        self.solves += 1
         try:
             sol = self.clarabel.DefaultSolver(self.P, self.q, self.A, b, self.cones, st).solve()
-            status = str(sol.status)
         except Exception:  # a solver failure counts as not certified (conservative)
-            self.statuses.append("solver_error")
-            return False, {}, math.nan
-        self.statuses.append(status)
-        x = np.asarray(sol.x, float)
+            return Probe(gamma, False, status="solver_error")
+        x, status = np.asarray(sol.x, float), str(sol.status)
+        t, slope = float(x[self.layout.spec["t"][0]]), float(np.asarray(sol.z, float)[0])
+        if status not in ("Solved", "AlmostSolved"):
+            return Probe(gamma, False, status=status)
         vals = {k: v for k, v in self.layout.values(x).items() if k not in ("t", "delta")}
-        if status not in ("Solved", "AlmostSolved") or not float(x[self.layout.spec["t"][0]]) > 0:
-            return False, {}, math.nan
+        if not t > 0:
+            return Probe(gamma, False, t, slope, status=status)
         gain = vals["K"] if self.fixed["K"] is None else self.fixed["K"]
         rebuilt = {**vals, "M": vals["M"] if self.fixed["M"] is None else self.fixed["M"]}
         ok, margin, _ = legendre_feasible(
             legendre_blocks(rebuilt, self.plants, gain, self.h, gamma**2, self.sel, NumpyOps)
         )
-        return ok, (vals if ok else {}), margin
+        return Probe(gamma, ok, t, slope, (vals, margin) if ok else None, status)
 
 
 def check_level(plants: Sequence[Plant], Ks: np.ndarray, h: float, order: int, gamma: float) -> tuple[bool, float]:
@@ -440,13 +439,8 @@ def check_level(plants: Sequence[Plant], Ks: np.ndarray, h: float, order: int, g
         Their worst relative eigenvalue [-] (nan if the solver found no point).
     """
     n, nw = plants[0].A.shape[0], plants[0].B1.shape[1]
-    ok, _vals, margin = LegendreProblem(plants, h, LegendreSelectors.make(order, n, nw), Ks=Ks).check(float(gamma))
-    return ok, margin
-
-
-def _accepted(prob: LegendreProblem, g: float) -> tuple[float, dict, float] | None:
-    ok, vals, margin = prob.check(g)
-    return (g, vals, margin) if ok else None
+    p = LegendreProblem(plants, h, LegendreSelectors.make(order, n, nw), Ks=Ks).probe(float(gamma))
+    return (True, p.payload[1]) if p.ok else (False, math.nan)
 
 
 def solve_legendre(
@@ -457,8 +451,9 @@ def solve_legendre(
     lo: float,
     hi: float,
     rtol: float = 1e-3,
+    starts: Sequence[float] | None = None,
 ) -> LegendreSolution:
-    """The smallest gamma in [lo, hi] certified at ``order``, by bisection (lo known uncertifiable).
+    """The smallest gamma in [lo, hi] certified at ``order`` (lo known uncertifiable; :mod:`.level_search`).
 
     Parameters
     ----------
@@ -472,10 +467,13 @@ def solve_legendre(
         N, 1 <= N <= :data:`MAX_ORDER`.
     lo, hi : float
         The bracket [1/s]: ``lo`` a level no certificate can reach (below the true norm), ``hi``
-        the largest tried. The upper end is found first among 1.01, 1.05, 1.25, 2 and 5 times
-        ``lo`` and ``hi`` (the first certified), so a tight certificate costs few solves.
+        the largest tried. While none is accepted, 1.01, 1.05, 1.25, 2 and 5 times ``lo`` and
+        ``hi`` follow the ``starts`` (with the tangents' lower bound), so a tight certificate
+        costs one or two solves.
     rtol : float
-        Relative width of the final bracket [-].
+        Relative distance of the level from the lower bound of the tangents at which to stop [-].
+    starts : sequence of float, optional
+        The first levels, probed together [1/s]; default just above ``lo`` and 1.01 times it.
 
     Returns
     -------
@@ -485,16 +483,9 @@ def solve_legendre(
     t0 = time.perf_counter()
     n, nw = plants[0].A.shape[0], plants[0].B1.shape[1]
     prob = LegendreProblem(plants, h, LegendreSelectors.make(order, n, nw), Ks=Ks)
-    best = None
-    for g in sorted({min(f * lo, hi) for f in BRACKET} | {hi}):
-        ok, vals, margin = prob.check(g)
-        if ok:
-            hi, best = g, (g, vals, margin)
-            break
-        lo = g
-    if best is not None:
-        best = bisect_level(lambda g: _accepted(prob, g), lo, hi, rtol, best)
-    sec = time.perf_counter() - t0
+    starts = (lo * (1 + 0.8 * rtol), BRACKET[0] * lo) if starts is None else starts
+    best, probes = lowest_level(prob.probe, lo, hi, rtol, starts, [f * lo for f in BRACKET])
+    sec, statuses = time.perf_counter() - t0, tuple(p.status for p in probes)
     if best is None:
-        return LegendreSolution(None, order, {}, math.nan, prob.solves, tuple(prob.statuses), sec)
-    return LegendreSolution(best[0], order, best[1], best[2], prob.solves, tuple(prob.statuses), sec)
+        return LegendreSolution(None, order, {}, math.nan, len(probes), statuses, sec)
+    return LegendreSolution(best.gamma, order, best.payload[0], best.payload[1], len(probes), statuses, sec)

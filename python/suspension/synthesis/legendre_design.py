@@ -4,17 +4,20 @@ docs/synthesis.md sec. 13.
 
 The certificate of :mod:`.legendre` is an LMI in (M, P_k, S_k, R_k) for a fixed K, and, because
 K enters the blocks only through M B K and D1 K, an LMI in (K, P_k, S_k, R_k) for a fixed slack
-M. Alternating the two never raises the certified level: the K step starts feasible at the
-current level (the current K with the current variables), and the M step certifies the new K
-from scratch, with its numpy rebuild. A K step whose gain is stable at the delay but not at
+M. Alternating the two never raises the certified level: the K step takes the gain of largest
+margin at the current level, where the current K with the current variables is feasible, and
+the M step certifies the new K from scratch, with its numpy rebuild (one or two solves: the
+steered search of :mod:`.level_search`). A K step whose gain is stable at the delay but not at
 every shorter one (the certificate is for the constant delay; the package's verification asks
 the whole interval) is pulled back along the segment from the current gain (half, then a
 quarter of the way: the K step's LMI is convex, so the segment keeps an interpolated level),
 and ends the iteration if neither point holds the interval. The start is the descriptor
-Wirtinger synthesis (sec. 5), whose gain the M step already certifies within 0.2 % of its swept
-norm; the iteration stops when a round gains less than ``tol`` or after ``rounds``. Each returned
-level is that of an M step, so the design carries the certificate of its own K, not of a nearby
-gain.
+Wirtinger synthesis (sec. 5) to 10 % in its level, whose gain the M step already certifies
+within 0.2 % of its swept norm. A tighter start is no better: to 1 % it costs 0.2 s more and
+ends three rounds within 0.3 % of the same level, and the min-delta optimum itself (one
+solve) ends at 4.898 instead of 4.844 at 5 ms and stalls after one round at 1-2 ms. The
+iteration stops when a round gains less than ``tol`` or after ``rounds``. Each returned level
+is that of an M step, so the design carries the certificate of its own K, not of a nearby gain.
 """
 
 from __future__ import annotations
@@ -30,13 +33,18 @@ from .. import analysis as an
 from ..controllers import SEED_K
 from ..errors import InfeasibleDesignError, SolverError
 from .legendre import LegendreProblem, LegendreSelectors, LegendreSolution, solve_legendre
-from .problem import bisect_level, lmi_design
+from .problem import lmi_design
 from .scaling import Plant, Scaling
 
 __all__ = ["ROUNDS", "TOL", "alternate", "legendre_branch"]
 
-#: At most this many K steps [-].
-ROUNDS = 8
+#: At most this many K steps [-]: three reach 4.84 at 5 ms in about 3 s, eight 4.81 in about 6 s
+#: (docs/synthesis.md sec. 13).
+ROUNDS = 3
+
+#: Clarabel's settings for the Wirtinger start: only its gain is kept, and the M step proves it
+#: anew, so the start needs no iterative refinement and no chordal decomposition (a third faster).
+START_SETTINGS = {"max_threads": 1, "iterative_refinement_enable": False, "chordal_decomposition_enable": False}
 
 #: Stop when a round lowers the certified level by less than this fraction [-].
 TOL = 2e-3
@@ -47,7 +55,8 @@ def _certified(plants: Sequence[Plant], Ks: np.ndarray, h: float, order: int, hi
     swept = max(an.hinf_norm_dde(p.A, p.B @ Ks, p.B1, p.C1, h, p.D1 @ Ks)[0] for p in plants)
     if not math.isfinite(swept):
         return None
-    sol = solve_legendre(plants, Ks, h, order, (1 - 1e-4) * swept, max(hi, 1.02 * swept), 2.5e-3)
+    lo = (1 - 1e-4) * swept  # one probe first: its tangent's root is the second's level if it fails
+    sol = solve_legendre(plants, Ks, h, order, lo, max(hi, 1.02 * swept), 2.5e-3, (lo * 1.002,))
     return sol if sol.gamma is not None else None
 
 
@@ -59,15 +68,20 @@ def _margin_covers(plants: Sequence[Plant], Ks: np.ndarray, h: float) -> bool:
 def _k_step(
     plants: Sequence[Plant], M: np.ndarray, h: float, sel: LegendreSelectors, gamma: float
 ) -> np.ndarray | None:
-    """The K step: the lowest level in [0.8 gamma, gamma] some gain reaches with the slack M fixed."""
+    """The K step: the gain of largest margin at the level ``gamma`` with the slack M fixed.
+
+    Not the lowest level this M allows: the M step that follows re-certifies the gain from
+    scratch, and the level it reaches is the same either way (docs/synthesis.md sec. 13), while
+    the lowest level costs three pairs of solves and the margin one solve. The current gain with
+    its variables is feasible at ``gamma``, so this probe fails only numerically; then a level
+    0.2 % higher is tried (the M step decides whether the round gained).
+    """
     prob = LegendreProblem(plants, h, sel, M=M)
-
-    def gain(g: float) -> np.ndarray | None:
-        ok, vals, _m = prob.check(g)
-        return np.asarray(vals["K"], float) if ok else None
-
-    first = gain(0.8 * gamma)
-    return first if first is not None else bisect_level(gain, 0.8 * gamma, gamma, 2.5e-3)
+    for level in (gamma, 1.002 * gamma):
+        p = prob.probe(level)
+        if p.ok:
+            return np.asarray(p.payload[0]["K"], float)
+    return None
 
 
 def alternate(
@@ -179,8 +193,10 @@ def legendre_branch(
     t0 = time.perf_counter()
     K0 = None
     try:
-        kw: dict[str, Any] = dict(method="wirtinger", umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi, rtol=1e-2)
+        kw: dict[str, Any] = dict(method="wirtinger", umax=umax_s, eps=eps, solver=solver, gamma_hi=gamma_hi, rtol=1e-1)
         kw["backend"] = "conic-2" if solver.upper() == "CLARABEL" else "cvxpy"
+        if kw["backend"] == "conic-2":
+            kw["settings"] = START_SETTINGS
         K0 = lmi_design(plants, delay / sc.t0, **kw)["K"]
     except (InfeasibleDesignError, SolverError):
         K0 = sc.scale_gain(SEED_K)
