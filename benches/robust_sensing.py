@@ -1,6 +1,7 @@
 """The targets of the sensor-based loop over the mass box, for minutes to an hour (docs/sensors.md sec. 9).
 
     PYTHONPATH=python python benches/robust_sensing.py [--runs 200] [--t-end 60] [--hour 3600] [--seed 1]
+    PYTHONPATH=python python benches/robust_sensing.py --hour-only      # the long runs, about 4 minutes
 
 The shipped comfort design (``comfort_design()``, 5 ms delay, dt = 1e-4 s) on the default four
 sensors at 1 kHz (``Sensors()``: the box filter of ``RigController.from_design`` and the
@@ -15,9 +16,9 @@ delivered-flow prediction M36), against the full-state loop and the passive car:
 * the seed's bump (3 s) at each vertex with the filter modelled at the nominal masses and
   at each vertex (20 pairs), at the default noise and at 2x noise with a +-2 bar bias: the
   worst peak over the passive car's and the w0-floor steps;
-* a flat road and ISO C at 20 m/s for ``--hour`` s at the nominal car and each vertex, the
-  filter at the nominal masses: diverged, max |deflection|, and the mean deflection over the
-  last 10 min against the full-state loop's;
+* a flat road, ISO C at 20 m/s and ISO D at 20 m/s for ``--hour`` s at the nominal car and
+  each vertex, the filter at the nominal masses (``--hour-only``: these alone): diverged, max
+  |deflection|, and the mean deflection over the last 10 min against the full-state loop's;
 * the two-sensor set (deflection, body acceleration): its bump and C 20 figures, or the reason
   it is refused.
 
@@ -110,7 +111,8 @@ def hour_table(design, t_end: float) -> None:
     print(f"\n| road, {t_end:g} s | plant (ms, mu) | diverged | max deflection [mm] "
           "| mean last 10 min, sensors - full [mm] | Wk sensors / full / passive |")  # fmt: skip
     print("|---|---|---|---|---|---|")
-    for label, road in (("flat", flat()), ("ISO C 20", Iso8608("C", 20.0, seed=1))):
+    roads = (("flat", flat()), ("ISO C 20", Iso8608("C", 20.0, seed=1)), ("ISO D 20", Iso8608("D", 20.0, seed=1)))
+    for label, road in roads:
         for p in POINTS:
             c = car(*p)
             kw = dict(road=road, t_end=t_end, decimate=1000)
@@ -134,11 +136,15 @@ def main() -> int:
     p.add_argument("--hour", type=float, default=3600.0)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--bump-only", action="store_true", help="the bump table alone (about a minute)")
+    p.add_argument("--hour-only", action="store_true", help="the long runs alone (flat, ISO C 20, ISO D 20)")
     a = p.parse_args()
     if a.bump_only:
         bump_table()
         return 0
     design = s.synthesis.comfort_design()
+    if a.hour_only:
+        hour_table(design, a.hour)
+        return 0
     monte_carlo_table(design, mass_box(a.runs, seed=a.seed), a.t_end, a.seed)
     bump_table()
     hour_table(design, a.hour)

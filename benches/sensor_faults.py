@@ -1,6 +1,7 @@
 """Sensor faults on the observer loop: detection delay, the ride after the bypass, false alarms (docs/sensors.md 10).
 
     PYTHONPATH=python python benches/sensor_faults.py [--runs 10] [--t-end 30] [--clean 300] [--seed 1]
+    PYTHONPATH=python python benches/sensor_faults.py --filter-at 778,89    # the filter modelled at a vertex
 
 The shipped comfort design (5 ms delay, dt = 1e-4 s) on the default four sensors at 1 kHz with
 the default ``FaultMonitor``, its filter at the nominal masses:
@@ -126,11 +127,18 @@ def main() -> None:
     ap.add_argument("--clean", type=float, default=300.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--monitor", default="", help="FaultMonitor fields, e.g. 'drift=4,scale_time=10'")
+    ap.add_argument("--filter-at", default="", metavar="MS,MU", help="model the filter at this car [kg] (the box kept)")
     a = ap.parse_args()
     global MONITOR
     MONITOR = FaultMonitor(**{k: float(v) for k, v in (kv.split("=") for kv in a.monitor.split(",") if kv)})
     design = s.synthesis.comfort_design()
-    rig = s.RigController.from_design(design, s.Sensors(), DELAY, car=NOM)
+    if a.filter_at:
+        ms, mu = (float(v) for v in a.filter_at.split(","))
+        model = dataclasses.replace(NOM, ms=ms, mu=mu)
+        rig = s.RigController.from_design(design, s.Sensors(), DELAY, car=model, points=POINTS)
+        print(f"the filter modelled at ms = {ms:g} kg, mu = {mu:g} kg (the box filter over the seed's box)\n")
+    else:
+        rig = s.RigController.from_design(design, s.Sensors(), DELAY, car=NOM)
     t0 = time.perf_counter()
     detection_table(design, rig, a.runs, a.t_end, a.seed)
     print()

@@ -158,6 +158,21 @@ def test_ten_minutes_of_iso_c_at_the_light_vertex():
     assert abs(np.mean(r.deflection) - np.mean(f.deflection)) < 2e-3
 
 
+@pytest.mark.parametrize("plant", VERTICES)
+def test_ten_minutes_of_iso_d_at_20_m_s_at_every_vertex_with_the_nominal_filter(plant):
+    # A rougher road than the tuning's (C 20), for minutes, with the filter's masses 20 % off
+    # the plant's: an earlier release diverged here at the light vertex (docs/sensors.md sec. 9)
+    car = _car(*plant)
+    kw = dict(road=Iso8608("D", 20.0, seed=1), t_end=600.0, decimate=1000)
+    rig = s.RigController.from_design(DESIGN)  # the filter at the nominal masses
+    r = s.simulate(car, controller=s.MasterSlave(DESIGN), delay=DELAY, sensors=rig, **kw)
+    p = s.simulate(car, **kw)
+    assert not r.diverged
+    assert r.metrics.wk_rms < 0.7 * p.metrics.wk_rms  # 0.48-0.59 of the passive car's
+    assert r.metrics.max_tire_ratio <= p.metrics.max_tire_ratio
+    assert r.metrics.max_deflection_ratio <= p.metrics.max_deflection_ratio
+
+
 @pytest.mark.parametrize(
     "call, match",
     [
