@@ -34,7 +34,11 @@ def main() -> None:
     for tp in TPS:
         t0 = time.perf_counter()
         b0, b5 = preview_bound(tp), preview_bound(tp, delay=0.005)
-        ff = preview_feedforward(design, tp).ratio if tp > 0 else preview_feedforward(design, 0.001).feedback_ratio
+        ff = (
+            preview_feedforward(design, tp, knots=None).ratio
+            if tp > 0
+            else preview_feedforward(design, 0.001).feedback_ratio
+        )
         c = " ".join(f"{r:.3f}" for r in b0.constraint_ratios)
         print(f"{tp:7.3f} {b0.ratio:16.4f} {b5.ratio:12.4f} {ff:14.4f} {c:>38} {time.perf_counter() - t0:6.2f}")
         rows.append((tp, b0.ratio, b5.ratio, ff))

@@ -109,7 +109,7 @@ def test_preview_feedforward_of_the_comfort_design_meets_the_bounds_and_helps():
     from suspension.analysis.feedforward import preview_feedforward
     from suspension.synthesis import comfort_design
 
-    r = preview_feedforward(comfort_design(), 0.1)
+    r = preview_feedforward(comfort_design(), 0.1, knots=None)  # every tap free: the linear optimum
     assert np.all(r.constraint_ratios <= 1.0 + 1e-4), r.constraint_ratios
     assert r.ratio < r.feedback_ratio - 0.01
     assert r.ratio >= preview_bound(0.1, delay=0.005).ratio - 1e-6  # a fixed K cannot beat the bound
@@ -117,3 +117,33 @@ def test_preview_feedforward_of_the_comfort_design_meets_the_bounds_and_helps():
         preview_feedforward(comfort_design(), 0.0)
     with pytest.raises(ValueError, match="K"):
         preview_feedforward([1.0, 2.0], 0.05)
+
+
+def test_the_hat_basis_interpolates_linearly_between_its_knots():
+    from suspension.analysis.feedforward import hat_basis
+
+    B = hat_basis(11, 4)  # knots 0, 4, 8 and the end, 10
+    assert B.shape == (11, 4)
+    np.testing.assert_allclose(B.sum(axis=1), 1.0)  # a partition of unity
+    c = np.array([1.0, -2.0, 0.5, 3.0])
+    np.testing.assert_allclose(B @ c, np.interp(np.arange(11), [0, 4, 8, 10], c), rtol=0, atol=1e-15)
+
+
+def test_smooth_preview_gains_are_piecewise_linear_and_close_to_the_free_optimum():
+    # F restricted to hat functions can only do as well as the free taps on the linear model
+    # (the same QCQP on a subspace), and with 20 ms knots it stays within 3 % at tp = 0.2 s;
+    # its figures are the Lyapunov equation's of the whole loop (closed_loop_rms)
+    from suspension.analysis.feedforward import preview_feedforward
+    from suspension.synthesis import comfort_design
+
+    free = preview_feedforward(comfort_design(), 0.2, knots=None)
+    smooth = preview_feedforward(comfort_design(), 0.2, knots=0.02)
+    assert smooth.F.shape == free.F.shape == (200,)
+    d2 = np.abs(np.diff(smooth.F, 2))
+    knots = set(range(0, 200, 20)) | {199}
+    off = [i for i in range(d2.size) if i + 1 not in knots]
+    assert d2[off].max() <= 1e-9 * np.abs(smooth.F).max()  # linear between the knots
+    assert free.ratio <= smooth.ratio + 1e-6 <= 1.03 * free.ratio
+    assert np.all(smooth.constraint_ratios <= 1.0 + 1e-4)
+    with pytest.raises(ValueError, match="knots"):
+        preview_feedforward(comfort_design(), 0.2, knots=0.0025)  # not a whole number of h = 1 ms

@@ -1,4 +1,4 @@
-"""The road-preview feedforward of a fixed feedback gain: the best F for a given K (docs/preview.md sec. 3).
+"""The road-preview feedforward of a fixed feedback gain: the best F for a given K (docs/preview.md sec. 2, 4).
 
 With the feedback fixed (for instance the comfort design's u = K x, certified on its own: a
 feedforward does not change the loop's stability), the master v_k = -K_z z_k - sum_j F_j xi_{k+j}
@@ -29,7 +29,31 @@ from ..params import HydraulicActuator, QuarterCar
 from .iso_spectra import RoadSpectrum
 from .preview import PreviewModel, closed_loop_rms, preview_model, sigma_bounds, steady_covariance, whole_samples
 
-__all__ = ["PreviewFeedforward", "feedforward_rows", "preview_feedforward"]
+__all__ = ["KNOTS", "PreviewFeedforward", "feedforward_rows", "hat_basis", "preview_feedforward"]
+
+#: Default knot spacing of the preview gains [s] (docs/preview.md sec. 4): within 2.5 % of the
+#: free gains' linear Wk at tp = 0.2 s, and the best of 5, 10 and 20 ms with preview noise.
+KNOTS = 0.02
+
+
+def hat_basis(n: int, step: int) -> np.ndarray:
+    """(n, m) piecewise-linear hat functions on 0..n-1 with knots every ``step`` samples (and at n - 1).
+
+    Parameters
+    ----------
+    n : int
+        Taps [-].
+    step : int
+        Knot spacing [samples], >= 1.
+
+    Returns
+    -------
+    numpy.ndarray
+        Column i is 1 at knot i, falling linearly to 0 at its neighbours.
+    """
+    knots = np.unique(np.r_[np.arange(0, n, step), n - 1])
+    j = np.arange(n)
+    return np.column_stack([np.interp(j, knots, np.eye(knots.size)[i]) for i in range(knots.size)])
 
 
 def _gain_on_model(model: PreviewModel, K: Any) -> np.ndarray:
@@ -135,6 +159,7 @@ def preview_feedforward(
     zmax: float = defaults.ZMAX,
     tire_ratio: float = 0.24,
     fmax: float = 2400.0,
+    knots: float | None = KNOTS,
 ) -> PreviewFeedforward:
     """The preview gains that minimise the Wk RMS of the loop of a fixed K at the 3 sigma bounds.
 
@@ -152,6 +177,13 @@ def preview_feedforward(
         Input delay [s] (default 5 ms).
     zmax, tire_ratio, fmax : float
         Bounds of 3 sigma deflection [m], tire load over the static load [-], force [N].
+    knots : float, optional
+        F piecewise linear in j with knots this far apart [s] (a whole number of h; the last knot
+        at the window's end): a smooth F is a low-pass filter of the previewed road, which the
+        slave can follow and which does not amplify the preview's height noise (docs/preview.md
+        sec. 4; default :data:`KNOTS`). None: every tap free, the linear optimum, which leans
+        on the slave tracking a demand at the controller's Nyquist frequency and so fails in
+        the nonlinear loop.
 
     Returns
     -------
@@ -174,13 +206,15 @@ def preview_feedforward(
     a, H = feedforward_rows(model, Kz, n)
     # each row scaled so that the objective and the constraints are O(1) for Clarabel
     sig = math.sqrt(model.sigma2)
-    F = cp.Variable(n)
+    basis = np.eye(n) if knots is None else hat_basis(n, whole_samples("knots", knots, h, 1))
+    c = cp.Variable(basis.shape[1])
+    F = basis @ c
     cons = [cp.sum_squares((sig / bounds[i]) * (a[i + 1] + H[i + 1] @ F)) <= 1.0 for i in range(3)]
     prob = cp.Problem(cp.Minimize(cp.sum_squares((sig / base[0]) * (a[0] + H[0] @ F))), cons)
     prob.solve(solver=cp.CLARABEL)
-    if F.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
+    if c.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
         raise RuntimeError(f"the preview feedforward's problem was not solved (status {prob.status})")
-    Fv = np.asarray(F.value, float)
+    Fv = basis @ np.asarray(c.value, float)
     rms, _ = closed_loop_rms(model, Kz, Fv)
     passive = preview_model(car, actuator, road, h, 0.0, passive=True)
     p_rms, _ = closed_loop_rms(passive, np.zeros(passive.A.shape[0]), np.zeros(0))
