@@ -24,8 +24,9 @@ s, and one run each of ISO B at 30 and D at 10 m/s (held out: F is designed on C
 deflection over zmax and tire load over static, the largest force. The linear prediction of
 ``preview_feedforward`` is printed first.
 
-This is an evaluation of the preview master, not the package's preview feature: ``simulate``
-and ``monte_carlo`` do not take a preview yet (docs/preview.md sec. 5).
+An evaluation from outside the package's simulator (a sampled master, the plant of the FMU);
+``simulate(preview=)`` runs the core's preview on the full-state master (benches/preview_sim.py,
+docs/preview.md sec. 6).
 """
 
 from __future__ import annotations

@@ -187,6 +187,7 @@ fn sim_config(cfg: &BatchConfig, delay_steps: usize, row: &BatchRow) -> SimConfi
         force_limit: cfg.force_limit,
         x0: cfg.x0,
         sensing,
+        preview: None,
     }
 }
 

@@ -47,6 +47,8 @@ pub mod metrics;
 pub mod monitor;
 pub mod params;
 pub mod plant;
+#[cfg(feature = "sim")]
+pub mod preview;
 pub mod rig;
 #[cfg(feature = "sim")]
 pub mod road;

@@ -34,6 +34,7 @@ use crate::limits;
 use crate::metrics::Metrics;
 use crate::monitor::{Monitor, MonitorSpec};
 use crate::params::{Actuator, Car, Gain, SlaveParams, State};
+use crate::preview::Preview;
 use crate::road::Road;
 use crate::sensing::{Sensing, SensingRun, Signal};
 use crate::sim::{simulate_cancellable, Controller, SimConfig, Trajectory};
@@ -463,7 +464,7 @@ fn trajectory_dict<'py>(
 #[pyfunction]
 #[pyo3(signature = (car, actuator, controller, *, road, road_params, profile=None, seed=0, run_index=0,
                     slave=None, valve=None, dt, n_steps, delay, decimate=1, zmax=0.08, force_limit=1500.0,
-                    x0=None, record=true, progress=None, sensing=None))]
+                    x0=None, record=true, progress=None, sensing=None, preview_gains=None, preview=None))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
     py: Python<'py>,
@@ -487,10 +488,26 @@ fn simulate<'py>(
     record: bool,
     progress: Option<Bound<'py, PyAny>>,
     sensing: Option<SensingArg>,
+    preview_gains: Option<PyReadonlyArray1<'py, f64>>,
+    preview: Option<(usize, f64, f64, f64, i64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let signals = sensing.as_ref().map(|s| s.signals.len());
     // Copy everything out of Python objects before the GIL is released.
     let profile = profile.map(|a| to_vec("profile", &a)).transpose()?;
+    let preview = match (preview_gains, preview) {
+        (Some(g), Some((period_steps, cutoff_rate, noise, offset, shift_steps))) => Some(Preview {
+            gains: to_vec("preview gains", &g)?,
+            period_steps,
+            cutoff_rate,
+            noise,
+            offset,
+            shift_steps,
+            seed,
+            run_index,
+        }),
+        (None, None) => None,
+        _ => return Err(PyValueError::new_err("preview_gains and preview go together")),
+    };
     let valve = valve.map(|a| to_vec("valve command", &a)).transpose()?;
     let (car, act) = (Car::from(car), Actuator::from(actuator));
     let out = interruptible_with_progress(py, n_steps as u64, progress.as_ref(), move |cancel| {
@@ -538,6 +555,7 @@ fn simulate<'py>(
                 Some(s) => Some(SensingRun { sensing: Arc::new(s.sensing()?), run_index }),
                 None => None,
             },
+            preview,
         };
         simulate_cancellable(&car, &act, &ctrl, &road, &cfg, cancel)
     })?;

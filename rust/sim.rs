@@ -13,6 +13,7 @@ use crate::monitor::{Alarm, Monitor};
 use crate::params::SlaveParams;
 use crate::params::State;
 use crate::params::{Actuator, Car};
+use crate::preview::{Preview, PreviewRun};
 use crate::road::{Road, RoadFeed, FEED_BLOCK};
 use crate::sensing::{SensedLoop, SensingRun};
 use crate::sensors::SensorNoise;
@@ -52,6 +53,8 @@ pub struct SimConfig {
     /// The sensors, filter and sampled master (rust/sensing.rs), in place of the
     /// full-state master; only with `Controller::MasterSlave`, whose `k` it uses.
     pub sensing: Option<SensingRun>,
+    /// The road preview's feedforward on the full-state master (rust/preview.rs, M41).
+    pub preview: Option<Preview>,
 }
 
 impl Default for SimConfig {
@@ -66,6 +69,7 @@ impl Default for SimConfig {
             force_limit: 1500.0,
             x0: State::zeros(),
             sensing: None,
+            preview: None,
         }
     }
 }
@@ -173,6 +177,12 @@ pub fn validate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: 
             p.validated()?;
         }
     }
+    if let Some(pv) = &cfg.preview {
+        if !matches!(ctrl, Controller::MasterSlave(_)) || cfg.sensing.is_some() {
+            return Err(CoreError::invalid("preview", "given", "needs the full-state master-slave controller"));
+        }
+        PreviewRun::new(pv, road, cfg.dt, cfg.n_steps)?; // the gains, and a road that covers the window
+    }
     if let Some(sr) = &cfg.sensing {
         let Controller::MasterSlave(p) = ctrl else {
             return Err(CoreError::invalid("sensing", "given", "needs the master-slave controller"));
@@ -249,6 +259,10 @@ pub(crate) fn run(
         trip: false,
         bypassed: false,
         travel: 0.0,
+        preview: cfg
+            .preview
+            .as_ref()
+            .map(|p| PreviewRun::new(p, road, cfg.dt, cfg.n_steps).expect("validated preview")),
     };
     let isa = Isa::detect();
     let n = cfg.n_steps;
@@ -340,6 +354,8 @@ struct Run<'a> {
     bypassed: bool,
     /// ∫(x3 − x4) dt since the last sample, for the monitor's travel test (M39).
     travel: f64,
+    /// The road preview's feedforward (M41), with the full-state master only.
+    preview: Option<PreviewRun<'a>>,
 }
 
 /// Why `steps` returned.
@@ -575,8 +591,9 @@ fn steps<const SPEC: bool, const KIND: u8, const REC: bool>(r: &mut Run<'_>, k0:
                 (o.u, o.du, si.ud, o.e, o.tau_hat_dot)
             },
             _ => unsafe {
-                // Master on x1..x5 and its exact derivative (x1'..x5' do not depend on u).
-                let uh = dot5(&c.k, &x);
+                // Master on x1..x5 and its exact derivative (x1'..x5' do not depend on u), plus
+                // the preview's feedforward, held over its period (M41: no derivative between samples).
+                let uh = dot5(&c.k, &x) + r.preview.as_mut().map_or(0.0, |p| p.demand(k));
                 let uh_dot = dot5(&c.k, &st.k1);
                 let (ud, ud_dot) = r.delay.push((uh, uh_dot));
                 let o = if KIND == MS_AUTH {

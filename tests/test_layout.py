@@ -15,7 +15,7 @@ PKG = Path(__file__).resolve().parents[1] / "python" / "suspension"
 #: Layers from the bottom: a module may import a module of another group only from a lower layer.
 LAYERS = [
     {"_core", "_version", "units", "defaults", "errors", "validation", "serialize", "threads", "plotting", "progress"},
-    {"params", "files"},
+    {"params", "files", "metrics"},
     {"roads", "controllers", "sensors"},
     {"stepping"},
     {"analysis"},
@@ -23,6 +23,7 @@ LAYERS = [
     {"fmi"},
     {"faults"},
     {"observer"},
+    {"preview"},
     {"simulation"},
     {"synthesis"},
     {"montecarlo"},

@@ -47,6 +47,7 @@ _NAMES = {
     "load_rig": ".rig",
     "SensorFault": ".faults",
     "FaultMonitor": ".faults",
+    "Preview": ".preview",
 }
 #: Subpackages and modules reachable as attributes (``suspension.analysis``).
 _MODULES = (
@@ -65,6 +66,7 @@ _MODULES = (
     "rig",
     "faults",
     "fmi",
+    "preview",
 )
 
 __all__ = [
@@ -106,6 +108,8 @@ __all__ = [
     "SensorFault",
     "FaultMonitor",
     "faults",
+    "Preview",
+    "preview",
 ]
 
 
@@ -124,12 +128,13 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
-    from . import analysis, rig, roads, sensors, tuning
+    from . import analysis, preview, rig, roads, sensors, tuning
     from .analysis import kalman_estimator, verify_sampled
     from .controllers import SEED_K, MasterSlave, Passive, ValveCommand
     from .errors import DesignVerificationError, InfeasibleDesignError, SolverError
     from .montecarlo import ISO8608, MonteCarloResult, monte_carlo
     from .params import HydraulicActuator, QuarterCar, Uncertainty
+    from .preview import Preview
     from .reproduction import reproduce
     from .rig import RigController, load_rig
     from .sensors import Sensors

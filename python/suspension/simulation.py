@@ -7,9 +7,8 @@ the GIL) and wraps the arrays in a frozen result object.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -17,8 +16,10 @@ import numpy as np
 from . import _core, defaults
 from .controllers import Controller, Passive
 from .faults import FaultEvent, FaultMonitor, SensorFault, core_faults
+from .metrics import Metrics
 from .observer import loop_controller
 from .params import HydraulicActuator, QuarterCar
+from .preview import Preview, core_preview
 from .progress import show_bar
 from .rig import RigController
 from .roads import Bump, Road
@@ -26,63 +27,6 @@ from .stepping import check_decimate, check_delay, check_step, steps_of
 from .validation import check_positive, real_array
 
 __all__ = ["simulate", "SimResult", "Metrics"]
-
-
-@dataclass(frozen=True)
-class Metrics:
-    """Figures of one run (docs/model.md sec. 8). NaN = not applicable.
-
-    Attributes
-    ----------
-    peak_acc, rms_acc, wk_rms : float
-        Peak, RMS and ISO 2631-1 Wk-weighted RMS body acceleration [m/s^2].
-    max_deflection : float
-        max |x1| [m].
-    max_deflection_ratio, max_tire_ratio, max_force_ratio : float
-        max |x1| / zmax, max |kt x2| / ((ms + mu) g), max |F| / force_limit [-].
-    max_force : float
-        max |S x5 / eta| [N].
-    max_valve : float
-        max |x6| [m].
-    rms_tracking : float
-        RMS of the slave's tracking error e [m*sqrt(Pa)].
-    final_tau_hat : float
-        tau_hat at the end [s].
-    w0_floor_steps : int
-        Steps that started on the w0 floor (docs/model.md sec. 3).
-    diverged_at : float
-        Time the state stopped being finite or bounded [s]; NaN if never.
-    samples : int
-        Samples accumulated.
-    bypass_at : float
-        With a fault monitor: the time of the sample whose fault it found, after which the
-        strut's bypass opened (docs/model.md M39-M40) [s]; NaN if never or without a monitor.
-    """
-
-    peak_acc: float
-    rms_acc: float
-    wk_rms: float
-    max_deflection: float
-    max_deflection_ratio: float
-    max_tire_ratio: float
-    max_force: float
-    max_force_ratio: float
-    max_valve: float
-    rms_tracking: float
-    final_tau_hat: float
-    w0_floor_steps: int
-    diverged_at: float
-    samples: int
-    bypass_at: float = math.nan
-
-    @property
-    def diverged(self) -> bool:
-        """True if the run's state blew up (``diverged_at`` is set)."""
-        return not math.isnan(self.diverged_at)
-
-    def as_dict(self) -> dict[str, Any]:
-        """The metrics as a plain dict, in field order."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -312,6 +256,7 @@ def simulate(
     allow_unverified: bool = False,
     faults: Sequence[SensorFault] = (),
     monitor: FaultMonitor | None = None,
+    preview: Preview | None = None,
 ) -> SimResult:
     """Integrate the hydraulic quarter car (docs/model.md eqs. M1-M6) in closed loop.
 
@@ -367,6 +312,10 @@ def simulate(
         With sensors: the controller's fault monitor (M39); the first fault it finds opens the
         strut's bypass (M40: the passive car from the end of that step on), reported in
         ``SimResult.fault``. None: no monitor.
+    preview : Preview, optional
+        Road preview (docs/preview.md sec. 6): the full-state master adds the feedforward of the
+        road read ``preview.time`` ahead (M41), its gains designed for the controller's K and
+        ``car`` unless given. MasterSlave without sensors only.
 
     Returns
     -------
@@ -408,6 +357,8 @@ def simulate(
         kw["sensing"].monitor = None if monitor is None else _monitor(monitor).core_monitor(rig.sensors)
     elif faults or monitor is not None:
         raise ValueError("faults and monitor act on the sensors: give sensors= as well")
+    if preview is not None:
+        kw.update(core_preview(preview, controller, sensors, car, actuator, delay, dt))
     bar = _StepBar.for_run(n, progress)
     try:
         raw = _core.simulate(

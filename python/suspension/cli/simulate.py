@@ -57,6 +57,35 @@ def _road_options(p: argparse.ArgumentParser) -> None:
         help="instead of --bump-length: the bump crossed in 1/f s at --speed [Hz]",
     )
     add_speed_options(p, "seed: 12.5 m/s = 45 km/h")
+    p.add_argument(
+        "--bump-start",
+        dest="bump_start",
+        type=nonneg_float,
+        default=0.0,
+        metavar="S",
+        help="bump start [s] (default 0)",
+    )
+
+
+def _preview_options(p: argparse.ArgumentParser) -> None:
+    """The road preview of the full-state master (docs/preview.md sec. 6)."""
+    p.add_argument(
+        "--preview-time",
+        dest="preview_time",
+        type=pos_float,
+        default=None,
+        metavar="S",
+        help="road preview tp [s] for the full-state master, with --design comfort (the default H-infinity design "
+        "diverges on the bump with it; docs/preview.md sec. 6) and a --bump-start it can see coming",
+    )
+    p.add_argument(
+        "--preview-noise", dest="preview_noise", type=nonneg_float, default=0.0, metavar="M",
+        help="with --preview-time: height noise RMS of the preview [m] (default 0)",
+    )  # fmt: skip
+    p.add_argument(
+        "--preview-speed-error", dest="preview_speed_error", type=float, default=0.0, metavar="E",
+        help="with --preview-time: relative error of the speed estimate [-] (default 0)",
+    )  # fmt: skip
 
 
 def _simulate_args(p: argparse.ArgumentParser) -> None:
@@ -115,6 +144,7 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="with --sensors: the sensor-fault monitor; a fault opens the strut's bypass (docs/sensors.md sec. 10)",
     )
+    _preview_options(p)
     p.add_argument(
         "--fault",
         action="append",
@@ -271,6 +301,26 @@ def _fault_lines(faults: list[Any], monitor: Any, fault: Any) -> list[str]:
     return lines
 
 
+def _preview(args: argparse.Namespace, ctl: Any) -> Any:
+    """The --preview-* options as a Preview, or None; a ValueError names the option."""
+    if args.preview_time is None:
+        if args.preview_noise or args.preview_speed_error:
+            raise ValueError("--preview-noise and --preview-speed-error need --preview-time")
+        return None
+    from ..preview import Preview
+
+    if args.controller != "master-slave":
+        raise ValueError(
+            f"--preview-time acts on the master: it needs the master-slave controller, not {args.controller}"
+        )
+    try:
+        p = Preview(args.preview_time, noise=args.preview_noise, speed_error=args.preview_speed_error)
+    except ValueError as e:
+        raise ValueError(str(e).replace("preview time", "--preview-time").replace("preview speed_error",
+                         "--preview-speed-error")) from None  # fmt: skip
+    return p.designed(ctl.K, args.delay)
+
+
 def _simulate_run(args: argparse.Namespace) -> int:
     for f in (args.out, args.plot):
         if f:
@@ -302,7 +352,8 @@ def _simulate_run(args: argparse.Namespace) -> int:
             ctl = MasterSlave(master, h1=args.h1, gamma_tau=args.gamma_tau)
         speed = speed_of(args)
         speed = defaults.BUMP_SPEED_KMH * defaults.KMH if speed is None else speed
-        road = roads.bump(args.bump_height, args.bump_frequency, speed, length=args.bump_length)
+        road = roads.bump(args.bump_height, args.bump_frequency, speed, args.bump_start, length=args.bump_length)
+        preview = _preview(args, ctl)
         sensors, warned = _sensors(args, ctl, delay)
         faults, monitor = _faults(args)
         say(f"simulating {args.controller} for {args.t_end:g} s at dt {args.dt:g} s, delay {delay * 1e3:g} ms")
@@ -311,6 +362,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
                 warnings.simplefilter("ignore", LoopWarning)
             run: dict[str, Any] = dict(t_end=args.t_end, dt=args.dt, delay=delay, decimate=args.decimate)
             run.update(sensors=sensors, allow_unverified=args.allow_unverified, faults=faults, monitor=monitor)
+            run.update(preview=preview)
             r = simulate(car, act, ctl, road, progress=show_progress(args), **run)
     except ValueError as e:
         raise UsageError(f"{PROG} simulate: error: {e}") from None
@@ -319,6 +371,12 @@ def _simulate_run(args: argparse.Namespace) -> int:
     )
     if sensors is not None:
         print(_sensors_line(sensors, args.dt))
+    if preview is not None:
+        print(
+            f"preview: {preview.time:g} s ahead at {1 / preview.period:g} Hz, {preview.taps} gains "
+            f"(analysis.preview_feedforward, {preview.design_road.road_class} {preview.design_road.speed:g} m/s), "
+            f"noise {preview.noise * 1e3:g} mm, speed error {preview.speed_error:+g}"
+        )
     for line in _fault_lines(faults, monitor, r.fault):
         print(line)
     print(
