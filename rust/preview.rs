@@ -42,6 +42,9 @@ pub struct Preview {
     pub offset: f64,
     /// The speed-estimate error as a shift of every read point [steps of dt].
     pub shift_steps: i64,
+    /// The first point the sensor does not deliver (the preview lost: occlusion, a fault;
+    /// `u64::MAX`: never). From it on the register drains (M41a).
+    pub lost_point: u64,
     /// The run's seed and index (the noise stream).
     pub seed: u64,
     pub run_index: u64,
@@ -162,12 +165,19 @@ impl<'a> PreviewRun<'a> {
         z + self.spec.offset + self.spec.noise * e
     }
 
-    /// ξ of the next interval into the register.
+    /// ξ of the next interval into the register: 0 (its mean) once the sensor is lost (M41a).
     fn push(&mut self) {
-        let z = self.read();
         let n = self.xi.len();
-        self.xi[self.pushed % n] = self.scale * (z - self.a * self.z_last);
-        self.z_last = z;
+        let xi = if self.point as u64 >= self.spec.lost_point {
+            self.point += 1;
+            0.0
+        } else {
+            let z = self.read();
+            let xi = self.scale * (z - self.a * self.z_last);
+            self.z_last = z;
+            xi
+        };
+        self.xi[self.pushed % n] = xi;
         self.pushed += 1;
     }
 
@@ -217,8 +227,23 @@ mod tests {
             noise: 0.0,
             offset: 0.0,
             shift_steps: 0,
+            lost_point: u64::MAX,
             seed: 1,
             run_index: 0,
+        }
+    }
+
+    #[test]
+    fn a_lost_preview_drains_its_register() {
+        // on the ramp every xi is 1; points from 10 on are lost, so xi_9 (points 9 and 10) on
+        // are 0: at sample k the register holds xi_k .. xi_{k+N-1}, u = -sum of the gains before
+        let dt = 1e-3;
+        let road = Road::profile((0..400).map(|k| k as f64 * dt).collect()).unwrap();
+        let s = Preview { lost_point: 10, ..spec(vec![1.0, 2.0, 0.5, 4.0], 1, 0.0) };
+        let mut p = PreviewRun::new(&s, &road, dt, 100).unwrap();
+        for k in 0..20 {
+            let want: f64 = s.gains.iter().enumerate().filter(|(j, _)| k + j < 9).map(|(_, g)| -g).sum();
+            assert!((p.demand(k) - want).abs() < 1e-12, "{k}");
         }
     }
 

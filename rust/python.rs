@@ -489,19 +489,20 @@ fn simulate<'py>(
     progress: Option<Bound<'py, PyAny>>,
     sensing: Option<SensingArg>,
     preview_gains: Option<PyReadonlyArray1<'py, f64>>,
-    preview: Option<(usize, f64, f64, f64, i64)>,
+    preview: Option<(usize, f64, f64, f64, i64, u64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let signals = sensing.as_ref().map(|s| s.signals.len());
     // Copy everything out of Python objects before the GIL is released.
     let profile = profile.map(|a| to_vec("profile", &a)).transpose()?;
     let preview = match (preview_gains, preview) {
-        (Some(g), Some((period_steps, cutoff_rate, noise, offset, shift_steps))) => Some(Preview {
+        (Some(g), Some((period_steps, cutoff_rate, noise, offset, shift_steps, lost_point))) => Some(Preview {
             gains: to_vec("preview gains", &g)?,
             period_steps,
             cutoff_rate,
             noise,
             offset,
             shift_steps,
+            lost_point,
             seed,
             run_index,
         }),

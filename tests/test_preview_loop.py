@@ -123,3 +123,30 @@ def test_the_cli_runs_a_preview_and_refuses_bad_preview_options():
     ):
         r = subprocess.run([*cmd, *bad], capture_output=True, text=True)
         assert r.returncode == 2 and match in r.stderr and "Traceback" not in r.stderr, (bad, r.stderr)
+
+
+def test_a_lost_preview_drains_without_a_jump():
+    # the sensor stops delivering at 1 s: the run is the clean one until then, the feedforward
+    # runs out over tp and is exactly zero from t_lost + tp on, and it never steps by more than
+    # the clean run's largest step between samples (M41a)
+    road = Iso8608("C", 20.0, seed=2)
+    pv = s.Preview(0.2).designed(DESIGN.K, DELAY)
+    lost = dataclasses.replace(pv, lost_at=1.0)
+    a, b = _run(road, 2.0, pv), _run(road, 2.0, lost)
+    k_lost = round(1.0 / DT)
+    np.testing.assert_array_equal(a.u_desired[: k_lost + D], b.u_desired[: k_lost + D])
+    k = np.arange(D, a.t.size)
+
+    def ff(r):
+        return r.u_desired[k] - r.states[k - D, :5] @ DESIGN.K
+
+    fa, fb = ff(a), ff(b)
+    after = (k - D) * DT >= 1.0 + 0.2
+    assert np.abs(fb[after]).max() < 1e-12 * np.abs(fa).max()
+    assert np.abs(np.diff(fb)).max() <= np.abs(np.diff(fa)).max()
+    assert not b.diverged and b.metrics.wk_rms < s.simulate(road=road, t_end=2.0).metrics.wk_rms
+
+
+def test_a_bad_lost_at_is_refused():
+    with pytest.raises(ValueError, match="preview lost_at"):
+        s.Preview(0.2, lost_at=-1.0)

@@ -208,7 +208,7 @@ def simulate(
     progress: Callable[[int], object] | None = None,
     sensing: SensingLike | None = None,
     preview_gains: npt.NDArray[np.float64] | None = None,
-    preview: tuple[int, float, float, float, int] | None = None,
+    preview: tuple[int, float, float, float, int, int] | None = None,
 ) -> SimulateDict: ...
 def simulate_batch(
     car: CarLike,

@@ -51,6 +51,10 @@ class Preview:
         The knot spacing of the designed gains [s] (``preview_feedforward``; None: every tap free).
     gains : numpy.ndarray, optional
         F_j, j = 0..tp/h - 1 [m*sqrt(Pa) per m/s]; None: designed for the run's K and car.
+    lost_at : float, optional
+        The time the sensor stops delivering (occlusion, a fault) [s]; the points it would have
+        read from then on are the road model's mean, so the register drains and the feedforward
+        runs out over tp, without a jump (docs/model.md M41a). None: never.
 
     Raises
     ------
@@ -66,6 +70,7 @@ class Preview:
     design_road: RoadSpectrum = field(default_factory=RoadSpectrum)
     knots: float | None = KNOTS
     gains: np.ndarray | None = None
+    lost_at: float | None = None
 
     def __post_init__(self) -> None:
         check_positive("preview time", self.time)
@@ -75,6 +80,8 @@ class Preview:
         e = check_finite("preview speed_error", self.speed_error)
         if not -1.0 < e < 1.0:
             raise ValueError(f"preview speed_error must be in (-1, 1), got {self.speed_error!r}")
+        if self.lost_at is not None:
+            check_nonnegative("preview lost_at", self.lost_at)
         if not isinstance(self.design_road, RoadSpectrum):
             raise ValueError(f"preview design_road must be a RoadSpectrum, got {self.design_road!r:.80}")
         n = round(self.time / self.period)
@@ -133,7 +140,8 @@ class Preview:
         Returns
         -------
         dict
-            ``preview_gains`` and ``preview`` = (period in steps, omega_c, noise, offset, shift in steps).
+            ``preview_gains`` and ``preview`` = (period in steps, omega_c, noise, offset, shift in steps,
+        the first point not delivered).
         """
         if self.gains is None:
             raise ValueError("the preview's gains are not set: call Preview.designed(K, delay) first")
@@ -141,9 +149,11 @@ class Preview:
         if m < 1 or abs(self.period / dt - m) > 1e-9 * m:
             raise ValueError(f"preview period={self.period!r} must be a whole (>= 1) multiple of dt={dt!r}")
         shift = round(self.time * self.speed_error / dt)
+        # point i enters the window (is read) at sample i - N: lost from the first sample at or after lost_at
+        lost = 2**64 - 1 if self.lost_at is None else self.taps + math.ceil(self.lost_at / self.period - 1e-9)
         return {
             "preview_gains": np.ascontiguousarray(self.gains, float),
-            "preview": (m, self.cutoff_rate, float(self.noise), float(self.offset), int(shift)),
+            "preview": (m, self.cutoff_rate, float(self.noise), float(self.offset), int(shift), int(lost)),
         }
 
 
