@@ -35,6 +35,7 @@ use crate::metrics::Metrics;
 use crate::params::SlaveParams;
 use crate::params::State;
 use crate::params::{Actuator, Car};
+use crate::preview::Preview;
 use crate::road::Road;
 use crate::sensing::{Sensing, SensingRun};
 use crate::sim::{run, validate, Controller, SimConfig};
@@ -105,6 +106,9 @@ pub struct BatchConfig {
     /// The sensors, filter and sampled master of every master-slave row (the
     /// other rows ignore it); run i's noise is seeded by its `run_index`.
     pub sensing: Option<Arc<Sensing>>,
+    /// The road preview of every master-slave row (rust/preview.rs, M41): its `seed` is the
+    /// batch's, its `run_index` each row's. Such a batch runs one run at a time.
+    pub preview: Option<Preview>,
 }
 
 impl Default for BatchConfig {
@@ -119,6 +123,7 @@ impl Default for BatchConfig {
             force_limit: s.force_limit,
             x0: s.x0,
             sensing: None,
+            preview: None,
         }
     }
 }
@@ -159,8 +164,14 @@ fn prepare(row: &BatchRow, cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<P
             let r = profiles.get(*p).ok_or_else(|| {
                 CoreError::invalid("profile index", p, format!("must be < the number of profiles ({})", profiles.len()))
             })?;
-            r.check_covers(cfg.n_steps)?;
-            Road::Flat
+            // with a preview the profile must cover the window read ahead too (PreviewRun::new says so)
+            match (&sim.preview, r) {
+                (Some(_), Road::Profile { .. }) => r.clone(),
+                _ => {
+                    r.check_covers(cfg.n_steps)?;
+                    Road::Flat
+                }
+            }
         }
         RoadSpec::Iso8608 { class, speed, cutoff, .. } => {
             let r = Iso8608::new(*class, *speed, *cutoff)?;
@@ -187,7 +198,10 @@ fn sim_config(cfg: &BatchConfig, delay_steps: usize, row: &BatchRow) -> SimConfi
         force_limit: cfg.force_limit,
         x0: cfg.x0,
         sensing,
-        preview: None,
+        preview: match row.ctrl {
+            CtrlKind::MasterSlave => cfg.preview.as_ref().map(|p| Preview { run_index: row.run_index, ..p.clone() }),
+            _ => None,
+        },
     }
 }
 
@@ -319,8 +333,9 @@ pub fn simulate_batch_cancellable(
     }
     let kernel = Kernel::detect();
     let width = match lanes {
-        // Faults and the monitor's bypass change a run's loop mid-run: scalar only.
-        _ if cfg.sensing.as_ref().is_some_and(|s| s.scalar_only()) => 1,
+        // Faults and the monitor's bypass change a run's loop mid-run, and the lane kernel
+        // carries no preview: scalar only.
+        _ if cfg.sensing.as_ref().is_some_and(|s| s.scalar_only()) || cfg.preview.is_some() => 1,
         Lanes::Auto => kernel.default_lanes(),
         Lanes::Scalar => 1,
         Lanes::Width(w) => {

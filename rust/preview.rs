@@ -111,7 +111,21 @@ impl<'a> PreviewRun<'a> {
     /// The preview of a run of `n_steps` at `dt` on `road`, its register filled up to the first sample.
     pub fn new(spec: &'a Preview, road: &'a Road, dt: f64, n_steps: usize) -> CoreResult<Self> {
         spec.validated()?;
-        let feed = road.feed(dt, n_steps + spec.extra_steps())?;
+        let extra = spec.extra_steps();
+        if let Road::Profile { heights } = road {
+            if heights.len() < n_steps + extra + 1 {
+                return Err(CoreError::invalid(
+                    "profile length",
+                    heights.len(),
+                    format!(
+                        "is shorter than the run with its preview: n_steps + 1 = {} samples and the window read \
+                         ahead, {extra} more (the profile must cover t_end + tp + h)",
+                        n_steps + 1
+                    ),
+                ));
+            }
+        }
+        let feed = road.feed(dt, n_steps + extra)?;
         let h = spec.period_steps as f64 * dt;
         let wc = spec.cutoff_rate;
         let (a, scale) = if wc > 0.0 { ((-wc * h).exp(), 0.0) } else { (1.0, 1.0 / h) };

@@ -460,6 +460,31 @@ fn trajectory_dict<'py>(
 
 // ------------------------------------------------------------------- functions
 
+/// The preview of `simulate` and `simulate_batch` from its gains and (period steps, ω_c, noise,
+/// offset, shift steps, first lost point); the seed and run index of its noise.
+fn preview_of(
+    gains: Option<PyReadonlyArray1<'_, f64>>,
+    args: Option<(usize, f64, f64, f64, i64, u64)>,
+    seed: u64,
+    run_index: u64,
+) -> PyResult<Option<Preview>> {
+    match (gains, args) {
+        (Some(g), Some((period_steps, cutoff_rate, noise, offset, shift_steps, lost_point))) => Ok(Some(Preview {
+            gains: to_vec("preview gains", &g)?,
+            period_steps,
+            cutoff_rate,
+            noise,
+            offset,
+            shift_steps,
+            lost_point,
+            seed,
+            run_index,
+        })),
+        (None, None) => Ok(None),
+        _ => Err(PyValueError::new_err("preview_gains and preview go together")),
+    }
+}
+
 /// One closed-loop run; see `suspension.simulate` for the documented API.
 #[pyfunction]
 #[pyo3(signature = (car, actuator, controller, *, road, road_params, profile=None, seed=0, run_index=0,
@@ -494,21 +519,7 @@ fn simulate<'py>(
     let signals = sensing.as_ref().map(|s| s.signals.len());
     // Copy everything out of Python objects before the GIL is released.
     let profile = profile.map(|a| to_vec("profile", &a)).transpose()?;
-    let preview = match (preview_gains, preview) {
-        (Some(g), Some((period_steps, cutoff_rate, noise, offset, shift_steps, lost_point))) => Some(Preview {
-            gains: to_vec("preview gains", &g)?,
-            period_steps,
-            cutoff_rate,
-            noise,
-            offset,
-            shift_steps,
-            lost_point,
-            seed,
-            run_index,
-        }),
-        (None, None) => None,
-        _ => return Err(PyValueError::new_err("preview_gains and preview go together")),
-    };
+    let preview = preview_of(preview_gains, preview, seed, run_index)?;
     let valve = valve.map(|a| to_vec("valve command", &a)).transpose()?;
     let (car, act) = (Car::from(car), Actuator::from(actuator));
     let out = interruptible_with_progress(py, n_steps as u64, progress.as_ref(), move |cancel| {
@@ -748,7 +759,8 @@ fn batch_rows(c: &Columns, base: Option<&SlaveParams>) -> Result<Vec<BatchRow>, 
 #[pyfunction]
 #[pyo3(signature = (car, actuator, slave=None, *, ms, mu, tau, delay, controller, h1, gamma_tau, tau_hat0, road,
                     road_params, road_seed, run_index, profiles=None, dt, n_steps, zmax=0.08, force_limit=1500.0,
-                    x0=None, threads=None, lanes=None, sensing=None))]
+                    x0=None, threads=None, lanes=None, sensing=None, preview_gains=None, preview=None,
+                    preview_seed=0))]
 #[allow(clippy::too_many_arguments)]
 fn simulate_batch<'py>(
     py: Python<'py>,
@@ -776,7 +788,11 @@ fn simulate_batch<'py>(
     threads: Option<usize>,
     lanes: Option<usize>,
     sensing: Option<SensingArg>,
+    preview_gains: Option<PyReadonlyArray1<'py, f64>>,
+    preview: Option<(usize, f64, f64, f64, i64, u64)>,
+    preview_seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let preview = preview_of(preview_gains, preview, preview_seed, 0)?;
     let n = ms.len()?;
     let cols = Columns {
         ms: column("ms", &ms, n)?,
@@ -813,6 +829,7 @@ fn simulate_batch<'py>(
             force_limit,
             x0: State::from_column_slice(&x0.unwrap_or([0.0; 6])),
             sensing: sensing.map(|s| s.sensing().map(Arc::new)).transpose()?,
+            preview,
         };
         let lanes = match lanes {
             None => Lanes::Auto,

@@ -150,3 +150,38 @@ def test_a_lost_preview_drains_without_a_jump():
 def test_a_bad_lost_at_is_refused():
     with pytest.raises(ValueError, match="preview lost_at"):
         s.Preview(0.2, lost_at=-1.0)
+
+
+def test_the_monte_carlo_runs_the_preview_of_simulate_bit_for_bit(tmp_path):
+    # run i of the batch is simulate on road run i with the same preview, its noise from (seed, i)
+    from suspension.montecarlo import table
+
+    pv = s.Preview(0.05, noise=0.001).designed(DESIGN.K, DELAY)
+    road = Iso8608("C", 20.0, seed=5)
+    cols = table({"ms": [900.0, 1100.0, 973.0], "mu": [100.0, 130.0, 114.0]})
+    mc = s.monte_carlo(DESIGN, cols, road=road, t_end=1.0, delay=DELAY, seed=5, preview=pv, out=tmp_path / "mc")
+    for i in range(3):
+        car = dataclasses.replace(s.QuarterCar(), ms=float(cols["ms"][i]), mu=float(cols["mu"][i]))
+        r = _run(Iso8608("C", 20.0, seed=5, run_index=i), 1.0, pv, car=car, decimate=100)
+        assert mc.metrics["wk_rms"][i] == r.metrics.wk_rms and mc.metrics["peak_acc"][i] == r.metrics.peak_acc
+    without = s.monte_carlo(DESIGN, cols, road=road, t_end=1.0, delay=DELAY, seed=5)
+    assert not np.array_equal(without.metrics["wk_rms"], mc.metrics["wk_rms"])
+    other = dataclasses.replace(pv, noise=0.002)
+    with pytest.raises(ValueError):  # the results directory belongs to another preview
+        s.monte_carlo(DESIGN, cols, road=road, t_end=1.0, delay=DELAY, seed=5, preview=other, out=tmp_path / "mc",
+                      resume=True)  # fmt: skip
+    with pytest.raises(ValueError, match="full-state master"):
+        s.monte_carlo(s.Passive(), cols, road=road, t_end=1.0, preview=pv)
+
+
+def test_the_montecarlo_cli_runs_a_preview():
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "suspension", "montecarlo", "--n", "4", "--road", "iso8608:C", "--t-end", "1",
+           "--design", "comfort", "--delay", "0.005", "--preview-time", "0.05"]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "preview: 0.05 s ahead at 1000 Hz, 50 gains" in r.stdout
+    bad = subprocess.run([*cmd[:-2], "--delay-max", "0.008", "--preview-time", "0.05"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "not --delay-max" in bad.stderr and "Traceback" not in bad.stderr

@@ -236,6 +236,9 @@ def simulate_batch(
     threads: int | None = None,
     lanes: int | None = None,
     sensing: SensingLike | None = None,
+    preview_gains: npt.NDArray[np.float64] | None = None,
+    preview: tuple[int, float, float, float, int, int] | None = None,
+    preview_seed: int = 0,
 ) -> BatchDict: ...
 def iso8608_profile(
     road_class: str, speed: float, dt: float, n: int, seed: int, run_index: int = 0, cutoff: float = 0.01

@@ -1,6 +1,7 @@
 """What the subcommands share beyond the common options: one vehicle speed (``--speed`` in m/s,
 or ``--speed-kmh``), the run length and step, the mass box, and the line that names the master a
-run used (the shipped design or a design file, with its checksum)."""
+run used (the shipped design or a design file, with its checksum), and the road preview of the
+full-state master (``--preview-time``, ``--preview-noise``, ``--preview-speed-error``)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,15 @@ from typing import Any
 
 from .common import PROG, UsageError, nonneg_float, pos_float
 
-__all__ = ["add_speed_options", "add_run_length", "add_mass_box", "speed_of", "master_source"]
+__all__ = [
+    "add_speed_options",
+    "add_run_length",
+    "add_mass_box",
+    "add_preview_options",
+    "speed_of",
+    "master_source",
+    "preview_of",
+]
 
 
 def add_speed_options(p: argparse.ArgumentParser, default_help: str) -> None:
@@ -151,3 +160,70 @@ def master_source(args: argparse.Namespace, delay: float, master: Any) -> str:
             f"verified at {delay * 1e3:g} ms"
         )
     return f"a {master.method} design made now for {delay * 1e3:g} ms (none is shipped for it; sha256 {ours})"
+
+
+def add_preview_options(p: argparse.ArgumentParser) -> None:
+    """The road preview of the full-state master (docs/preview.md sec. 6).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand's parser.
+    """
+    p.add_argument(
+        "--preview-time",
+        dest="preview_time",
+        type=pos_float,
+        default=None,
+        metavar="S",
+        help="road preview tp [s] for the full-state master, best with --design comfort (the default H-infinity "
+        "design diverges on the bump with it; docs/preview.md sec. 6)",
+    )
+    p.add_argument(
+        "--preview-noise", dest="preview_noise", type=nonneg_float, default=0.0, metavar="M",
+        help="with --preview-time: height noise RMS of the preview [m] (default 0)",
+    )  # fmt: skip
+    p.add_argument(
+        "--preview-speed-error", dest="preview_speed_error", type=float, default=0.0, metavar="E",
+        help="with --preview-time: relative error of the speed estimate [-] (default 0)",
+    )  # fmt: skip
+
+
+def preview_of(args: argparse.Namespace, ctl: Any) -> Any:
+    """The --preview-* options as a Preview with its gains designed, or None.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options (``preview_time``, ``preview_noise``, ``preview_speed_error``,
+        ``controller``, ``delay`` and, for montecarlo, ``delay_max``).
+    ctl : MasterDesign, MasterSlave or array_like
+        The master (its ``K``).
+
+    Returns
+    -------
+    Preview or None
+
+    Raises
+    ------
+    ValueError
+        Naming the option, for a bad value or a run a preview cannot act on.
+    """
+    if args.preview_time is None:
+        if args.preview_noise or args.preview_speed_error:
+            raise ValueError("--preview-noise and --preview-speed-error need --preview-time")
+        return None
+    from ..preview import Preview
+
+    if args.controller != "master-slave":
+        raise ValueError(
+            f"--preview-time acts on the master: it needs the master-slave controller, not {args.controller}"
+        )
+    if getattr(args, "delay_max", None) is not None:
+        raise ValueError("--preview-time needs one delay (its gains are designed for it), not --delay-max")
+    try:
+        p = Preview(args.preview_time, noise=args.preview_noise, speed_error=args.preview_speed_error)
+    except ValueError as e:
+        raise ValueError(str(e).replace("preview time", "--preview-time").replace("preview speed_error",
+                         "--preview-speed-error")) from None  # fmt: skip
+    return p.designed(getattr(ctl, "K", ctl), args.delay)

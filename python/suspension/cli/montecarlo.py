@@ -29,7 +29,15 @@ from .common import (
     writable_dir,
     writable_file,
 )
-from .conventions import add_mass_box, add_run_length, add_speed_options, master_source, speed_of
+from .conventions import (
+    add_mass_box,
+    add_preview_options,
+    add_run_length,
+    add_speed_options,
+    master_source,
+    preview_of,
+    speed_of,
+)
 
 __all__ = ["COMMAND", "DASK_TIMEOUT", "dask_address"]
 
@@ -141,6 +149,7 @@ def _execution_options(p: argparse.ArgumentParser) -> None:
 
 def _montecarlo_args(p: argparse.ArgumentParser) -> None:
     _run_options(p)
+    add_preview_options(p)
     _sample_options(p)
     _execution_options(p)
     add_common(p)
@@ -211,6 +220,13 @@ def _delays(args: argparse.Namespace) -> Any:
     return Choice([i * round(n_step) * args.dt for i in range(k + 1)])
 
 
+def _preview(args: argparse.Namespace, ctl: Any) -> Any:
+    try:
+        return preview_of(args, ctl)
+    except ValueError as e:
+        raise UsageError(f"{PROG} montecarlo: error: {e}") from None
+
+
 def _montecarlo_run(args: argparse.Namespace) -> int:
     import io
 
@@ -250,6 +266,7 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         master_line += f", master: {master_source(args, d_master, ctl)}"
     samples = sample(args.n, dists, method=args.method, seed=args.seed)
     sensors = sensors_of(args, args.controller == "master-slave")
+    preview = _preview(args, ctl)
     monitor = _monitor(args, sensors)
     executor = _dask_client(args) if args.dask else None
     say(f"{args.n} runs of {args.t_end:g} s at dt {args.dt:g} s on {args.road}, chunks of {args.chunk_size}")
@@ -270,8 +287,11 @@ def _montecarlo_run(args: argparse.Namespace) -> int:
         sensors=sensors,
         allow_unverified=args.allow_unverified,
         monitor=monitor,
+        preview=preview,
     )
     print(master_line)
+    if preview is not None:
+        print(f"preview: {preview.time:g} s ahead at {1 / preview.period:g} Hz, {preview.taps} gains")
     summary = r.summary()
     print(summary)
     if args.monitor:

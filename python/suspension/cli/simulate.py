@@ -25,7 +25,7 @@ from .common import (
     stage,
     writable_file,
 )
-from .conventions import add_run_length, add_speed_options, master_source, speed_of
+from .conventions import add_preview_options, add_run_length, add_speed_options, master_source, preview_of, speed_of
 
 __all__ = ["COMMAND"]
 
@@ -65,27 +65,6 @@ def _road_options(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="bump start [s] (default 0)",
     )
-
-
-def _preview_options(p: argparse.ArgumentParser) -> None:
-    """The road preview of the full-state master (docs/preview.md sec. 6)."""
-    p.add_argument(
-        "--preview-time",
-        dest="preview_time",
-        type=pos_float,
-        default=None,
-        metavar="S",
-        help="road preview tp [s] for the full-state master, with --design comfort (the default H-infinity design "
-        "diverges on the bump with it; docs/preview.md sec. 6) and a --bump-start it can see coming",
-    )
-    p.add_argument(
-        "--preview-noise", dest="preview_noise", type=nonneg_float, default=0.0, metavar="M",
-        help="with --preview-time: height noise RMS of the preview [m] (default 0)",
-    )  # fmt: skip
-    p.add_argument(
-        "--preview-speed-error", dest="preview_speed_error", type=float, default=0.0, metavar="E",
-        help="with --preview-time: relative error of the speed estimate [-] (default 0)",
-    )  # fmt: skip
 
 
 def _simulate_args(p: argparse.ArgumentParser) -> None:
@@ -144,7 +123,7 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="with --sensors: the sensor-fault monitor; a fault opens the strut's bypass (docs/sensors.md sec. 10)",
     )
-    _preview_options(p)
+    add_preview_options(p)
     p.add_argument(
         "--fault",
         action="append",
@@ -301,26 +280,6 @@ def _fault_lines(faults: list[Any], monitor: Any, fault: Any) -> list[str]:
     return lines
 
 
-def _preview(args: argparse.Namespace, ctl: Any) -> Any:
-    """The --preview-* options as a Preview, or None; a ValueError names the option."""
-    if args.preview_time is None:
-        if args.preview_noise or args.preview_speed_error:
-            raise ValueError("--preview-noise and --preview-speed-error need --preview-time")
-        return None
-    from ..preview import Preview
-
-    if args.controller != "master-slave":
-        raise ValueError(
-            f"--preview-time acts on the master: it needs the master-slave controller, not {args.controller}"
-        )
-    try:
-        p = Preview(args.preview_time, noise=args.preview_noise, speed_error=args.preview_speed_error)
-    except ValueError as e:
-        raise ValueError(str(e).replace("preview time", "--preview-time").replace("preview speed_error",
-                         "--preview-speed-error")) from None  # fmt: skip
-    return p.designed(ctl.K, args.delay)
-
-
 def _simulate_run(args: argparse.Namespace) -> int:
     for f in (args.out, args.plot):
         if f:
@@ -353,7 +312,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
         speed = speed_of(args)
         speed = defaults.BUMP_SPEED_KMH * defaults.KMH if speed is None else speed
         road = roads.bump(args.bump_height, args.bump_frequency, speed, args.bump_start, length=args.bump_length)
-        preview = _preview(args, ctl)
+        preview = preview_of(args, ctl)
         sensors, warned = _sensors(args, ctl, delay)
         faults, monitor = _faults(args)
         say(f"simulating {args.controller} for {args.t_end:g} s at dt {args.dt:g} s, delay {delay * 1e3:g} ms")

@@ -7,7 +7,6 @@ chunk size, the thread count, the executor or on resuming.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -17,8 +16,7 @@ import numpy as np
 from .. import _core, defaults
 from ..controllers import MasterSlave, Passive, ValveCommand
 from ..errors import ExecutorLostError
-from ..faults import FaultMonitor, SensorFault, core_faults
-from ..observer import loop_controller
+from ..faults import FaultMonitor, SensorFault
 from ..params import HydraulicActuator, QuarterCar
 from ..progress import show_bar
 from ..roads import ISO8608_CLASSES, Bump, Iso8608, Profile, Road, from_string
@@ -26,6 +24,7 @@ from ..stepping import check_step, steps_of
 from ..validation import check_int, check_nonnegative, check_positive
 from .config import actuator_list, car_list, config_hash, controller_of, full_inputs, resolve_limits
 from .executors import run_todo
+from .loops import preview_args, sensing
 from .results import METRICS, MonteCarloResult
 from .sampling import check_n, mass_box, table
 from .store import FORMAT, FORMAT_VERSION, Store
@@ -117,6 +116,7 @@ def run_chunk(task: dict[str, Any]) -> dict[str, np.ndarray]:
         threads=task.get("threads"),
         lanes=task.get("lanes"),
         sensing=task.get("sensing"),
+        **(task.get("preview") or {}),
     )
     got: dict[str, Any] = dict(raw)
     return {k: np.asarray(got[k]) for k in METRICS}
@@ -247,47 +247,6 @@ def _manifest(config: dict[str, Any], chash: str, n: int, chunk_size: int, n_chu
     }
 
 
-def _sensing(
-    sensors: Any,
-    ctrl: MasterSlave | None,
-    inputs: dict[str, np.ndarray],
-    car: QuarterCar,
-    act: HydraulicActuator,
-    road: Road,
-    dt: float,
-    seed: int,
-    config: dict[str, Any],
-    allow_unverified: bool,
-    faults: Sequence[SensorFault] = (),
-    monitor: FaultMonitor | None = None,
-) -> Any:
-    """The compiled loop's sensing of a batch (None: full state); records it in ``config`` (the manifest)."""
-    if sensors is None:
-        if faults or monitor is not None:
-            raise ValueError("faults and monitor act on the sensors: give sensors= as well")
-        return None
-    if ctrl is None:
-        raise ValueError("sensors need a master-slave controller (a design or a gain), not the passive car")
-    delays = np.unique(inputs["delay"])
-    if delays.size != 1:
-        raise ValueError(f"sensors: every run must have the filter's one delay, got delays {delays[:5].tolist()} s")
-    ms, mu = inputs["ms"], inputs["mu"]
-    corners = [(float(a), float(b)) for a in (ms.min(), ms.max()) for b in (mu.min(), mu.max())]
-    checks: dict[str, Any] = dict(allow_unverified=allow_unverified, points=corners, dt=dt, slave=ctrl)
-    rig = loop_controller(sensors, ctrl.K, float(delays[0]), car, act, road, **checks)
-    config["sensors"] = rig.to_dict()  # absent without sensors: earlier manifests keep their hash
-    ns = rig.core_sensing(dt, seed)
-    ns.faults = core_faults(faults, rig.sensors)
-    if faults:  # absent without them, likewise
-        config["faults"] = [dataclasses.asdict(f) for f in faults]
-    if monitor is not None:
-        if not isinstance(monitor, FaultMonitor):
-            raise ValueError(f"monitor must be a FaultMonitor or None, got {monitor!r:.80}")
-        ns.monitor = monitor.core_monitor(rig.sensors)
-        config["monitor"] = dataclasses.asdict(monitor)
-    return ns
-
-
 def _keep_finished(chunks: list[dict[str, Any] | None], store: Store | None) -> int:
     """The chunks kept by an interrupted run: those in ``out`` if there is one.
 
@@ -343,6 +302,7 @@ def monte_carlo(
     allow_unverified: bool = False,
     faults: Sequence[SensorFault] = (),
     monitor: FaultMonitor | None = None,
+    preview: Any = None,
 ) -> MonteCarloResult:
     """Run one closed-loop simulation per sample row in the compiled core (docs/montecarlo.md).
 
@@ -408,6 +368,10 @@ def monte_carlo(
         With sensors: the fault monitor (M39) in every run; the first fault it finds opens the
         strut's bypass (M40). ``metrics["bypass_at"]`` and ``MonteCarloResult.bypassed`` say
         which runs and when. Such runs take the scalar loop.
+    preview : Preview, optional
+        Road preview of the full-state master (docs/preview.md sec. 6): one set of gains, designed
+        at ``car`` for the runs' one delay unless given; run i's preview noise drawn from (seed, i).
+        Such runs take the scalar loop.
 
     Returns
     -------
@@ -441,7 +405,8 @@ def monte_carlo(
         road.check_run(n_steps, dt)
     config = _config(kind, ctrl, car, act, road, t_end, dt, n_steps, seed, zmax, force_limit)
     config["limits"] = limits
-    sensing = _sensing(sensors, ctrl, inputs, car, act, road, dt, seed, config, allow_unverified, faults, monitor)
+    sensed = sensing(sensors, ctrl, inputs, car, act, road, dt, seed, config, allow_unverified, faults, monitor)
+    pv = preview_args(preview, ctrl, sensors, inputs, car, act, dt, seed, config)
     chash = config_hash(config, inputs)
     n_chunks = -(-n // chunk_size)
     manifest = _manifest(config, chash, n, chunk_size, n_chunks)
@@ -453,7 +418,7 @@ def monte_carlo(
         t.update(
             start=a, car=car, actuator=act, road=config["road"], controller=ctrl, kind=kind, seed=int(seed),
             dt=float(dt), n_steps=n_steps, zmax=float(zmax), force_limit=float(force_limit), threads=threads,
-            lanes=lanes, sensing=sensing,
+            lanes=lanes, sensing=sensed, preview=pv,
         )  # fmt: skip
         if isinstance(road, Profile):
             t["profile"] = road.heights
