@@ -164,14 +164,11 @@ fn prepare(row: &BatchRow, cfg: &BatchConfig, profiles: &[Road]) -> CoreResult<P
             let r = profiles.get(*p).ok_or_else(|| {
                 CoreError::invalid("profile index", p, format!("must be < the number of profiles ({})", profiles.len()))
             })?;
-            // with a preview the profile must cover the window read ahead too (PreviewRun::new says so)
-            match (&sim.preview, r) {
-                (Some(_), Road::Profile { .. }) => r.clone(),
-                _ => {
-                    r.check_covers(cfg.n_steps)?;
-                    Road::Flat
-                }
+            r.check_covers(cfg.n_steps)?;
+            if let Some(pv) = &sim.preview {
+                pv.check_road(r, cfg.n_steps)?; // and the window read ahead of the run
             }
+            Road::Flat
         }
         RoadSpec::Iso8608 { class, speed, cutoff, .. } => {
             let r = Iso8608::new(*class, *speed, *cutoff)?;

@@ -80,6 +80,27 @@ impl Preview {
         Ok(self)
     }
 
+    /// The fields checked, and a profile road long enough for a run of `n_steps` and the
+    /// window read ahead of it (what [`PreviewRun::new`] needs, without building it).
+    pub fn check_road(&self, road: &Road, n_steps: usize) -> CoreResult<()> {
+        self.validated()?;
+        let extra = self.extra_steps();
+        if let Road::Profile { heights } = road {
+            if heights.len() < n_steps + extra + 1 {
+                return Err(CoreError::invalid(
+                    "profile length",
+                    heights.len(),
+                    format!(
+                        "is shorter than the run with its preview: n_steps + 1 = {} samples and the window read \
+                         ahead, {extra} more (the profile must cover t_end + tp + h)",
+                        n_steps + 1
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Steps of dt the road must cover beyond a run of `n_steps`: the window, a period and the shift.
     pub fn extra_steps(&self) -> usize {
         (self.gains.len() + 1) * self.period_steps + self.shift_steps.max(0) as usize + 1
@@ -110,26 +131,16 @@ pub struct PreviewRun<'a> {
 impl<'a> PreviewRun<'a> {
     /// The preview of a run of `n_steps` at `dt` on `road`, its register filled up to the first sample.
     pub fn new(spec: &'a Preview, road: &'a Road, dt: f64, n_steps: usize) -> CoreResult<Self> {
-        spec.validated()?;
-        let extra = spec.extra_steps();
-        if let Road::Profile { heights } = road {
-            if heights.len() < n_steps + extra + 1 {
-                return Err(CoreError::invalid(
-                    "profile length",
-                    heights.len(),
-                    format!(
-                        "is shorter than the run with its preview: n_steps + 1 = {} samples and the window read \
-                         ahead, {extra} more (the profile must cover t_end + tp + h)",
-                        n_steps + 1
-                    ),
-                ));
-            }
-        }
-        let feed = road.feed(dt, n_steps + extra)?;
+        spec.check_road(road, n_steps)?;
+        let feed = road.feed(dt, n_steps + spec.extra_steps())?;
         let h = spec.period_steps as f64 * dt;
         let wc = spec.cutoff_rate;
-        let (a, scale) = if wc > 0.0 { ((-wc * h).exp(), 0.0) } else { (1.0, 1.0 / h) };
-        let scale = if wc > 0.0 { wc / (1.0 - a) } else { scale };
+        let (a, scale) = if wc > 0.0 {
+            let a = (-wc * h).exp();
+            (a, wc / (1.0 - a))
+        } else {
+            (1.0, 1.0 / h)
+        };
         let mut rng = rng_from_seed(run_seed(spec.seed, spec.run_index));
         for _ in 0..3 {
             rng.long_jump();

@@ -181,7 +181,7 @@ pub fn validate(car: &Car, act: &Actuator, ctrl: &Controller, road: &Road, cfg: 
         if !matches!(ctrl, Controller::MasterSlave(_)) || cfg.sensing.is_some() {
             return Err(CoreError::invalid("preview", "given", "needs the full-state master-slave controller"));
         }
-        PreviewRun::new(pv, road, cfg.dt, cfg.n_steps)?; // the gains, and a road that covers the window
+        pv.check_road(road, cfg.n_steps)?; // the gains, and a road that covers the window
     }
     if let Some(sr) = &cfg.sensing {
         let Controller::MasterSlave(p) = ctrl else {
